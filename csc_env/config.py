@@ -1,0 +1,388 @@
+"""Typed, validated configuration for csc-env.
+
+Every number of the model (``SPEC.md``) is a field here with a default; YAML files in
+``configs/`` override them. Configs are validated at load time: an unknown key, a value out of
+range or of the wrong type raises :class:`ConfigError` naming the field (dotted path) and what
+it accepts, before any simulation runs.
+
+Example::
+
+    from csc_env.config import load_config
+    cfg = load_config("configs/paper.yaml", overrides={"sensor.p_detect": 0.95})
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any, Literal, Mapping, Optional, Tuple
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+__all__ = [
+    "ConfigError",
+    "CSCConfig",
+    "RegionConfig",
+    "PriorConfig",
+    "UAVConfig",
+    "SensorConfig",
+    "FusionConfig",
+    "UncertaintyConfig",
+    "MissionConfig",
+    "DesignConfig",
+    "DesignBounds",
+    "ControllerConfig",
+    "EnvConfig",
+    "RewardConfig",
+    "OptimizerConfig",
+    "load_config",
+    "config_to_dict",
+]
+
+
+class ConfigError(ValueError):
+    """A configuration value is missing, unknown, malformed or out of range."""
+
+
+class _Frozen(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+
+
+class RegionConfig(_Frozen):
+    """Search region ``O`` and its grid (SPEC section 1)."""
+
+    width_m: float = Field(10_000.0, gt=0, le=1e6, description="region width W (m)")
+    height_m: float = Field(10_000.0, gt=0, le=1e6, description="region height H (m)")
+    cell_dx_m: float = Field(50.0, gt=0, description="cell width dx (m)")
+    cell_dy_m: float = Field(50.0, gt=0, description="cell height dy (m)")
+
+    @model_validator(mode="after")
+    def _whole_cells(self) -> "RegionConfig":
+        for side, cell, name in ((self.width_m, self.cell_dx_m, "width_m"),
+                                 (self.height_m, self.cell_dy_m, "height_m")):
+            n = side / cell
+            if abs(n - round(n)) > 1e-9 * max(1.0, n) or round(n) < 2:
+                raise ValueError(f"{name} must be a whole number (>= 2) of cells; got {n:g} cells")
+        return self
+
+    @property
+    def nx(self) -> int:
+        return int(round(self.width_m / self.cell_dx_m))
+
+    @property
+    def ny(self) -> int:
+        return int(round(self.height_m / self.cell_dy_m))
+
+
+class PriorConfig(_Frozen):
+    """Gaussian-mixture prior and hidden targets (SPEC section 2)."""
+
+    n_bumps: int = Field(5, ge=1, le=1000, description="Gaussians in the mixture")
+    sigma_min_m: float = Field(2000.0, gt=0, description="smallest bump sigma (m)")
+    sigma_max_m: float = Field(3000.0, gt=0, description="largest bump sigma (m)")
+    p_floor: float = Field(0.3, gt=0, lt=1, description="prior probability far from every bump")
+    p_peak: float = Field(0.8, gt=0, lt=1, description="prior probability at the mixture's maximum")
+    n_targets: int = Field(80, ge=0, description="hidden targets (at most one per cell)")
+    prior_path: Optional[str] = Field(None, description="user prior map (.npy, shape (ny, nx), values in (0,1))")
+    targets_path: Optional[str] = Field(None, description="user target cells (.npy): bool (ny, nx) mask or (n, 2) [iy, ix]")
+
+    @model_validator(mode="after")
+    def _ordered(self) -> "PriorConfig":
+        if self.sigma_max_m < self.sigma_min_m:
+            raise ValueError(f"sigma_max_m ({self.sigma_max_m}) must be >= sigma_min_m ({self.sigma_min_m})")
+        if self.p_peak < self.p_floor:
+            raise ValueError(f"p_peak ({self.p_peak}) must be >= p_floor ({self.p_floor})")
+        return self
+
+
+class UAVConfig(_Frozen):
+    """Kinematics and sensor geometry (SPEC sections 3-4)."""
+
+    altitude_m: float = Field(700.0, gt=0, le=20_000, description="flight altitude h (m)")
+    fov_half_angle_rad: float = Field(0.4, gt=0, lt=math.pi / 2, description="sensor half-angle (rad)")
+    turn_rate_max_rad_s: float = Field(0.3, gt=0, le=10, description="psi_dot_max (rad/s), eq. 10")
+    boundary: Literal["reflect", "none"] = Field("reflect", description="what happens at the region's edge")
+
+    @property
+    def footprint_radius_m(self) -> float:
+        """``R_s = h tan(fov_half_angle)`` (eq. 1)."""
+        return self.altitude_m * math.tan(self.fov_half_angle_rad)
+
+
+class SensorConfig(_Frozen):
+    """Detection and false-alarm probabilities (SPEC section 4); requires 0 < q < p < 1."""
+
+    p_detect: float = Field(0.9, gt=0, lt=1, description="p = P(Z=1 | target)")
+    p_false_alarm: float = Field(0.1, gt=0, lt=1, description="q = P(Z=1 | no target)")
+
+    @model_validator(mode="after")
+    def _q_below_p(self) -> "SensorConfig":
+        if not self.p_false_alarm < self.p_detect:
+            raise ValueError(
+                f"p_false_alarm ({self.p_false_alarm}) must be < p_detect ({self.p_detect})")
+        return self
+
+
+class FusionConfig(_Frozen):
+    """Map fusion over the communication graph (SPEC section 5)."""
+
+    mode: Literal["consensus", "sum", "none"] = Field("consensus")
+    comm_range_m: Optional[float] = Field(None, gt=0, description="R_c (m); null = unlimited")
+
+
+class UncertaintyConfig(_Frozen):
+    """Uncertainty map and detection criteria (SPEC section 6)."""
+
+    k_phi: float = Field(0.75, gt=0, le=100, description="gain of phi = exp(-k_phi |Q|)")
+    p_detect_belief: float = Field(0.9, gt=0.5, lt=1, description="belief criterion threshold on P")
+
+
+class DesignConfig(_Frozen):
+    """One design vector x = (n_cX, n_cY, N_S1..N_S4, psi0, v) (SPEC section 8)."""
+
+    n_cx: int = Field(160, ge=1, description="sub-area split column (cells)")
+    n_cy: int = Field(112, ge=1, description="sub-area split row (cells)")
+    team_sizes: Tuple[int, int, int, int] = Field((16, 14, 15, 9), description="N_S1..N_S4")
+    psi0_deg: float = Field(60.2014, ge=-360, le=360, description="heading offset (deg)")
+    speed_m_s: float = Field(72.6563, gt=0, le=1000, description="speed v (m/s)")
+
+    @model_validator(mode="after")
+    def _teams(self) -> "DesignConfig":
+        for i, n in enumerate(self.team_sizes):
+            if n < 1:
+                raise ValueError(f"team_sizes[{i}] (N_S{i + 1}) must be >= 1, got {n}")
+        return self
+
+    def as_vector(self) -> Tuple[float, ...]:
+        return (self.n_cx, self.n_cy, *self.team_sizes, self.psi0_deg, self.speed_m_s)
+
+
+class DesignBounds(_Frozen):
+    """Bounds of the design variables (Table 2)."""
+
+    n_cx: Tuple[int, int] = (40, 160)
+    n_cy: Tuple[int, int] = (40, 160)
+    team_size: Tuple[int, int] = (3, 20)
+    psi0_deg: Tuple[float, float] = (0.0, 90.0)
+    speed_m_s: Tuple[float, float] = (40.0, 75.0)
+
+    @model_validator(mode="after")
+    def _ordered(self) -> "DesignBounds":
+        for name in ("n_cx", "n_cy", "team_size", "psi0_deg", "speed_m_s"):
+            lo, hi = getattr(self, name)
+            if lo > hi:
+                raise ValueError(f"{name}: lower bound {lo} is above upper bound {hi}")
+        if self.team_size[0] < 1:
+            raise ValueError(f"team_size: lower bound must be >= 1, got {self.team_size[0]}")
+        if self.speed_m_s[0] <= 0:
+            raise ValueError(f"speed_m_s: lower bound must be > 0, got {self.speed_m_s[0]}")
+        return self
+
+
+class MissionConfig(_Frozen):
+    """Mission timing and layout (SPEC sections 3 and 8)."""
+
+    duration_s: float = Field(120.0, gt=0, le=1e5, description="t_f (s)")
+    dt_s: float = Field(1.0, gt=0, le=100, description="time step (s)")
+    segregated: bool = Field(True, description="four sub-areas with own teams, or one team everywhere")
+    design: DesignConfig = Field(default_factory=DesignConfig)
+    g1_limit: float = Field(0.5, description="g1 = mean ratio - g1_limit <= 0 (Table 3)")
+    g2_detected_fraction: float = Field(0.6, ge=0, le=1, description="g2 = this - detected/N_T <= 0")
+
+    @property
+    def n_steps(self) -> int:
+        return int(round(self.duration_s / self.dt_s))
+
+
+class ControllerConfig(_Frozen):
+    """The paper's gradient controller (SPEC section 7)."""
+
+    solver: Literal["exact", "gradient"] = Field("exact")
+    gradient_iterations: int = Field(50, ge=1, le=10_000)
+    gradient_step: float = Field(0.5, gt=0, le=10, description="normalised step gamma")
+
+
+class RewardConfig(_Frozen):
+    """Reward terms of the env (SPEC section 10)."""
+
+    w_uncertainty: float = Field(1.0, ge=0, description="weight of the team's uncertainty drop")
+    w_detection: float = Field(0.0, ge=0, description="bonus per newly detected target")
+    w_outside: float = Field(0.0, ge=0, description="penalty per step outside own sub-area")
+    team_credit: float = Field(1.0, ge=0, le=1, description="1 = team reward, 0 = individual credit")
+
+
+class EnvConfig(_Frozen):
+    """PettingZoo front end (SPEC section 10)."""
+
+    obs_window: int = Field(21, ge=3, le=201, description="local window K (cells), odd")
+    obs_coarse: int = Field(8, ge=1, le=64, description="coarse summary G x G")
+    obs_mode: Literal["flat", "dict"] = Field("flat")
+    action_mode: Literal["continuous", "discrete"] = Field("continuous")
+    n_discrete_actions: int = Field(5, ge=3, le=101, description="odd number of turn rates")
+    reward: RewardConfig = Field(default_factory=RewardConfig)
+
+    @model_validator(mode="after")
+    def _odd(self) -> "EnvConfig":
+        if self.obs_window % 2 == 0:
+            raise ValueError(f"obs_window must be odd, got {self.obs_window}")
+        if self.n_discrete_actions % 2 == 0:
+            raise ValueError(f"n_discrete_actions must be odd, got {self.n_discrete_actions}")
+        return self
+
+
+class OptimizerConfig(_Frozen):
+    """NSGA-II outer loop (SPEC section 8)."""
+
+    population: int = Field(50, ge=4, le=100_000)
+    generations: int = Field(30, ge=1, le=100_000)
+    crossover_prob: float = Field(0.8, ge=0, le=1)
+    mutation_prob: float = Field(0.2, ge=0, le=1)
+    seeds_per_individual: int = Field(1, ge=1, le=1000)
+    reeval_seeds: int = Field(10, ge=1, le=10_000)
+    seed: int = Field(1, ge=0)
+    policy: str = Field("gradient", description="inner controller: gradient | lawnmower | random | ppo:PATH")
+
+
+class CSCConfig(_Frozen):
+    """The whole configuration of one csc-env world and mission."""
+
+    region: RegionConfig = Field(default_factory=RegionConfig)
+    prior: PriorConfig = Field(default_factory=PriorConfig)
+    uav: UAVConfig = Field(default_factory=UAVConfig)
+    sensor: SensorConfig = Field(default_factory=SensorConfig)
+    fusion: FusionConfig = Field(default_factory=FusionConfig)
+    uncertainty: UncertaintyConfig = Field(default_factory=UncertaintyConfig)
+    mission: MissionConfig = Field(default_factory=MissionConfig)
+    bounds: DesignBounds = Field(default_factory=DesignBounds)
+    controller: ControllerConfig = Field(default_factory=ControllerConfig)
+    env: EnvConfig = Field(default_factory=EnvConfig)
+    optimizer: OptimizerConfig = Field(default_factory=OptimizerConfig)
+    world_seed: int = Field(0, ge=0, description="seed of the prior map and the targets")
+    sensor_seed: int = Field(0, ge=0, description="seed of the sensor observations")
+
+    @model_validator(mode="after")
+    def _consistent(self) -> "CSCConfig":
+        nx, ny = self.region.nx, self.region.ny
+        d = self.mission.design
+        if self.mission.segregated:
+            if not 1 <= d.n_cx <= nx - 1:
+                raise ValueError(f"mission.design.n_cx must be in [1, {nx - 1}] for a {nx}-cell-wide grid, got {d.n_cx}")
+            if not 1 <= d.n_cy <= ny - 1:
+                raise ValueError(f"mission.design.n_cy must be in [1, {ny - 1}] for a {ny}-cell-high grid, got {d.n_cy}")
+        b = self.bounds
+        if b.n_cx[1] > nx - 1 or b.n_cx[0] < 1:
+            raise ValueError(f"bounds.n_cx {b.n_cx} must lie in [1, {nx - 1}]")
+        if b.n_cy[1] > ny - 1 or b.n_cy[0] < 1:
+            raise ValueError(f"bounds.n_cy {b.n_cy} must lie in [1, {ny - 1}]")
+        if self.prior.prior_path is None and self.prior.n_targets > nx * ny:
+            raise ValueError(f"prior.n_targets ({self.prior.n_targets}) exceeds the {nx * ny} cells")
+        steps = self.mission.duration_s / self.mission.dt_s
+        if abs(steps - round(steps)) > 1e-9 * max(1.0, steps) or round(steps) < 1:
+            raise ValueError(f"mission.duration_s / mission.dt_s must be a whole number of steps, got {steps:g}")
+        return self
+
+    @property
+    def n_agents(self) -> int:
+        return int(sum(self.mission.design.team_sizes))
+
+    def replace(self, **overrides: Any) -> "CSCConfig":
+        """A copy with dotted-path overrides, validated (``cfg.replace(**{"sensor.p_detect": .95})``)."""
+        return load_config(config_to_dict(self), overrides=overrides)
+
+
+def _format_error(err: ValidationError) -> str:
+    lines = []
+    for e in err.errors():
+        loc = ".".join(str(p) for p in e["loc"]) or "<root>"
+        msg = e["msg"]
+        if e["type"] == "extra_forbidden":
+            msg = "unknown key"
+        ctx = e.get("ctx") or {}
+        if "ge" in ctx or "gt" in ctx or "le" in ctx or "lt" in ctx:
+            lo = f"[{ctx['ge']}" if "ge" in ctx else (f"({ctx['gt']}" if "gt" in ctx else "(-inf")
+            hi = f"{ctx['le']}]" if "le" in ctx else (f"{ctx['lt']})" if "lt" in ctx else "inf)")
+            msg = f"{msg} (allowed range {lo}, {hi})"
+        inp = e.get("input")
+        shown = "" if e["type"] == "extra_forbidden" or isinstance(inp, dict) else f", got {inp!r}"
+        lines.append(f"{loc}: {msg}{shown}")
+    return "invalid csc-env config:\n  " + "\n  ".join(lines)
+
+
+def _set_dotted(tree: dict, dotted: str, value: Any) -> None:
+    parts = dotted.split(".")
+    node = tree
+    for p in parts[:-1]:
+        child = node.get(p)
+        if child is None:
+            child = node[p] = {}
+        elif not isinstance(child, dict):
+            raise ConfigError(f"override {dotted!r}: {p!r} is not a section")
+        node = child
+    node[parts[-1]] = value
+
+
+def _deep_merge(a: dict, b: Mapping) -> dict:
+    out = dict(a)
+    for k, v in b.items():
+        if isinstance(v, Mapping) and isinstance(out.get(k), dict):
+            out[k] = _deep_merge(out[k], v)
+        else:
+            out[k] = v
+    return out
+
+
+def config_to_dict(cfg: CSCConfig) -> dict:
+    """Plain nested dict (YAML-serialisable) of a config."""
+    return cfg.model_dump(mode="json")
+
+
+def load_config(
+    source: "str | Path | Mapping[str, Any] | CSCConfig | None" = None,
+    overrides: Optional[Mapping[str, Any]] = None,
+) -> CSCConfig:
+    """Load and validate a config.
+
+    A YAML file may start from another with ``base: other.yaml`` (path relative to the file).
+
+    Args:
+        source: a YAML path, a nested mapping, an existing :class:`CSCConfig`, or ``None`` for
+            the defaults (the paper's setting).
+        overrides: dotted-path values applied on top, e.g. ``{"fusion.mode": "sum"}``.
+
+    Raises:
+        ConfigError: unknown key, value out of range, malformed YAML, or missing file.
+    """
+    if source is None:
+        tree: dict = {}
+    elif isinstance(source, CSCConfig):
+        tree = config_to_dict(source)
+    elif isinstance(source, Mapping):
+        import copy
+
+        tree = copy.deepcopy(dict(source))
+    else:
+        path = Path(source)
+        if not path.is_file():
+            raise ConfigError(f"config file not found: {path}")
+        try:
+            loaded = yaml.safe_load(path.read_text())
+        except yaml.YAMLError as exc:
+            raise ConfigError(f"malformed YAML in {path}: {exc}") from None
+        if loaded is None:
+            loaded = {}
+        if not isinstance(loaded, dict):
+            raise ConfigError(f"{path}: top level must be a mapping of sections, got {type(loaded).__name__}")
+        base = loaded.pop("base", None)
+        if base is not None:
+            # `base: other.yaml` (relative to this file): start from that config, then override
+            base_path = (path.parent / str(base)) if not Path(str(base)).is_absolute() else Path(str(base))
+            tree = _deep_merge(config_to_dict(load_config(base_path)), loaded)
+        else:
+            tree = loaded
+    for key, value in (overrides or {}).items():
+        _set_dotted(tree, key, value)
+    try:
+        return CSCConfig.model_validate(tree)
+    except ValidationError as err:
+        raise ConfigError(_format_error(err)) from None

@@ -1,0 +1,1 @@
+"""NSGA-II mission segregation (pymoo): the paper's outer loop."""

@@ -1,0 +1,1 @@
+"""Training and evaluation of learned policies (stable-baselines3) for csc-env."""
