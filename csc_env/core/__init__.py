@@ -3,13 +3,13 @@
 from .layout import Layout, design_from_vector, make_layout, sub_area_rects
 from .models import (consensus_weights, log_odds_from_prob, look_increments, neighbour_graph,
                      prob_from_log_odds, uncertainty, unicycle_step, wrap_angle)
-from .simulation import MissionMetrics, Simulation, sensor_key
+from .simulation import STREAM_SEED_FLOOR, MissionMetrics, Simulation, episode_seeds, sensor_key
 from .world import Grid, World, gaussian_mixture, make_world, prior_from_mixture
 
 __all__ = [
     "Grid", "World", "make_world", "gaussian_mixture", "prior_from_mixture",
     "Layout", "make_layout", "sub_area_rects", "design_from_vector",
-    "Simulation", "MissionMetrics", "sensor_key",
+    "Simulation", "MissionMetrics", "sensor_key", "episode_seeds", "STREAM_SEED_FLOOR",
     "consensus_weights", "log_odds_from_prob", "look_increments", "neighbour_graph",
     "prob_from_log_odds", "uncertainty", "unicycle_step", "wrap_angle",
 ]

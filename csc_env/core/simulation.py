@@ -29,12 +29,28 @@ from .models import (consensus_weights, log_odds_from_prob, look_increments, nei
                      prob_from_log_odds, unicycle_step, uncertainty)
 from .world import Grid, World, make_world
 
-__all__ = ["Simulation", "MissionMetrics", "sensor_key"]
+__all__ = ["Simulation", "MissionMetrics", "sensor_key", "episode_seeds", "STREAM_SEED_FLOOR"]
+
+#: World seeds drawn by :func:`episode_seeds` are never below this, so explicit seeds below it
+#: (the evaluation worlds, e.g. 0..29) are never flown in training.
+STREAM_SEED_FLOOR = 2**31
 
 
 def sensor_key(seed: int) -> np.uint64:
     """The 64-bit key of the counter-based sensor generator for a sensor seed."""
     return np.random.SeedSequence([int(seed), 0x5E4502]).generate_state(1, dtype=np.uint64)[0]
+
+
+def episode_seeds(stream_seed: int, episode: int, copy: int = 0) -> tuple[int, int]:
+    """World and sensor seeds of episode ``episode`` of copy ``copy`` of a seeded stream.
+
+    Used by the env (``reset(seed=s)`` starts stream ``s``; later resets advance ``episode``) and
+    by the batched RL adapter (copy ``c`` of a vector env seeded ``s``), so copy 0 of an adapter
+    seeded ``s`` flies the same worlds as an env reset with ``seed=s``. World seeds are in
+    ``[2**31, 2**32)``: explicit seeds below :data:`STREAM_SEED_FLOOR` stay held out.
+    """
+    w, z = np.random.SeedSequence([int(stream_seed), int(copy), int(episode)]).generate_state(2)
+    return int(w) | STREAM_SEED_FLOOR, int(z)
 
 
 @dataclass
