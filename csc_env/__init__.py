@@ -13,7 +13,11 @@ __all__ = ["ConfigError", "CSCConfig", "load_config", "parallel_env", "env", "ra
 
 def __getattr__(name):  # lazy: importing the core must not import pettingzoo
     if name in ("parallel_env", "env", "raw_env", "CSCParallelEnv"):
-        from . import env as _env_mod
+        # import_module, not `from . import env`: that would look up `env` here and recurse
+        import importlib
 
-        return getattr(_env_mod, name)
+        _env_mod = importlib.import_module(".env", __name__)
+        value = getattr(_env_mod, name)
+        globals()[name] = value  # `csc_env.env` is the AEC constructor, not the submodule
+        return value
     raise AttributeError(f"module 'csc_env' has no attribute {name!r}")
