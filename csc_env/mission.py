@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Optional, Sequence
+from typing import Callable, Optional, Sequence
 
 import numpy as np
 
@@ -57,7 +57,8 @@ def run_missions(cfg: CSCConfig, policy, *, design: Optional[DesignConfig] = Non
                  world_seeds: Optional[Sequence[int]] = None,
                  sensor_seeds: Optional[Sequence[int]] = None,
                  policy_seed: Optional[int] = None,
-                 record_paths: bool = True, progress: bool = False) -> MissionResult:
+                 record_paths: bool = True, progress: bool = False,
+                 on_step: Optional[Callable[[Simulation], None]] = None) -> MissionResult:
     """Fly one mission per world seed (as one batch) and return the metrics.
 
     Args:
@@ -70,6 +71,8 @@ def run_missions(cfg: CSCConfig, policy, *, design: Optional[DesignConfig] = Non
         policy_seed: seed passed to ``policy.reset`` (default the first world seed).
         record_paths: keep the trajectories (for figures).
         progress: show a progress bar over the steps.
+        on_step: called as ``on_step(sim)`` after every step (e.g. to keep map snapshots for
+            an animation); it must not change the simulation.
     """
     world_seeds = [int(cfg.world_seed)] if world_seeds is None else [int(s) for s in world_seeds]
     if sensor_seeds is None:
@@ -95,6 +98,8 @@ def run_missions(cfg: CSCConfig, policy, *, design: Optional[DesignConfig] = Non
         sim.step(policy.act(sim, obs))
         if record_paths:
             paths[:, k + 1], headings[:, k + 1] = sim.pos, sim.heading
+        if on_step is not None:
+            on_step(sim)
     wall = time.perf_counter() - t0
     metrics = [sim.metrics(b) for b in range(sim.batch)]
     return MissionResult(metrics=metrics, world_seeds=world_seeds, sensor_seeds=list(sensor_seeds),
