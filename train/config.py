@@ -1,0 +1,144 @@
+"""Typed, validated config of a PPO training run (``configs/ppo_small.yaml``).
+
+The YAML names the env config (``env_config``, a path relative to the YAML file), optional
+dotted overrides of it, the size of the batched adapter, the PPO hyperparameters and the
+periodic evaluation on held-out worlds. Unknown keys and out-of-range values raise
+:class:`csc_env.config.ConfigError` naming the field, like the env config.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Dict, List, Mapping, Optional
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from csc_env.config import ConfigError, CSCConfig, _format_error, load_config
+from csc_env.core.simulation import STREAM_SEED_FLOOR
+
+__all__ = ["PPOHyper", "EvalSettings", "TrainConfig", "load_train_config"]
+
+
+class _Frozen(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+
+
+class PPOHyper(_Frozen):
+    """Hyperparameters passed to ``stable_baselines3.PPO`` (names as in SB3)."""
+
+    learning_rate: float = Field(3e-4, gt=0, le=1)
+    n_steps: int = Field(60, ge=1, le=100_000, description="steps per env (agent) per rollout")
+    batch_size: int = Field(1920, ge=2, description="minibatch size (agent-steps)")
+    n_epochs: int = Field(5, ge=1, le=100)
+    gamma: float = Field(0.99, gt=0, le=1)
+    gae_lambda: float = Field(0.95, ge=0, le=1)
+    clip_range: float = Field(0.2, gt=0, le=1)
+    ent_coef: float = Field(0.0, ge=0, le=1)
+    vf_coef: float = Field(0.5, ge=0, le=10)
+    max_grad_norm: float = Field(0.5, gt=0, le=100)
+    target_kl: Optional[float] = Field(None, gt=0)
+    normalize_advantage: bool = True
+    log_std_init: float = Field(0.0, ge=-10, le=5, description="initial log std of the Gaussian action")
+    net_arch: List[int] = Field([64, 64], min_length=1, description="hidden layers (pi and vf)")
+    activation: str = Field("tanh", pattern="^(tanh|relu)$")
+    shared_trunk: int = Field(1, ge=0, description="first hidden layers shared by actor and critic (0: none)")
+    reward_scale: float = Field(1.0, gt=0, description="rewards times this before PPO sees them")
+
+    @model_validator(mode="after")
+    def _layers(self) -> "PPOHyper":
+        for i, n in enumerate(self.net_arch):
+            if not 1 <= n <= 4096:
+                raise ValueError(f"net_arch[{i}] must be in [1, 4096], got {n}")
+        if self.shared_trunk > len(self.net_arch):
+            raise ValueError(f"shared_trunk ({self.shared_trunk}) exceeds the {len(self.net_arch)} "
+                             "layers of net_arch")
+        return self
+
+
+class EvalSettings(_Frozen):
+    """Periodic evaluation during training on held-out worlds.
+
+    World seeds ``first_world_seed .. first_world_seed + worlds - 1`` are explicit and below
+    ``2**31``, so training (whose worlds come from ``episode_seeds``, all ``>= 2**31``) never
+    flies them. They differ from ``csc evaluate``'s default worlds (0..29), so the model picked
+    as best is reported on worlds it was not selected on.
+    """
+
+    every_steps: int = Field(200_000, ge=1, description="agent-steps between evaluations")
+    worlds: int = Field(8, ge=1, le=10_000)
+    first_world_seed: int = Field(10_000, ge=0)
+
+    @model_validator(mode="after")
+    def _held_out(self) -> "EvalSettings":
+        if self.first_world_seed + self.worlds > STREAM_SEED_FLOOR:
+            raise ValueError(f"evaluation world seeds must stay below 2**31 (held out from training), "
+                             f"got {self.first_world_seed}..{self.first_world_seed + self.worlds - 1}")
+        return self
+
+
+class TrainConfig(_Frozen):
+    """One PPO training run (parameter sharing over all UAVs of all copies)."""
+
+    env_config: str = Field("small.yaml", description="env config YAML, relative to this file")
+    env_overrides: Dict[str, Any] = Field(default_factory=dict, description="dotted env overrides")
+    adapter: str = Field("batched", pattern="^(batched|supersuit)$",
+                         description="batched: train.vec_env.CSCVecEnv; supersuit: SuperSuit path")
+    n_copies: int = Field(16, ge=1, le=4096, description="missions stepped together (B)")
+    total_timesteps: int = Field(2_000_000, ge=1, description="agent-steps (SB3 timesteps)")
+    seed: int = Field(0, ge=0)
+    checkpoint_every_steps: int = Field(500_000, ge=1)
+    torch_threads: int = Field(1, ge=1, le=64)
+    deterministic_torch: bool = Field(True, description="torch.use_deterministic_algorithms")
+    ppo: PPOHyper = Field(default_factory=PPOHyper)
+    eval: EvalSettings = Field(default_factory=EvalSettings)
+    source_dir: str = Field(".", description="directory env_config is relative to (set by the loader)")
+
+    def env_config_path(self) -> Path:
+        p = Path(self.env_config)
+        return p if p.is_absolute() else Path(self.source_dir) / p
+
+    def load_env_config(self) -> CSCConfig:
+        """The validated env config with ``env_overrides`` applied."""
+        return load_config(self.env_config_path(), overrides=self.env_overrides)
+
+
+def load_train_config(source: "str | Path | Mapping[str, Any]",
+                      overrides: Optional[Mapping[str, Any]] = None) -> TrainConfig:
+    """Load and validate a training config (YAML path or mapping), then its env config.
+
+    Raises:
+        ConfigError: unknown key, bad value (naming the field), missing file, or an invalid
+            env config / override.
+    """
+    if isinstance(source, Mapping):
+        tree = dict(source)
+        tree.setdefault("source_dir", ".")
+    else:
+        path = Path(source)
+        if not path.is_file():
+            raise ConfigError(f"training config not found: {path}")
+        try:
+            tree = yaml.safe_load(path.read_text()) or {}
+        except yaml.YAMLError as exc:
+            raise ConfigError(f"malformed YAML in {path}: {exc}") from None
+        if not isinstance(tree, dict):
+            raise ConfigError(f"{path}: top level must be a mapping")
+        if "source_dir" not in tree:
+            tree["source_dir"] = str(path.parent)
+    for key, value in (overrides or {}).items():
+        node = tree
+        parts = key.split(".")
+        for p in parts[:-1]:
+            node = node.setdefault(p, {})
+        node[parts[-1]] = value
+    try:
+        tc = TrainConfig.model_validate(tree)
+    except ValidationError as err:
+        raise ConfigError(_format_error(err).replace("csc-env config", "training config")) from None
+    env_cfg = tc.load_env_config()  # fail now, not after the first rollout
+    rollout = tc.ppo.n_steps * tc.n_copies * env_cfg.n_agents
+    if tc.ppo.batch_size > rollout:
+        raise ConfigError(f"ppo.batch_size ({tc.ppo.batch_size}) exceeds one rollout of "
+                          f"n_steps * n_copies * agents = {rollout} agent-steps")
+    return tc

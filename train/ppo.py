@@ -1,0 +1,312 @@
+"""Parameter-sharing PPO for csc-env, in one readable file (CleanRL style, on stable-baselines3).
+
+One ``MlpPolicy`` is shared by every UAV; each UAV acts on its own observation. The rollouts come
+from :class:`train.vec_env.CSCVecEnv` (``B`` missions stepped as one batch in the core, every
+UAV of every copy one SB3 env) or, with ``adapter: supersuit``, from the SuperSuit path over the
+PettingZoo env (:mod:`train.supersuit_env`).
+
+A run lives in ``runs/<name>/``::
+
+    config.yaml          resolved training config + resolved env config
+    state.json           timesteps done, stream seed, next episode, best eval f2 (for --resume)
+    tb/                  TensorBoard: rollout/ep_rew_mean, rollout/f2, rollout/detections,
+                         train/* losses, eval/f2_mean, eval/detections_mean
+    progress.csv         the same scalars as CSV (SB3 logger)
+    evaluations.csv      timesteps, mean/sd f2 and detections on the held-out worlds
+    checkpoints/last.zip the latest checkpoint; checkpoints/step_<n>.zip periodic ones
+    best.zip             best model by mean eval f2
+    final.zip            the model at the end of training
+
+Example::
+
+    from train.ppo import Args, train
+    train(Args(config="configs/ppo_small.yaml", total_steps=20_000, name="try"))
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+import torch
+import yaml
+
+from csc_env.config import ConfigError, config_to_dict
+from csc_env.io import atomic_write, write_json, write_text
+
+from .config import TrainConfig, load_train_config
+
+__all__ = ["Args", "train", "evaluate_model", "make_vec_env", "set_torch_determinism"]
+
+
+@dataclass
+class Args:
+    """Command-line arguments of ``csc train`` (the YAML holds everything else)."""
+
+    config: str = "configs/ppo_small.yaml"
+    """training config YAML"""
+    total_steps: Optional[int] = None
+    """agent-steps to train in total (overrides total_timesteps of the YAML)"""
+    seed: Optional[int] = None
+    """seed of torch, the action sampling and the training worlds (overrides the YAML)"""
+    name: Optional[str] = None
+    """run folder name under runs_dir (default ppo_<config stem>_s<seed>)"""
+    resume: Optional[str] = None
+    """run folder (or name under runs_dir) to continue from its last checkpoint"""
+    runs_dir: str = "runs"
+    """parent folder of run folders"""
+    progress: bool = True
+    """show a progress bar"""
+    adapter: Optional[str] = None
+    """batched | supersuit (overrides the YAML)"""
+
+
+def set_torch_determinism(threads: int, deterministic: bool) -> None:
+    """One torch thread pool of ``threads`` and deterministic kernels, so a seed fixes a run."""
+    torch.set_num_threads(int(threads))
+    if deterministic:
+        torch.use_deterministic_algorithms(True)
+
+
+def make_vec_env(tc: TrainConfig, seed: int):
+    """The SB3 ``VecEnv`` of a run, with the reward scale applied; returns ``(venv, base)``."""
+    from stable_baselines3.common.vec_env import VecEnvWrapper
+
+    if tc.adapter == "batched":
+        from .vec_env import CSCVecEnv
+
+        base = CSCVecEnv(tc.load_env_config(), n_copies=tc.n_copies, seed=seed)
+    else:
+        from .supersuit_env import make_supersuit_vec_env
+
+        base = make_supersuit_vec_env(tc.load_env_config(), n_copies=tc.n_copies, seed=seed)
+
+    scale = float(tc.ppo.reward_scale)
+    if scale == 1.0:
+        return base, base
+
+    class _ScaleReward(VecEnvWrapper):
+        """Rewards times ``reward_scale`` for PPO; ``infos["episode"]`` stays unscaled."""
+
+        def reset(self):
+            return self.venv.reset()
+
+        def step_wait(self):
+            obs, rew, done, infos = self.venv.step_wait()
+            return obs, rew * scale, done, infos
+
+    return _ScaleReward(base), base
+
+
+def evaluate_model(model, env_cfg, world_seeds) -> dict:
+    """Mean and sd of ``f2`` and detections of the deterministic policy on the given worlds."""
+    from csc_env.mission import run_missions
+
+    from .sb3_policy import SB3Policy
+
+    res = run_missions(env_cfg, SB3Policy(model), world_seeds=list(world_seeds), record_paths=False)
+    f2 = np.array([m.f2 for m in res.metrics])
+    det = np.array([m.detected_sighting for m in res.metrics])
+    return {"f2_mean": float(f2.mean()), "f2_sd": float(f2.std(ddof=1)) if len(f2) > 1 else 0.0,
+            "detections_mean": float(det.mean()),
+            "detections_sd": float(det.std(ddof=1)) if len(det) > 1 else 0.0}
+
+
+def _save_model(model, path: Path) -> None:
+    """``model.save`` through an atomic write: a checkpoint is whole or absent."""
+    with atomic_write(path, "wb") as fh:
+        model.save(fh)
+
+
+def _make_callback(run: Path, tc: TrainConfig, env_cfg, base_env, state: dict, total: int,
+                   progress: bool):
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    eval_seeds = range(tc.eval.first_world_seed, tc.eval.first_world_seed + tc.eval.worlds)
+
+    class RunCallback(BaseCallback):
+        """Episode stats to the logger, periodic evaluation, checkpoints, best model, progress."""
+
+        def _on_training_start(self) -> None:
+            self._f2: list = []
+            self._det: list = []
+            self._next_eval = state.get("next_eval", tc.eval.every_steps)
+            self._next_ckpt = state.get("next_ckpt", tc.checkpoint_every_steps)
+            self._bar = None
+            if progress:
+                from tqdm.auto import tqdm
+
+                self._bar = tqdm(total=total, initial=self.num_timesteps, unit="step",
+                                 desc="train", dynamic_ncols=True, smoothing=0.05)
+
+        def _on_step(self) -> bool:
+            n = self.training_env.num_envs
+            if self._bar is not None:
+                self._bar.update(n)
+            infos = self.locals["infos"]
+            if self.locals["dones"][0] and "episode" in infos[0]:
+                # one entry per copy: agents of a copy share f2 and detections
+                per_copy = {}
+                for info in infos:
+                    ep = info.get("episode")
+                    if ep is not None and "f2" in ep:
+                        per_copy.setdefault(ep.get("copy", len(per_copy)), ep)
+                self._f2 += [ep["f2"] for ep in per_copy.values()]
+                self._det += [ep["detections"] for ep in per_copy.values()]
+            return True
+
+        def _on_rollout_end(self) -> None:
+            if self._f2:
+                self.logger.record("rollout/f2", float(np.mean(self._f2)))
+                self.logger.record("rollout/detections", float(np.mean(self._det)))
+                self._f2, self._det = [], []
+            t = self.num_timesteps
+            if t >= self._next_eval:
+                self._next_eval += tc.eval.every_steps * max(1, (t - self._next_eval) // tc.eval.every_steps + 1)
+                self._evaluate(t)
+            if t >= self._next_ckpt:
+                self._next_ckpt += tc.checkpoint_every_steps * max(1, (t - self._next_ckpt) // tc.checkpoint_every_steps + 1)
+                _save_model(self.model, run / "checkpoints" / f"step_{t}.zip")
+            self._checkpoint(t)
+
+        def _evaluate(self, t: int) -> None:
+            ev = evaluate_model(self.model, env_cfg, eval_seeds)
+            self.logger.record("eval/f2_mean", ev["f2_mean"])
+            self.logger.record("eval/detections_mean", ev["detections_mean"])
+            rows = state.setdefault("evaluations", [])
+            rows.append({"timesteps": t, **ev, "wall_time_s": round(state["wall_time_s"] + self._elapsed(), 2)})
+            buf = io.StringIO()
+            w = csv.DictWriter(buf, fieldnames=list(rows[0]))
+            w.writeheader()
+            w.writerows(rows)
+            write_text(run / "evaluations.csv", buf.getvalue())
+            if ev["f2_mean"] > state.get("best_f2", -np.inf):
+                state["best_f2"] = ev["f2_mean"]
+                state["best_timesteps"] = t
+                _save_model(self.model, run / "best.zip")
+            if getattr(self, "_bar", None) is not None:
+                self._bar.set_postfix(eval_f2=f"{ev['f2_mean']:.3f}", best=f"{state['best_f2']:.3f}")
+
+        def _elapsed(self) -> float:
+            return time.perf_counter() - state["_t0"]
+
+        def _checkpoint(self, t: int) -> None:
+            _save_model(self.model, run / "checkpoints" / "last.zip")
+            state.update(timesteps=t, next_episode=int(base_env._next_episode),
+                         stream_seed=int(base_env.stream_seed), next_eval=self._next_eval,
+                         next_ckpt=self._next_ckpt)
+            _write_state(run, state, self._elapsed())
+
+        def _on_training_end(self) -> None:
+            if self._bar is not None:
+                self._bar.close()
+
+    return RunCallback()
+
+
+def _csv_format(path: Path):
+    from stable_baselines3.common.logger import CSVOutputFormat
+
+    return CSVOutputFormat(str(path))
+
+
+def _write_state(run: Path, state: dict, elapsed: float) -> None:
+    out = {k: v for k, v in state.items() if not k.startswith("_")}
+    out["wall_time_s"] = round(state["wall_time_s"] + elapsed, 2)
+    write_json(run / "state.json", out)
+
+
+def _resolve_run(args: Args) -> Path:
+    if args.resume is not None:
+        p = Path(args.resume)
+        if not p.is_dir():
+            p = Path(args.runs_dir) / args.resume
+        if not (p / "state.json").is_file() or not (p / "checkpoints" / "last.zip").is_file():
+            raise ConfigError(f"--resume {args.resume}: no run with state.json and "
+                              f"checkpoints/last.zip found at {p}")
+        return p
+    return Path(args.runs_dir) / args.name
+
+
+def train(args: Args):
+    """Train (or resume) one run; returns the trained SB3 model.
+
+    Raises:
+        ConfigError: bad config, or a resume target that is not a run folder, or a new run
+            whose folder already holds a run.
+    """
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.logger import Logger, make_output_format
+
+    if args.resume is not None:
+        run = _resolve_run(args)
+        saved = yaml.safe_load((run / "config.yaml").read_text())
+        tc = TrainConfig.model_validate(saved["train"])
+        if args.total_steps is not None:
+            tc = tc.model_copy(update={"total_timesteps": int(args.total_steps)})
+        state = json.loads((run / "state.json").read_text())
+    else:
+        over = {}
+        if args.total_steps is not None:
+            over["total_timesteps"] = int(args.total_steps)
+        if args.seed is not None:
+            over["seed"] = int(args.seed)
+        if args.adapter is not None:
+            over["adapter"] = args.adapter
+        tc = load_train_config(args.config, overrides=over)
+        name = args.name or f"ppo_{Path(args.config).stem}_s{tc.seed}"
+        run = Path(args.runs_dir) / name
+        if (run / "state.json").exists():
+            raise ConfigError(f"run folder {run} already holds a run; use --resume {name} "
+                              "or another --name")
+        state = {"timesteps": 0, "wall_time_s": 0.0}
+    env_cfg = tc.load_env_config()
+    run.mkdir(parents=True, exist_ok=True)
+    tc_dict = tc.model_dump(mode="json")
+    tc_dict["source_dir"] = str(Path(tc.source_dir).resolve())
+    with atomic_write(run / "config.yaml") as fh:
+        yaml.safe_dump({"train": tc_dict, "env": config_to_dict(env_cfg)}, fh, sort_keys=False)
+
+    set_torch_determinism(tc.torch_threads, tc.deterministic_torch)
+    venv, base = make_vec_env(tc, seed=tc.seed)
+    p = tc.ppo
+    if args.resume is not None:
+        model = PPO.load(str(run / "checkpoints" / "last.zip"), env=venv, device="cpu")
+        # continue the training stream where the checkpoint left it (a partial episode is lost)
+        base.seed(state["stream_seed"])
+        base._next_episode = int(state["next_episode"])
+    else:
+        from .policies import policy_kwargs
+
+        model = PPO(
+            "MlpPolicy", venv, learning_rate=p.learning_rate, n_steps=p.n_steps,
+            batch_size=p.batch_size, n_epochs=p.n_epochs, gamma=p.gamma, gae_lambda=p.gae_lambda,
+            clip_range=p.clip_range, ent_coef=p.ent_coef, vf_coef=p.vf_coef,
+            max_grad_norm=p.max_grad_norm, target_kl=p.target_kl,
+            normalize_advantage=p.normalize_advantage, seed=tc.seed, device="cpu", verbose=0,
+            policy_kwargs=policy_kwargs(p.net_arch, p.activation, p.log_std_init, p.shared_trunk))
+    csv_name = "progress.csv" if state["timesteps"] == 0 else f"progress_from_{state['timesteps']}.csv"
+    # SB3's CSV writer truncates its file, so a resumed leg writes its own progress CSV
+    model.set_logger(Logger(str(run), [make_output_format("tensorboard", str(run / "tb")),
+                                       _csv_format(run / csv_name)]))
+    remaining = tc.total_timesteps - model.num_timesteps
+    state["_t0"] = time.perf_counter()
+    cb = _make_callback(run, tc, env_cfg, base, state, tc.total_timesteps, args.progress)
+    if remaining > 0:
+        model.learn(total_timesteps=remaining, callback=cb, reset_num_timesteps=False,
+                    tb_log_name="tb")
+    _save_model(model, run / "final.zip")
+    evals = state.get("evaluations", [])
+    if not evals or evals[-1]["timesteps"] != model.num_timesteps:
+        cb._evaluate(model.num_timesteps)  # always end with an evaluation of the final model
+    state["timesteps"] = model.num_timesteps
+    _write_state(run, state, time.perf_counter() - state["_t0"])
+    venv.close()
+    return model

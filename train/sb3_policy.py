@@ -1,0 +1,90 @@
+"""A trained stable-baselines3 policy as a csc-env :class:`~baselines.base.Policy`.
+
+``make_policy("ppo:PATH", cfg)`` returns :meth:`SB3Policy.load(PATH, cfg) <SB3Policy.load>`,
+so a learned policy flies in :func:`csc_env.mission.run_missions`, ``csc simulate`` /
+``csc compare``, the NSGA-II problem and ``csc evaluate``. The one network is shared by every
+UAV (parameter sharing) and each UAV acts on its own observation (decentralised execution).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+import torch
+from gymnasium import spaces
+
+from baselines.base import Policy
+from csc_env.config import ConfigError
+from csc_env.core.simulation import Simulation
+
+from .vec_env import action_to_unit
+
+__all__ = ["SB3Policy"]
+
+
+class SB3Policy(Policy):
+    """Deterministic actions of an SB3 policy network for all agents of all copies at once.
+
+    The turn rate is ``u = a * psi_dot_max`` with ``a`` the network's mean action clipped to
+    ``[-1, 1]`` (eq. 10), or the evenly spaced rate of a discrete action.
+
+    Args:
+        model: a loaded SB3 algorithm (``PPO``) or its ``policy``.
+        name: label used in tables.
+    """
+
+    uses_observations = True
+
+    def __init__(self, model, name: str = "ppo"):
+        self.policy = getattr(model, "policy", model)
+        self.policy.set_training_mode(False)
+        self.name = name
+        self.obs_size = int(np.prod(self.policy.observation_space.shape))
+
+    @classmethod
+    def load(cls, path: "str | Path", cfg=None, name: Optional[str] = None) -> "SB3Policy":
+        """Load a PPO checkpoint (``.zip``) on the CPU.
+
+        Args:
+            path: checkpoint written by ``model.save`` (``csc train`` writes
+                ``runs/<name>/best.zip``).
+            cfg: the config the policy will fly; its observation size is checked.
+            name: label (default ``ppo:<file stem>``).
+
+        Raises:
+            ConfigError: missing file, or the observation size of ``cfg.env`` differs from the
+                network's input.
+        """
+        from stable_baselines3 import PPO
+
+        path = Path(path)
+        if not path.is_file():
+            raise ConfigError(f"policy checkpoint not found: {path}")
+        model = PPO.load(str(path), device="cpu")
+        pol = cls(model, name=name or f"ppo:{path.stem}")
+        if cfg is not None:
+            from csc_env.observation import N_STATE, N_WINDOW_CHANNELS
+
+            e = cfg.env
+            size = N_WINDOW_CHANNELS * e.obs_window ** 2 + e.obs_coarse ** 2 + N_STATE
+            if size != pol.obs_size:
+                raise ConfigError(
+                    f"policy {path}: the network takes observations of size {pol.obs_size}, "
+                    f"but env.obs_window={e.obs_window}, env.obs_coarse={e.obs_coarse} give {size}; "
+                    "use the env settings the policy was trained with")
+        return pol
+
+    def act(self, sim: Simulation, obs: Optional[np.ndarray] = None) -> np.ndarray:
+        """Turn rates ``(B, N)`` (rad/s) from observations ``(B, N, D)``."""
+        if obs is None:
+            raise ValueError(f"{self.name} needs observations (uses_observations = True)")
+        B, N = sim.batch, sim.n_agents
+        if obs.shape != (B, N, self.obs_size):
+            raise ValueError(f"obs: expected shape {(B, N, self.obs_size)}, got {obs.shape}")
+        x = torch.as_tensor(obs.reshape(B * N, -1), dtype=torch.float32)
+        with torch.no_grad():
+            a = self.policy._predict(x, deterministic=True).cpu().numpy()
+        unit = action_to_unit(a, self.policy.action_space)
+        return (unit * sim.cfg.uav.turn_rate_max_rad_s).reshape(B, N)
