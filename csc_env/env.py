@@ -290,25 +290,25 @@ class CSCParallelEnv(ParallelEnv):
         Returns:
             ``(observations, infos)`` keyed by agent.
         """
+        # validate everything before changing any state
+        if seed is not None and not _is_seed(seed):
+            raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+        options = dict(options or {})
+        for key in _KNOWN_OPTIONS:
+            if key in options and not _is_seed(options[key]):
+                raise ValueError(f"options[{key!r}] must be a non-negative integer, "
+                                 f"got {options[key]!r}")
+        unknown = [k for k in options if k not in _KNOWN_OPTIONS]
+        if unknown:
+            warnings.warn(f"csc_v0 reset: ignoring unknown options {unknown}; "
+                          f"known: {list(_KNOWN_OPTIONS)}", stacklevel=2)
         if seed is not None:
-            if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-                raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
             self._stream, self._episode = int(seed), 0
         else:
             self._episode += 1
         world_seed, sensor_seed = episode_seeds(self._stream, self._episode)
-        if options:
-            unknown = [k for k in options if k not in _KNOWN_OPTIONS]
-            if unknown:
-                warnings.warn(f"csc_v0 reset: ignoring unknown options {unknown}; "
-                              f"known: {list(_KNOWN_OPTIONS)}", stacklevel=2)
-            for key in _KNOWN_OPTIONS:
-                if key in options:
-                    v = options[key]
-                    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
-                        raise ValueError(f"options[{key!r}] must be a non-negative integer, got {v!r}")
-            world_seed = int(options.get("world_seed", world_seed))
-            sensor_seed = int(options.get("sensor_seed", sensor_seed))
+        world_seed = int(options.get("world_seed", world_seed))
+        sensor_seed = int(options.get("sensor_seed", sensor_seed))
         self.world_seed, self.sensor_seed = world_seed, sensor_seed
         self.sim.reset(world_seeds=[world_seed], sensor_seeds=[sensor_seed])
         self.task.reset()
@@ -465,6 +465,10 @@ class CSCParallelEnv(ParallelEnv):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+
+def _is_seed(value: Any) -> bool:
+    return (not isinstance(value, bool)) and isinstance(value, (int, np.integer)) and value >= 0
 
 
 def _copy_space(space: spaces.Space) -> spaces.Space:

@@ -1,0 +1,264 @@
+"""Bad input fails early with a message naming the culprit: one test per class of bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import csc_env
+from csc_env.config import ConfigError, load_config
+
+SMALL = "configs/small.yaml"
+
+# (dotted field, bad value): each out of its allowed range; the error must name the field
+OUT_OF_RANGE = [
+    ("region.width_m", -1.0),
+    ("region.height_m", 0.0),
+    ("region.cell_dx_m", 0.0),
+    ("prior.n_bumps", 0),
+    ("prior.sigma_min_m", -5.0),
+    ("prior.p_floor", 1.5),
+    ("prior.p_peak", 0.0),
+    ("prior.n_targets", -1),
+    ("uav.altitude_m", 0.0),
+    ("uav.fov_half_angle_rad", 2.0),
+    ("uav.turn_rate_max_rad_s", 0.0),
+    ("sensor.p_detect", 1.0),
+    ("sensor.p_false_alarm", 0.0),
+    ("fusion.comm_range_m", -5.0),
+    ("uncertainty.k_phi", 0.0),
+    ("uncertainty.p_detect_belief", 0.4),
+    ("mission.duration_s", 0.0),
+    ("mission.dt_s", -1.0),
+    ("mission.design.speed_m_s", 0.0),
+    ("mission.design.psi0_deg", 400.0),
+    ("mission.g2_detected_fraction", 2.0),
+    ("controller.gradient_iterations", 0),
+    ("controller.gradient_step", 0.0),
+    ("env.obs_window", 1),
+    ("env.obs_coarse", 0),
+    ("env.n_discrete_actions", 1),
+    ("env.reward.w_detection", -1.0),
+    ("env.reward.team_credit", 2.0),
+    ("optimizer.population", 2),
+    ("optimizer.crossover_prob", 1.5),
+    ("world_seed", -1),
+    ("sensor_seed", -3),
+]
+
+
+@pytest.mark.parametrize("field,value", OUT_OF_RANGE, ids=[f for f, _ in OUT_OF_RANGE])
+def test_out_of_range_field_is_named_with_its_range(field, value):
+    with pytest.raises(ConfigError) as err:
+        load_config(SMALL, overrides={field: value})
+    msg = str(err.value)
+    assert field in msg and "allowed range" in msg and repr(value) in msg
+
+
+# values a cross-field validator rejects: the message names the offending field
+BAD_COMBINATIONS = [
+    ({"env.obs_window": 4}, "obs_window must be odd"),
+    ({"env.n_discrete_actions": 6}, "n_discrete_actions must be odd"),
+    ({"mission.design.n_cx": 45}, "mission.design.n_cx"),
+    ({"mission.duration_s": 60.5}, "mission.duration_s / mission.dt_s"),
+    ({"prior.n_targets": 2000}, "prior.n_targets"),
+]
+
+
+@pytest.mark.parametrize("overrides,needle", BAD_COMBINATIONS, ids=[n for _, n in BAD_COMBINATIONS])
+def test_inconsistent_values_are_named(overrides, needle):
+    with pytest.raises(ConfigError, match=needle.replace("(", r"\(")):
+        load_config(SMALL, overrides=overrides)
+
+
+@pytest.mark.parametrize("field,value", [("uav.boundary", "wrap"), ("fusion.mode", "avg"),
+                                         ("env.obs_mode", "image"), ("controller.solver", "newton")])
+def test_bad_choice_is_named_with_the_choices(field, value):
+    with pytest.raises(ConfigError) as err:
+        load_config(SMALL, overrides={field: value})
+    assert field in str(err.value) and repr(value) in str(err.value)
+
+
+def test_unknown_key():
+    with pytest.raises(ConfigError, match=r"sensor\.p_detcet: unknown key"):
+        load_config({"sensor": {"p_detcet": 0.9}})
+    with pytest.raises(ConfigError, match=r"sensors: unknown key"):
+        load_config({"sensors": {}})
+
+
+def test_wrong_type():
+    with pytest.raises(ConfigError, match=r"region\.width_m: .*number.*'wide'"):
+        load_config(SMALL, overrides={"region.width_m": "wide"})
+    with pytest.raises(ConfigError, match=r"mission\.design\.team_sizes"):
+        load_config(SMALL, overrides={"mission.design.team_sizes": [1, 2]})
+    with pytest.raises(ConfigError, match="'fusion' is not a section"):
+        load_config({"fusion": 3}, overrides={"fusion.mode": "sum"})
+
+
+def test_false_alarm_not_below_detection():
+    with pytest.raises(ConfigError, match=r"p_false_alarm \(0.9\) must be < p_detect \(0.9\)"):
+        load_config(SMALL, overrides={"sensor.p_false_alarm": 0.9})
+
+
+def test_inverted_bounds():
+    with pytest.raises(ConfigError, match="speed_m_s: lower bound 75.0 is above upper bound 40.0"):
+        load_config(SMALL, overrides={"bounds.speed_m_s": [75.0, 40.0]})
+    with pytest.raises(ConfigError, match=r"sigma_max_m \(100.0\) must be >= sigma_min_m"):
+        load_config(SMALL, overrides={"prior.sigma_max_m": 100.0})
+    with pytest.raises(ConfigError, match=r"p_peak \(0.2\) must be >= p_floor"):
+        load_config(SMALL, overrides={"prior.p_peak": 0.2})
+
+
+def test_team_size_zero():
+    with pytest.raises(ConfigError, match=r"team_sizes\[2\] \(N_S3\) must be >= 1, got 0"):
+        load_config(SMALL, overrides={"mission.design.team_sizes": [2, 2, 0, 2]})
+
+
+def test_non_whole_cell_count():
+    with pytest.raises(ConfigError, match=r"width_m must be a whole number .* 40.2 cells"):
+        load_config(SMALL, overrides={"region.width_m": 2010.0})
+
+
+def test_malformed_yaml(tmp_path):
+    bad = tmp_path / "broken.yaml"
+    bad.write_text("region: [width_m: 1\n  height_m: : 2\n")
+    with pytest.raises(ConfigError, match="malformed YAML in .*broken.yaml"):
+        load_config(bad)
+    top = tmp_path / "list.yaml"
+    top.write_text("- 1\n- 2\n")
+    with pytest.raises(ConfigError, match="top level must be a mapping"):
+        load_config(top)
+
+
+def test_missing_file():
+    with pytest.raises(ConfigError, match="config file not found: .*no_such.yaml"):
+        load_config("configs/no_such.yaml")
+    with pytest.raises(ConfigError, match="no_such.yaml"):
+        csc_env.parallel_env("configs/no_such.yaml")
+
+
+def test_env_constructor_bad_arguments():
+    with pytest.raises(ConfigError, match="fusion.mode"):
+        csc_env.parallel_env(SMALL, fusion__mode="avg")
+    with pytest.raises(ConfigError, match="env.obs_windw: unknown key"):
+        csc_env.parallel_env(SMALL, env__obs_windw=21)
+    with pytest.raises(ConfigError, match="max_cycles must be a positive integer"):
+        csc_env.parallel_env(SMALL, max_cycles=0)
+    with pytest.raises(ValueError, match="render_mode"):
+        csc_env.parallel_env(SMALL, render_mode="ansi")
+
+
+# ----------------------------------------------------------------------- env actions
+@pytest.fixture
+def env():
+    e = csc_env.parallel_env(SMALL)
+    e.reset(seed=0)
+    return e
+
+
+def _ok(env):
+    return {a: np.zeros(1, np.float32) for a in env.agents}
+
+
+def test_action_of_wrong_shape_names_the_agent(env):
+    acts = _ok(env)
+    acts["uav_5"] = np.zeros(2, np.float32)
+    with pytest.raises(ValueError, match=r"agent 'uav_5' has shape \(2,\); expected \(1,\)"):
+        env.step(acts)
+    acts = {a: np.zeros((1, 2)) for a in env.agents}  # all wrong the same way
+    with pytest.raises(ValueError, match=r"agent 'uav_0' has shape \(1, 2\)"):
+        env.step(acts)
+    acts = _ok(env)
+    acts["uav_2"] = "left"
+    with pytest.raises(ValueError, match="agent 'uav_2' must be a number"):
+        env.step(acts)
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_non_finite_action_names_the_agent(env, bad):
+    acts = _ok(env)
+    acts["uav_6"] = np.array([bad], np.float32)
+    with pytest.raises(ValueError, match="action of agent 'uav_6' is not finite"):
+        env.step(acts)
+
+
+def test_unknown_agent_name(env):
+    acts = _ok(env)
+    acts["uav_99"] = np.zeros(1)
+    with pytest.raises(ValueError, match="unknown agent 'uav_99'"):
+        env.step(acts)
+    acts = _ok(env)
+    del acts["uav_1"]
+    acts["drone_1"] = np.zeros(1)
+    with pytest.raises(ValueError, match="unknown agent 'drone_1'"):
+        env.step(acts)
+    with pytest.raises(ValueError, match="unknown agent 'uav_8'"):
+        env.action_space("uav_8")
+
+
+def test_missing_agent(env):
+    acts = _ok(env)
+    del acts["uav_4"]
+    with pytest.raises(ValueError, match="missing action for agent 'uav_4'"):
+        env.step(acts)
+    with pytest.raises(ValueError, match="missing action for agent 'uav_0' \\(and 7 more\\)"):
+        env.step({})
+
+
+def test_bad_input_leaves_the_env_unchanged(env):
+    pos = env.sim.pos.copy()
+    acts = _ok(env)
+    acts["uav_3"] = np.array([np.nan])
+    with pytest.raises(ValueError):
+        env.step(acts)
+    np.testing.assert_array_equal(env.sim.pos, pos)
+    assert env.sim.k == 0
+    env.step(_ok(env))  # still usable
+    assert env.sim.k == 1
+
+
+def test_discrete_action_out_of_range_or_fractional():
+    e = csc_env.parallel_env(SMALL, env__action_mode="discrete")
+    e.reset(seed=0)
+    acts = {a: 2 for a in e.agents}
+    acts["uav_7"] = 5
+    with pytest.raises(ValueError, match=r"agent 'uav_7' must be an integer in \[0, 4\], got 5"):
+        e.step(acts)
+    acts["uav_7"] = 1.5
+    with pytest.raises(ValueError, match="agent 'uav_7' must be an integer"):
+        e.step(acts)
+    acts["uav_7"] = -1
+    with pytest.raises(ValueError, match="agent 'uav_7'"):
+        e.step(acts)
+
+
+def test_step_before_reset_and_bad_seeds():
+    e = csc_env.parallel_env(SMALL)
+    with pytest.raises(RuntimeError, match="reset"):
+        e.step({})
+    with pytest.raises(RuntimeError, match="reset"):
+        e.state()
+    with pytest.raises(ValueError, match="seed must be a non-negative integer"):
+        e.reset(seed=-1)
+    with pytest.raises(ValueError, match="seed must be a non-negative integer"):
+        e.reset(seed=1.5)
+    with pytest.raises(ValueError, match=r"options\['world_seed'\] must be a non-negative integer"):
+        e.reset(options={"world_seed": -2})
+    with pytest.warns(UserWarning, match="ignoring unknown options \\['wrold_seed'\\]"):
+        e.reset(options={"wrold_seed": 2})
+
+
+def test_rejected_reset_does_not_advance_the_episode():
+    e = csc_env.parallel_env(SMALL)
+    e.reset(seed=3)
+    seeds = (e.world_seed, e.sensor_seed)
+    with pytest.raises(ValueError):
+        e.reset(options={"sensor_seed": "x"})
+    e.reset(seed=3)
+    assert (e.world_seed, e.sensor_seed) == seeds
+    e.reset()
+    with pytest.raises(ValueError):
+        e.reset(options={"world_seed": -1})
+    from csc_env.core import episode_seeds
+    e.reset()
+    assert (e.world_seed, e.sensor_seed) == episode_seeds(3, 2)

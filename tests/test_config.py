@@ -1,0 +1,105 @@
+"""Loading configs: every shipped YAML, defaults, overrides, ``base:`` inheritance, replace."""
+
+from __future__ import annotations
+
+import glob
+import importlib
+from pathlib import Path
+
+import pydantic
+import pytest
+import yaml
+
+from csc_env.config import ConfigError, CSCConfig, config_to_dict, load_config
+
+CONFIGS = sorted(glob.glob("configs/*.yaml"))
+
+
+def _is_train_config(path: str) -> bool:
+    # configs/ppo_*.yaml are RL training runs (train/), not CSCConfig files
+    return Path(path).name.startswith("ppo_")
+
+
+def test_there_are_configs():
+    names = {Path(p).name for p in CONFIGS}
+    assert {"paper.yaml", "small.yaml"} <= names
+
+
+@pytest.mark.parametrize("path", CONFIGS, ids=[Path(p).name for p in CONFIGS])
+def test_every_shipped_config_loads(path):
+    if _is_train_config(path):
+        try:
+            train_config = importlib.import_module("train.config")
+        except ImportError:
+            pytest.skip("train.config (the RL run loader) is not available")
+        loader = getattr(train_config, "load_train_config", None)
+        if loader is None:
+            pytest.skip("train.config has no load_train_config")
+        loader(path)
+        return
+    cfg = load_config(path)
+    assert isinstance(cfg, CSCConfig)
+    # a loaded config survives a round trip through its plain dict
+    assert load_config(config_to_dict(cfg)) == cfg
+
+
+def test_paper_yaml_equals_the_defaults():
+    assert load_config("configs/paper.yaml") == load_config(None) == CSCConfig()
+    cfg = load_config(None)
+    # the paper's numbers (SPEC sections 1-8)
+    assert (cfg.region.nx, cfg.region.ny) == (200, 200)
+    assert cfg.n_agents == 54 and cfg.mission.n_steps == 120
+    assert cfg.mission.design.team_sizes == (16, 14, 15, 9)
+    assert (cfg.sensor.p_detect, cfg.sensor.p_false_alarm) == (0.9, 0.1)
+
+
+def test_small_yaml_is_the_small_world():
+    cfg = load_config("configs/small.yaml")
+    assert (cfg.region.nx, cfg.region.ny) == (40, 40)
+    assert cfg.n_agents == 8 and cfg.mission.n_steps == 60
+    # inherited from paper.yaml through `base:`
+    assert cfg.sensor == load_config(None).sensor
+    assert cfg.uncertainty == load_config(None).uncertainty
+
+
+def test_overrides_change_only_what_they_name():
+    base = load_config("configs/small.yaml")
+    cfg = load_config("configs/small.yaml", overrides={"fusion.mode": "sum",
+                                                       "mission.design.speed_m_s": 20.0})
+    assert cfg.fusion.mode == "sum" and cfg.mission.design.speed_m_s == 20.0
+    assert cfg.fusion.comm_range_m == base.fusion.comm_range_m
+    assert cfg.mission.design.team_sizes == base.mission.design.team_sizes
+    assert cfg.region == base.region
+    # an override can create a section left out of a mapping
+    assert load_config({}, overrides={"sensor.p_detect": 0.95}).sensor.p_detect == 0.95
+
+
+def test_base_inheritance_relative_and_chained(tmp_path):
+    (tmp_path / "a.yaml").write_text(yaml.safe_dump({"base": str(Path("configs/small.yaml").resolve()),
+                                                     "fusion": {"mode": "none"}}))
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "sub" / "b.yaml").write_text("base: ../a.yaml\nsensor:\n  p_detect: 0.8\n")
+    a = load_config(tmp_path / "a.yaml")
+    b = load_config(tmp_path / "sub" / "b.yaml")
+    small = load_config("configs/small.yaml")
+    assert a == small.replace(**{"fusion.mode": "none"})
+    assert b == small.replace(**{"fusion.mode": "none", "sensor.p_detect": 0.8})
+    # a child's section merges with the base's, key by key
+    assert b.sensor.p_false_alarm == small.sensor.p_false_alarm
+
+
+def test_base_missing_file_is_named(tmp_path):
+    (tmp_path / "c.yaml").write_text("base: nowhere.yaml\n")
+    with pytest.raises(ConfigError, match="nowhere.yaml"):
+        load_config(tmp_path / "c.yaml")
+
+
+def test_replace_returns_a_validated_copy():
+    cfg = load_config("configs/small.yaml")
+    new = cfg.replace(**{"uav.altitude_m": 400.0})
+    assert new.uav.altitude_m == 400.0 and cfg.uav.altitude_m == 300.0
+    assert new.uav.footprint_radius_m == pytest.approx(400.0 * 0.4227932187381618)  # tan(0.4)
+    with pytest.raises(ConfigError, match="uav.altitude_m"):
+        cfg.replace(**{"uav.altitude_m": -1.0})
+    with pytest.raises(pydantic.ValidationError):
+        cfg.uav.altitude_m = 10.0  # frozen
