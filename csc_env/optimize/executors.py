@@ -1,0 +1,192 @@
+"""Executors that evaluate a whole population of design vectors, in row order.
+
+Three interchangeable back ends, all with ``evaluate(X, world_seeds) -> list[dict]`` (one
+:func:`~csc_env.optimize.problem.evaluate_design` result per row of ``X``, in the order of ``X``):
+
+* :class:`SerialExecutor`: in this process;
+* :class:`ProcessExecutor`: a ``concurrent.futures`` process pool (``spawn`` context, so it is
+  safe wherever numba and torch are loaded); each worker builds its config and policy once, in
+  the pool initializer;
+* :class:`RayExecutor`: Ray tasks (optional extra ``csc-env[ray]``), on a local instance or, with
+  ``address``, an existing cluster.
+
+Missions are deterministic by seed and each result depends only on ``(cfg, policy, x, seeds)``,
+so results are identical whatever the executor and worker count.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+from concurrent.futures import ProcessPoolExecutor
+from typing import Any, Optional, Sequence
+
+import numpy as np
+
+from ..config import CSCConfig, config_to_dict, load_config
+
+__all__ = ["SerialExecutor", "ProcessExecutor", "RayExecutor", "make_executor"]
+
+# per-process cache: (config json, policy spec) -> (cfg, policy)
+_WORKER_CACHE: dict[tuple[str, str], tuple[CSCConfig, Any]] = {}
+
+
+def _worker_setup(cfg_dict: dict, policy_spec: str):
+    import json
+
+    key = (json.dumps(cfg_dict, sort_keys=True), policy_spec)
+    hit = _WORKER_CACHE.get(key)
+    if hit is None:
+        from baselines import make_policy
+
+        cfg = load_config(cfg_dict)
+        hit = _WORKER_CACHE[key] = (cfg, make_policy(policy_spec, cfg))
+    return hit
+
+
+_CURRENT: Optional[tuple[dict, str]] = None
+
+
+def _pool_init(cfg_dict: dict, policy_spec: str) -> None:
+    global _CURRENT
+    _CURRENT = (cfg_dict, policy_spec)
+    _worker_setup(cfg_dict, policy_spec)
+
+
+def _pool_task(args) -> dict:
+    x, seeds = args
+    from .problem import evaluate_design
+
+    cfg, policy = _worker_setup(*_CURRENT)
+    return evaluate_design(cfg, policy, x, seeds)
+
+
+class SerialExecutor:
+    """Evaluate designs one after another in this process."""
+
+    name = "serial"
+    workers = 1
+
+    def __init__(self, cfg: CSCConfig, policy_spec: str):
+        self.cfg_dict = config_to_dict(cfg)
+        self.policy_spec = policy_spec
+
+    def evaluate(self, X: np.ndarray, world_seeds: Sequence[int]) -> list[dict]:
+        from .problem import evaluate_design
+
+        cfg, policy = _worker_setup(self.cfg_dict, self.policy_spec)
+        return [evaluate_design(cfg, policy, x, world_seeds) for x in np.asarray(X, float)]
+
+    def close(self) -> None:
+        pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+class ProcessExecutor(SerialExecutor):
+    """A pool of ``workers`` spawned processes; ``map`` keeps the row order.
+
+    Each worker limits numba/BLAS to one thread, so ``workers`` processes use ``workers`` cores.
+    """
+
+    name = "process"
+
+    def __init__(self, cfg: CSCConfig, policy_spec: str, workers: int = 2):
+        super().__init__(cfg, policy_spec)
+        if workers < 1:
+            raise ValueError(f"workers must be >= 1, got {workers}")
+        self.workers = int(workers)
+        self._pool: Optional[ProcessPoolExecutor] = None
+
+    def _ensure_pool(self) -> ProcessPoolExecutor:
+        if self._pool is None:
+            for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUMBA_NUM_THREADS"):
+                os.environ.setdefault(var, "1")  # inherited by the spawned workers
+            self._pool = ProcessPoolExecutor(
+                max_workers=self.workers, mp_context=mp.get_context("spawn"),
+                initializer=_pool_init, initargs=(self.cfg_dict, self.policy_spec))
+        return self._pool
+
+    def evaluate(self, X: np.ndarray, world_seeds: Sequence[int]) -> list[dict]:
+        X = np.asarray(X, float)
+        if self.workers == 1:
+            return super().evaluate(X, world_seeds)
+        seeds = [int(s) for s in world_seeds]
+        return list(self._ensure_pool().map(_pool_task, [(x.tolist(), seeds) for x in X], chunksize=1))
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+
+
+def _ray_task(cfg_dict: dict, policy_spec: str, x, seeds) -> dict:
+    from .problem import evaluate_design
+
+    cfg, policy = _worker_setup(cfg_dict, policy_spec)
+    return evaluate_design(cfg, policy, x, seeds)
+
+
+class RayExecutor(SerialExecutor):
+    """Ray tasks, one per design; ``ray.get`` of the task list keeps the row order.
+
+    Args:
+        address: join this cluster (``ray.init(address=...)``, e.g. ``"auto"`` or
+            ``"ray://head:10001"``); ``None`` starts a local instance with ``workers`` CPUs, or
+            uses the one already running in this process.
+        workers: CPUs of a local instance (ignored when joining a cluster).
+    """
+
+    name = "ray"
+
+    def __init__(self, cfg: CSCConfig, policy_spec: str, workers: int = 2, address: Optional[str] = None):
+        super().__init__(cfg, policy_spec)
+        try:
+            import ray
+        except ImportError:
+            raise RuntimeError("the Ray executor needs ray: pip install 'csc-env[ray]'") from None
+        self._ray = ray
+        self.workers = int(workers)
+        self.address = address
+        self._started = False
+        if not ray.is_initialized():
+            env = {"env_vars": {v: "1" for v in ("OMP_NUM_THREADS", "MKL_NUM_THREADS",
+                                                  "OPENBLAS_NUM_THREADS", "NUMBA_NUM_THREADS")}}
+            if address:
+                ray.init(address=address, runtime_env=env, log_to_driver=False)
+            else:
+                for var, val in env["env_vars"].items():
+                    os.environ.setdefault(var, val)  # a local instance inherits this environment
+                ray.init(num_cpus=self.workers, include_dashboard=False, log_to_driver=False)
+            self._started = True
+        self._remote = ray.remote(num_cpus=1)(_ray_task)
+        self._cfg_ref = ray.put(self.cfg_dict)
+
+    def evaluate(self, X: np.ndarray, world_seeds: Sequence[int]) -> list[dict]:
+        seeds = [int(s) for s in world_seeds]
+        refs = [self._remote.remote(self._cfg_ref, self.policy_spec, x.tolist(), seeds)
+                for x in np.asarray(X, float)]
+        return list(self._ray.get(refs))
+
+    def close(self) -> None:
+        if self._started and self._ray.is_initialized():
+            self._ray.shutdown()
+        self._started = False
+
+
+def make_executor(kind: str, cfg: CSCConfig, policy_spec: str, workers: int = 1,
+                  address: Optional[str] = None):
+    """An executor by name: ``serial``, ``process`` (``workers`` processes) or ``ray``."""
+    if address and kind != "ray":
+        raise ValueError("--address joins a Ray cluster: use it with --executor ray")
+    if kind == "serial":
+        return SerialExecutor(cfg, policy_spec)
+    if kind == "process":
+        return ProcessExecutor(cfg, policy_spec, workers=workers)
+    if kind == "ray":
+        return RayExecutor(cfg, policy_spec, workers=workers, address=address)
+    raise ValueError(f"unknown executor {kind!r}; choose serial, process or ray")

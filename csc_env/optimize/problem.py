@@ -1,0 +1,205 @@
+"""The mission-segregation problem for pymoo (SPEC section 8, Tables 1 to 3).
+
+Design vector (Table 2), in this column order::
+
+    x = (n_cX, n_cY, N_S1, N_S2, N_S3, N_S4, psi0_deg, v_m_s)
+
+The first six are integers, the last two real. Objectives (Table 1), minimised by pymoo::
+
+    F = [f1, -f2],   f1 = sum_i N_Si,   f2 = sum_i q_Si
+                     q_Si = (1 - phibar_Si(t_f) / phibar_Si(0)) * Phi_Si(0) / Phi_O(0)
+
+Constraints (Table 3), feasible where ``G <= 0``::
+
+    g1 = mean_i(phibar_Si(t_f) / phibar_Si(0)) - 0.5
+    g2 = 0.6 - (sum_i N_DT_Si) / N_T
+
+Each individual flies ``k = cfg.optimizer.seeds_per_individual`` missions, one per world seed of
+:func:`search_seeds` (the same seeds for every individual and generation: common random numbers),
+and its ``f2``, ``g1`` and ``g2`` are the means over those seeds. Missions are flown by
+:func:`csc_env.mission.run_missions`, the project's one mission runner.
+
+Integers are kept integer by :class:`IntegerRepair`, which rounds only the six integer columns
+after pymoo's real-coded operators (``FloatRandomSampling``, ``SBX``, ``PM``). That keeps NSGA-II
+exactly as the paper describes it (one crossover probability, one mutation probability, over a
+plain float matrix ``X`` that CSV files and duplicate elimination handle directly), where pymoo's
+typed mixed-variable machinery would replace the mating with per-type operators of its own.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Optional, Sequence
+
+import numpy as np
+from pymoo.core.problem import Problem
+from pymoo.core.repair import Repair
+
+from ..config import ConfigError, CSCConfig, DesignConfig
+from ..core.layout import design_from_vector
+
+__all__ = [
+    "VARIABLE_NAMES", "INTEGER_COLUMNS", "TABLE4_DESIGN", "design_bounds", "validate_design_vector",
+    "search_seeds", "reeval_seeds", "evaluate_design", "IntegerRepair", "SegregationProblem",
+]
+
+#: Column names of the design vector (Table 2).
+VARIABLE_NAMES = ("n_cX", "n_cY", "N_S1", "N_S2", "N_S3", "N_S4", "psi0_deg", "v_m_s")
+#: Columns that hold integers (sub-area split and team sizes).
+INTEGER_COLUMNS = (0, 1, 2, 3, 4, 5)
+#: The paper's optimum (Table 4): 54 agents, 53.89 % of the uncertainty removed segregated.
+TABLE4_DESIGN = (160, 112, 16, 14, 15, 9, 60.2014, 72.6563)
+
+
+def design_bounds(cfg: CSCConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Lower and upper bounds ``(xl, xu)`` of the design vector from ``cfg.bounds`` (Table 2)."""
+    b = cfg.bounds
+    xl = np.array([b.n_cx[0], b.n_cy[0], *[b.team_size[0]] * 4, b.psi0_deg[0], b.speed_m_s[0]], float)
+    xu = np.array([b.n_cx[1], b.n_cy[1], *[b.team_size[1]] * 4, b.psi0_deg[1], b.speed_m_s[1]], float)
+    return xl, xu
+
+
+def validate_design_vector(x: Sequence[float], cfg: CSCConfig, *, check_bounds: bool = True) -> DesignConfig:
+    """Check one design vector and return it as a :class:`DesignConfig`.
+
+    Raises:
+        ConfigError: wrong length, a non-finite entry, a non-integer split or team size, a team
+            of size 0, or (with ``check_bounds``) an entry outside ``cfg.bounds``; the message
+            names the variable.
+    """
+    x = np.asarray(x, dtype=float).ravel()
+    if x.shape != (8,):
+        raise ConfigError(f"design vector must have 8 entries {VARIABLE_NAMES}, got {x.size}")
+    for name, val in zip(VARIABLE_NAMES, x):
+        if not math.isfinite(val):
+            raise ConfigError(f"design vector: {name} must be finite, got {val!r}")
+    for j in INTEGER_COLUMNS:
+        if abs(x[j] - round(x[j])) > 1e-9:
+            raise ConfigError(f"design vector: {VARIABLE_NAMES[j]} must be an integer, got {x[j]!r}")
+    for j in range(2, 6):
+        if round(x[j]) < 1:
+            raise ConfigError(f"design vector: team size {VARIABLE_NAMES[j]} must be >= 1, got {int(round(x[j]))}")
+    if x[7] <= 0:
+        raise ConfigError(f"design vector: speed v_m_s must be > 0, got {x[7]!r}")
+    if check_bounds:
+        xl, xu = design_bounds(cfg)
+        for j, name in enumerate(VARIABLE_NAMES):
+            if not xl[j] - 1e-9 <= x[j] <= xu[j] + 1e-9:
+                raise ConfigError(f"design vector: {name} = {x[j]:g} is outside the bounds "
+                                  f"[{xl[j]:g}, {xu[j]:g}] (cfg.bounds)")
+    nx, ny = cfg.region.nx, cfg.region.ny
+    if not 1 <= round(x[0]) <= nx - 1:
+        raise ConfigError(f"design vector: n_cX = {x[0]:g} must lie in [1, {nx - 1}] for a {nx}-cell-wide grid")
+    if not 1 <= round(x[1]) <= ny - 1:
+        raise ConfigError(f"design vector: n_cY = {x[1]:g} must lie in [1, {ny - 1}] for a {ny}-cell-high grid")
+    return design_from_vector([float(round(v)) if j in INTEGER_COLUMNS else float(v) for j, v in enumerate(x)])
+
+
+def search_seeds(cfg: CSCConfig) -> list[int]:
+    """World seeds every individual is flown on: ``world_seed + i`` for ``i < k`` (common random numbers)."""
+    k = cfg.optimizer.seeds_per_individual
+    return [int(cfg.world_seed) + i for i in range(k)]
+
+
+def reeval_seeds(cfg: CSCConfig) -> list[int]:
+    """World seeds of the re-evaluation, disjoint from :func:`search_seeds`: ``world_seed + k + j``."""
+    k = cfg.optimizer.seeds_per_individual
+    return [int(cfg.world_seed) + k + j for j in range(cfg.optimizer.reeval_seeds)]
+
+
+def evaluate_design(cfg: CSCConfig, policy, x: Sequence[float], world_seeds: Sequence[int],
+                    *, segregated: Optional[bool] = None) -> dict[str, Any]:
+    """Fly design ``x`` on every world seed (one batch) and summarise the paper's metrics.
+
+    Returns a JSON-friendly dict: ``f1`` (agents), ``f2``, ``g1``, ``g2`` (means over the seeds,
+    Tables 1 and 3), ``f2_sd``, ``g1_sd``, ``g2_sd`` (sample sd, 0 for one seed),
+    ``feasible`` (both mean constraints ``<= 0``: the feasibility NSGA-II sees),
+    ``feasible_share`` (fraction of seeds whose mission is feasible), ``detected_fraction``
+    (mean targets sighted / N_T) and the per-seed ``f2_per_seed``.
+    """
+    from ..mission import run_missions
+
+    design = validate_design_vector(x, cfg, check_bounds=False)
+    res = run_missions(cfg, policy, design=design, segregated=segregated,
+                       world_seeds=list(world_seeds), record_paths=False)
+    m = res.metrics
+    f2 = np.array([mm.f2 for mm in m])
+    g1 = np.array([mm.g1 for mm in m])
+    g2 = np.array([mm.g2 for mm in m])
+    det = np.array([mm.detected_sighting / mm.n_targets if mm.n_targets else 1.0 for mm in m])
+    sd = (lambda a: float(a.std(ddof=1)) if a.size > 1 else 0.0)
+    return {
+        "f1": int(sum(design.team_sizes)),
+        "f2": float(f2.mean()), "g1": float(g1.mean()), "g2": float(g2.mean()),
+        "f2_sd": sd(f2), "g1_sd": sd(g1), "g2_sd": sd(g2),
+        "feasible": bool(g1.mean() <= 0 and g2.mean() <= 0),
+        "feasible_share": float(np.mean([mm.feasible for mm in m])),
+        "detected_fraction": float(det.mean()),
+        "f2_per_seed": [float(v) for v in f2],
+        "missions": len(m),
+    }
+
+
+class IntegerRepair(Repair):
+    """Round the integer columns (:data:`INTEGER_COLUMNS`) of ``X`` and clip them to the bounds.
+
+    The real columns (``psi0``, ``v``) are left untouched.
+    """
+
+    def _do(self, problem, X, **kwargs):
+        X = np.array(X, dtype=float, copy=True)
+        cols = list(INTEGER_COLUMNS)
+        X[:, cols] = np.clip(np.round(X[:, cols]), problem.xl[cols], problem.xu[cols])
+        return X
+
+
+class SegregationProblem(Problem):
+    """NSGA-II problem of the paper (Tables 1 to 3) over the eight design variables.
+
+    ``_evaluate`` receives the whole population, validates every row (a bad vector raises
+    :class:`~csc_env.config.ConfigError` before any mission runs) and hands all of it to the
+    executor in one call (:mod:`csc_env.optimize.executors`), which returns results in row order.
+    Every evaluation is appended to :attr:`records` (pickled with the problem, so a checkpoint
+    carries the archive); the executor is not pickled and must be re-attached after loading.
+
+    Args:
+        cfg: validated config (bounds, mission, optimizer settings).
+        executor: object with ``evaluate(X, world_seeds) -> list[dict]`` (see executors).
+    """
+
+    def __init__(self, cfg: CSCConfig, executor=None):
+        xl, xu = design_bounds(cfg)
+        super().__init__(n_var=8, n_obj=2, n_ieq_constr=2, xl=xl, xu=xu, vtype=float)
+        self.cfg = cfg
+        self.world_seeds = search_seeds(cfg)
+        self.executor = executor
+        self.records: list[dict[str, Any]] = []
+        self.generation = 0
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["executor"] = None  # pools and Ray handles do not survive a pickle
+        return state
+
+    def _evaluate(self, X, out, *args, **kwargs):
+        X = np.atleast_2d(np.asarray(X, dtype=float))
+        for i, row in enumerate(X):
+            try:
+                validate_design_vector(row, self.cfg)
+            except ConfigError as exc:
+                raise ConfigError(f"individual {i}: {exc}") from None
+        if self.executor is None:
+            raise RuntimeError("SegregationProblem has no executor attached (attach one after loading a checkpoint)")
+        results = self.executor.evaluate(X, self.world_seeds)
+        if len(results) != len(X):
+            raise RuntimeError(f"executor returned {len(results)} results for {len(X)} designs")
+        out["F"] = np.array([[r["f1"], -r["f2"]] for r in results], dtype=float)
+        out["G"] = np.array([[r["g1"], r["g2"]] for r in results], dtype=float)
+        for row, r in zip(X, results):
+            rec = {"eval_id": len(self.records), "generation": self.generation}
+            rec.update({name: (int(round(v)) if j in INTEGER_COLUMNS else float(v))
+                        for j, (name, v) in enumerate(zip(VARIABLE_NAMES, row))})
+            rec.update({k: r[k] for k in ("f1", "f2", "g1", "g2", "f2_sd", "feasible_share",
+                                           "detected_fraction")})
+            rec["feasible"] = r["feasible"]
+            self.records.append(rec)

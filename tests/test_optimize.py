@@ -1,0 +1,234 @@
+"""NSGA-II mission segregation (csc_env.optimize) on a tiny budget: population 8, 3 generations."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from csc_env.config import ConfigError, load_config
+from csc_env.optimize.problem import (INTEGER_COLUMNS, IntegerRepair, SegregationProblem,
+                                      design_bounds, evaluate_design, reeval_seeds, search_seeds,
+                                      validate_design_vector)
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY = ROOT / "configs" / "tiny_nsga2.yaml"
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    return load_config(TINY)
+
+
+@pytest.fixture(scope="module")
+def policy(cfg):
+    from baselines import make_policy
+
+    return make_policy("gradient", cfg)
+
+
+def _front(out: Path):
+    pts = json.loads((out / "pareto.json").read_text())["points"]
+    names = ("n_cX", "n_cY", "N_S1", "N_S2", "N_S3", "N_S4", "psi0_deg", "v_m_s")
+    X = np.array([[p[n] for n in names] for p in pts], float)
+    F = np.array([[p["f1"], p["f2"]] for p in pts], float)
+    return X, F
+
+
+@pytest.fixture(scope="module")
+def serial_run(tmp_path_factory, cfg):
+    from csc_env.optimize.run import optimize
+
+    out = tmp_path_factory.mktemp("serial")
+    summary = optimize(cfg, out, executor="serial", progress=False, log=lambda s: None)
+    return out, summary
+
+
+# ---------------------------------------------------------------------------- problem definition
+def test_bounds_follow_config(cfg):
+    # configs/small.yaml: n_cx, n_cy in [8, 32], team sizes [1, 4], psi0 [0, 90], v [15, 30]
+    xl, xu = design_bounds(cfg)
+    np.testing.assert_array_equal(xl, [8, 8, 1, 1, 1, 1, 0, 15])
+    np.testing.assert_array_equal(xu, [32, 32, 4, 4, 4, 4, 90, 30])
+
+
+def test_repair_rounds_only_integer_columns(cfg):
+    prob = SegregationProblem(cfg)
+    X = np.array([[10.4, 31.6, 1.5, 2.49, 3.51, 0.7, 12.345, 17.77],
+                  [7.6, 32.4, 4.4, 1.0, 2.2, 3.9, 89.99, 29.5]])
+    Y = IntegerRepair()._do(prob, X)
+    # 1.5 rounds half to even -> 2; 7.6 rounds to 8 (bound), 32.4 -> 32; reals untouched
+    np.testing.assert_array_equal(Y[0], [10, 32, 2, 2, 4, 1, 12.345, 17.77])
+    np.testing.assert_array_equal(Y[1], [8, 32, 4, 1, 2, 4, 89.99, 29.5])
+    assert list(INTEGER_COLUMNS) == [0, 1, 2, 3, 4, 5]
+
+
+def test_seeds_are_common_and_disjoint(cfg):
+    # world_seed 0, k = 2 search seeds, 4 re-evaluation seeds after them
+    assert search_seeds(cfg) == [0, 1]
+    assert reeval_seeds(cfg) == [2, 3, 4, 5]
+
+
+def test_objectives_are_means_over_seeds_of_single_missions(cfg, policy):
+    """F = [f1, -mean f2], G = [mean g1, mean g2], against missions flown one world at a time."""
+    from csc_env.mission import run_missions
+    from csc_env.optimize.executors import SerialExecutor
+
+    x = np.array([20, 14, 1, 3, 2, 4, 33.3, 22.2])
+    prob = SegregationProblem(cfg, executor=SerialExecutor(cfg, "gradient"))
+    out = {}
+    prob._evaluate(x[None], out)
+    design = validate_design_vector(x, cfg)
+    singles = [run_missions(cfg, policy, design=design, world_seeds=[s], record_paths=False).metrics[0]
+               for s in (0, 1)]
+    assert out["F"][0, 0] == 10
+    np.testing.assert_allclose(out["F"][0, 1], -np.mean([m.f2 for m in singles]), rtol=1e-12)
+    np.testing.assert_allclose(out["G"][0], [np.mean([m.g1 for m in singles]),
+                                             np.mean([m.g2 for m in singles])], rtol=1e-12)
+    assert len(prob.records) == 1 and prob.records[0]["N_S4"] == 4
+    assert prob.records[0]["feasible"] == bool(np.all(out["G"][0] <= 0))
+
+
+# ---------------------------------------------------------------------------- bad input
+@pytest.mark.parametrize("x, words", [
+    ([20, 14, 0, 3, 2, 4, 30, 20], "N_S1"),             # team size 0
+    ([20.5, 14, 1, 3, 2, 4, 30, 20], "n_cX"),           # split not an integer
+    ([20, 14, 1, 3, 2, 9, 30, 20], "N_S4"),             # above the team-size bound 4
+    ([20, 14, 1, 3, 2, 4, 30, 99], "v_m_s"),            # speed above its bound
+    ([20, 14, 1, 3, 2, 4, float("nan"), 20], "psi0"),   # not finite
+    ([20, 14, 1, 3, 2, 4, 30], "8 entries"),             # too short
+])
+def test_bad_design_vector_named(cfg, x, words):
+    with pytest.raises(ConfigError, match=words):
+        validate_design_vector(x, cfg)
+
+
+def test_bad_row_stops_the_population_before_any_mission(cfg):
+    calls = []
+
+    class Spy:
+        def evaluate(self, X, seeds):
+            calls.append(len(X))
+            return []
+
+    prob = SegregationProblem(cfg, executor=Spy())
+    X = np.array([[20, 14, 1, 3, 2, 4, 30, 20], [20, 14, 1, 0, 2, 4, 30, 20]], float)
+    with pytest.raises(ConfigError, match="individual 1.*N_S2"):
+        prob._evaluate(X, {})
+    assert calls == []
+
+
+@pytest.mark.parametrize("overrides, words", [
+    ({"optimizer.population": 3}, "optimizer.population"),
+    ({"bounds.n_cx": [30, 10]}, "n_cx: lower bound 30 is above upper bound 10"),
+    ({"bounds.team_size": [0, 4]}, "team_size: lower bound must be >= 1"),
+    ({"bounds.speed_m_s": [30.0, 15.0]}, "speed_m_s: lower bound"),
+    ({"bounds.n_cy": [8, 40]}, r"bounds.n_cy \(8, 40\) must lie in \[1, 39\]"),
+    ({"optimizer.seeds_per_individual": 0}, "optimizer.seeds_per_individual"),
+])
+def test_bad_optimizer_config_named(overrides, words):
+    with pytest.raises(ConfigError, match=words):
+        load_config(TINY, overrides=overrides)
+
+
+def test_bad_policy_and_out_dir_rejected_before_missions(cfg, tmp_path, serial_run):
+    from csc_env.optimize.run import optimize
+
+    with pytest.raises(ConfigError, match="optimizer.policy"):
+        optimize(cfg.replace(**{"optimizer.policy": "nonsense"}), tmp_path / "a", executor="serial",
+                 progress=False, log=lambda s: None)
+    assert not (tmp_path / "a").exists()
+    with pytest.raises(ConfigError, match="already holds a run"):
+        optimize(cfg, serial_run[0], executor="serial", progress=False, log=lambda s: None)
+    with pytest.raises(ConfigError, match="no config.yaml"):
+        optimize(None, tmp_path / "empty", executor="serial", resume=True, progress=False)
+
+
+def test_cli_reports_bad_population(tmp_path, capsys):
+    from csc_env.cli import main
+
+    rc = main(["optimize", "--config", str(TINY), "--population", "2", "--out", str(tmp_path / "o"),
+               "--no-progress"])
+    assert rc == 2
+    assert "optimizer.population" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
+# ---------------------------------------------------------------------------- the run and outputs
+def test_run_outputs_are_consistent(serial_run, cfg):
+    out, summary = serial_run
+    for name in ("config.yaml", "checkpoint.pkl", "checkpoint.json", "evaluations.csv", "generations.csv",
+                 "pareto.csv", "pareto.json", "summary.json", "pareto_front.png"):
+        assert (out / name).is_file(), name
+    rows = list(csv.DictReader((out / "evaluations.csv").open()))
+    # population 8, 3 generations of 8 offspring: 24 evaluations, 2 missions each
+    assert len(rows) == 24 and summary["evaluations"] == 24 and summary["missions"] == 48
+    assert [int(r["generation"]) for r in rows] == [1] * 8 + [2] * 8 + [3] * 8
+    for r in rows:  # integers stay integer and inside the bounds
+        assert 1 <= int(r["N_S1"]) <= 4 and 8 <= int(r["n_cX"]) <= 32
+        assert int(r["f1"]) == sum(int(r[f"N_S{i}"]) for i in range(1, 5))
+    X, F = _front(out)
+    assert len(X) >= 1
+    # every front point is feasible, non-dominated among the feasible evaluations, and was evaluated
+    feas = [(int(r["f1"]), float(r["f2"])) for r in rows if r["feasible"] == "True"]
+    for f1, f2 in F:
+        assert not any(a <= f1 and b >= f2 - 1e-9 and (a < f1 or b > f2 + 1e-9) for a, b in feas)
+        assert any(a == f1 and abs(b - f2) < 1e-9 for a, b in feas)
+    assert np.all(np.diff(F[:, 0]) >= 0)
+    ref = summary["reference"]
+    assert ref["x"]["n_cX"] == cfg.mission.design.n_cx and ref["search"]["f1"] == cfg.n_agents
+    dominated = any(f1 <= ref["search"]["f1"] and f2 >= ref["search"]["f2"] for f1, f2 in F)
+    assert ref["front_reaches"] == dominated
+
+
+def test_reevaluation_matches_independent_missions(serial_run, cfg, policy):
+    out, _ = serial_run
+    pts = json.loads((out / "pareto.json").read_text())["points"]
+    p = pts[0]
+    x = [p[n] for n in ("n_cX", "n_cY", "N_S1", "N_S2", "N_S3", "N_S4", "psi0_deg", "v_m_s")]
+    from csc_env.mission import run_missions
+
+    f2 = [run_missions(cfg, policy, design=validate_design_vector(x, cfg), world_seeds=[s],
+                       record_paths=False).metrics[0].f2 for s in (2, 3, 4, 5)]
+    np.testing.assert_allclose(p["reeval_f2_mean"], np.mean(f2), rtol=1e-12)
+    np.testing.assert_allclose(p["reeval_f2_sd"], np.std(f2, ddof=1), rtol=1e-9)
+
+
+def test_same_seed_same_front_other_seed_differs(serial_run, cfg, tmp_path):
+    from csc_env.optimize.run import optimize
+
+    optimize(cfg, tmp_path / "again", executor="serial", progress=False, log=lambda s: None)
+    X0, F0 = _front(serial_run[0])
+    X1, F1 = _front(tmp_path / "again")
+    np.testing.assert_array_equal(X0, X1)
+    np.testing.assert_array_equal(F0, F1)
+    optimize(cfg.replace(**{"optimizer.seed": 7}), tmp_path / "other", executor="serial",
+             progress=False, log=lambda s: None)
+    e0 = (serial_run[0] / "evaluations.csv").read_text()
+    assert (tmp_path / "other" / "evaluations.csv").read_text() != e0
+
+
+def test_two_processes_give_the_same_front(serial_run, cfg, tmp_path):
+    from csc_env.optimize.run import optimize
+
+    optimize(cfg, tmp_path / "p2", executor="process", workers=2, progress=False, log=lambda s: None)
+    for a, b in zip(_front(serial_run[0]), _front(tmp_path / "p2")):
+        np.testing.assert_array_equal(a, b)
+    assert (serial_run[0] / "evaluations.csv").read_text() == (tmp_path / "p2" / "evaluations.csv").read_text()
+
+
+def test_ray_executor_gives_the_same_front(serial_run, cfg, tmp_path):
+    ray = pytest.importorskip("ray")
+    from csc_env.optimize.run import optimize
+
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        optimize(cfg, tmp_path / "ray", executor="ray", workers=2, progress=False, log=lambda s: None)
+    finally:
+        ray.shutdown()
+    for a, b in zip(_front(serial_run[0]), _front(tmp_path / "ray")):
+        np.testing.assert_array_equal(a, b)
+    assert (serial_run[0] / "evaluations.csv").read_text() == (tmp_path / "ray" / "evaluations.csv").read_text()
