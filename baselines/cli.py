@@ -133,7 +133,8 @@ def simulate(args) -> int:
         "policy_seed": int(args.policy_seed), "design": list(res.sim.layout.design.as_vector()),
         "n_agents": int(res.sim.n_agents), "n_steps": int(res.sim.n_steps),
         "wall_time_s": float(res.wall_time_s), "summary": mission_row(m),
-        "metrics": m.as_dict(), "paper_f2": PAPER_F2[bool(segregated)],
+        "metrics": m.as_dict(),
+        "paper_f2": PAPER_F2[bool(segregated)] if is_table4_point(cfg) else None,
         "info": _run_info(args),
     }
     write_json(out / "metrics.json", doc)
@@ -148,7 +149,7 @@ def _print_mission_table(doc, m, res, label, files, out, quiet=False):
     from rich.console import Console
     from rich.table import Table
 
-    con = Console()
+    con = Console(width=None if sys.stdout.isatty() else 120)
     tab = Table(title=f"csc simulate: {label}, world {doc['world_seed']}")
     tab.add_column("metric")
     tab.add_column("value", justify="right")
@@ -156,7 +157,8 @@ def _print_mission_table(doc, m, res, label, files, out, quiet=False):
     seg = doc["segregated"]
     tab.add_row("f1 (agents)", str(m.f1), "")
     tab.add_row("f2 (uncertainty removed)", f"{100 * m.f2:.2f} %",
-                f"paper {100 * PAPER_F2[seg]:.2f} % ({'seg.' if seg else 'no seg.'})")
+                f"paper {100 * PAPER_F2[seg]:.2f} % ({'seg.' if seg else 'no seg.'})"
+                if doc["paper_f2"] is not None else "")
     for j, (q, r) in enumerate(zip(np.atleast_1d(m.q), np.atleast_1d(m.ratio))):
         name = f"S{j + 1}" if seg else "O"
         tab.add_row(f"  q_{name}", f"{100 * q:.2f} %", f"φ̄(t_f)/φ̄(0) = {r:.3f}")
@@ -195,8 +197,19 @@ def _compare_task(task):
     return rows
 
 
-def summarise(rows: Sequence[dict]) -> list:
-    """Mean, sd (ddof 1), min and max of every :data:`COMPARE_METRICS` entry per setting."""
+def is_table4_point(cfg) -> bool:
+    """The config flies the paper's Table 4 mission (200 x 200 cells, x of Table 4)?"""
+    d = cfg.mission.design
+    return (cfg.region.nx, cfg.region.ny) == (200, 200) and \
+        (d.n_cx, d.n_cy, tuple(d.team_sizes)) == (160, 112, (16, 14, 15, 9)) and \
+        abs(d.psi0_deg - 60.2014) < 1e-6 and abs(d.speed_m_s - 72.6563) < 1e-6
+
+
+def summarise(rows: Sequence[dict], paper: bool = True) -> list:
+    """Mean, sd (ddof 1), min and max of every :data:`COMPARE_METRICS` entry per setting.
+
+    ``paper``: attach the paper's f2 to the gradient/consensus rows.
+    """
     keys = list(dict.fromkeys((r["policy"], r["fusion"], r["segregated"]) for r in rows))
     out = []
     for pol, fu, seg in keys:
@@ -204,7 +217,8 @@ def summarise(rows: Sequence[dict]) -> list:
         s = {"policy": pol, "fusion": fu, "segregated": seg, "n_worlds": len(sel),
              "n_agents": sel[0]["f1"], "n_targets_mean": float(np.mean([r["n_targets"] for r in sel])),
              "feasible_fraction": float(np.mean([r["feasible"] for r in sel])),
-             "paper_f2": PAPER_F2[bool(seg)] if fu == "consensus" and pol == "gradient" else None}
+             "paper_f2": (PAPER_F2[bool(seg)] if paper and fu == "consensus"
+                          and pol.startswith("gradient") else None)}
         for name, _, _ in COMPARE_METRICS:
             v = np.array([r[name] for r in sel], dtype=float)
             s[f"{name}_mean"] = float(v.mean())
@@ -344,7 +358,7 @@ def compare(args) -> int:
     wall = time.perf_counter() - t0
     order = {s: i for i, s in enumerate(settings)}
     rows.sort(key=lambda r: (order[(r["policy"], r["fusion"], r["segregated"])], r["world_seed"]))
-    summary = summarise(rows)
+    summary = summarise(rows, paper=is_table4_point(cfg))
     ratios = _ratios(rows)
     out = Path(args.out)
     d = cfg.mission.design
@@ -365,7 +379,8 @@ def compare(args) -> int:
     files = [out / n for n in ("per_world.csv", "compare.csv", "ratios.csv", "compare.md",
                                "compare.json")]
     if not args.no_figures:
-        files.append(plot_compare(summary, out / "compare.png", paper=PAPER_F2,
+        files.append(plot_compare(summary, out / "compare.png",
+                                  paper=PAPER_F2 if is_table4_point(cfg) else None,
                                   title=f"{args.config}: {len(seeds)} worlds per bar "
                                         f"(mean, sd, min-max); ★ paper"))
     _print_compare(summary, ratios, wall, files, quiet=args.quiet)
@@ -376,7 +391,7 @@ def _print_compare(summary, ratios, wall, files, quiet=False):
     from rich.console import Console
     from rich.table import Table
 
-    con = Console()
+    con = Console(width=None if sys.stdout.isatty() else 150)
     tab = Table(title="csc compare: f2 = uncertainty removed (mean ± sd [min, max])")
     for c in ("policy", "fusion", "seg.", "f2 (%)", "paper", "sighted", "belief", "g1", "g2"):
         tab.add_column(c)
