@@ -232,3 +232,119 @@ def test_ray_executor_gives_the_same_front(serial_run, cfg, tmp_path):
     for a, b in zip(_front(serial_run[0]), _front(tmp_path / "ray")):
         np.testing.assert_array_equal(a, b)
     assert (serial_run[0] / "evaluations.csv").read_text() == (tmp_path / "ray" / "evaluations.csv").read_text()
+
+
+# ---------------------------------------------------------------------------- kill and resume
+def _parse_all(out: Path) -> list[str]:
+    """Parse every result file in ``out``; return the names of atomic_write temporaries left."""
+    import dill
+    import yaml
+    from PIL import Image
+
+    temporaries = []
+    for p in sorted(out.iterdir()):
+        if p.name.startswith(".") and p.name.endswith(".tmp"):
+            temporaries.append(p.name)  # a temporary never carries a result file's name
+            continue
+        if p.suffix == ".json":
+            json.loads(p.read_text())
+        elif p.suffix == ".csv":
+            rows = list(csv.reader(p.open()))
+            assert rows and all(len(r) == len(rows[0]) for r in rows), p.name
+        elif p.suffix == ".pkl":
+            with p.open("rb") as fh:
+                dill.load(fh)
+        elif p.suffix == ".yaml":
+            load_config(yaml.safe_load(p.read_text()))
+        elif p.suffix == ".png":
+            Image.open(p).verify()
+        else:
+            raise AssertionError(f"unexpected file {p.name}")
+    return temporaries
+
+
+def test_sigkill_then_resume_gives_the_uninterrupted_front(tmp_path):
+    """SIGKILL a `csc optimize` after the checkpoint of generation 1, resume, compare the front."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from csc_env.optimize.run import optimize
+
+    # 24 worlds per individual so that a generation lasts about a second and the kill lands mid-run
+    sets = ["optimizer.seeds_per_individual=24", "optimizer.reeval_seeds=2"]
+    cfg = load_config(TINY, overrides={"optimizer.seeds_per_individual": 24, "optimizer.reeval_seeds": 2})
+    optimize(cfg, tmp_path / "whole", executor="serial", progress=False, log=lambda s: None)
+
+    out = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "csc_env.cli", "optimize", "--config", str(TINY), "--out", str(out),
+           "--executor", "serial", "--no-progress"] + [a for s in sets for a in ("--set", s)]
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    info = out / "checkpoint.json"
+    deadline = time.time() + 120
+    while time.time() < deadline and proc.poll() is None:
+        if info.is_file() and json.loads(info.read_text())["generation"] >= 1:
+            break
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert proc.returncode == -signal.SIGKILL, proc.stderr.read().decode()
+    generation = json.loads(info.read_text())["generation"]
+    assert 1 <= generation < 3, "the run finished before it could be killed"
+    assert not (out / "summary.json").exists() and not (out / "pareto.json").exists()
+    _parse_all(out)  # every result file is whole
+
+    from csc_env.cli import main
+
+    assert main(["optimize", "--resume", str(out), "--executor", "serial", "--no-progress"]) == 0
+    assert _parse_all(out) == []  # and no temporaries left behind
+    for a, b in zip(_front(tmp_path / "whole"), _front(out)):
+        np.testing.assert_array_equal(a, b)
+    assert (tmp_path / "whole" / "evaluations.csv").read_text() == (out / "evaluations.csv").read_text()
+    # a finished run resumes to the same results without evaluating anything new
+    assert main(["optimize", "--resume", str(out), "--executor", "serial", "--no-progress"]) == 0
+    for a, b in zip(_front(tmp_path / "whole"), _front(out)):
+        np.testing.assert_array_equal(a, b)
+
+
+# ---------------------------------------------------------------------------- csc report
+def test_pick_point_by_agent_budget():
+    from csc_env.optimize.report import pick_point
+
+    pts = [{"f1": 8, "f2": 0.50}, {"f1": 9, "f2": 0.55}, {"f1": 12, "f2": 0.60}]
+    assert pick_point(pts, 10)["f1"] == 9        # most agents within the budget
+    assert pick_point(pts, 12)["f1"] == 12
+    assert pick_point(pts, None)["f1"] == 12     # best f2
+    with pytest.raises(ConfigError, match="smallest uses 8"):
+        pick_point(pts, 7)
+    with pytest.raises(ConfigError, match="empty"):
+        pick_point([], 10)
+
+
+def test_report_flies_the_point_segregated_and_not(serial_run, cfg, policy, tmp_path):
+    from csc_env.cli import main
+    from csc_env.mission import run_missions
+
+    run, _ = serial_run
+    pts = json.loads((run / "pareto.json").read_text())["points"]
+    budget = pts[0]["f1"]
+    assert main(["report", str(run), "--agents", str(budget), "--out", str(tmp_path / "rep")]) == 0
+    rep = json.loads((tmp_path / "rep" / "report.json").read_text())
+    assert rep["point"]["f1"] == budget and rep["point"]["index"] == max(
+        (p for p in pts if p["f1"] <= budget), key=lambda p: (p["f1"], p["f2"]))["index"]
+    for name in ("segregated_paths.png", "not_segregated_paths.png", "report.md"):
+        assert (tmp_path / "rep" / name).is_file(), name
+    x = [rep["point"][n] for n in ("n_cX", "n_cY", "N_S1", "N_S2", "N_S3", "N_S4", "psi0_deg", "v_m_s")]
+    design = validate_design_vector(x, cfg)
+    for seg, tag in ((True, "segregated"), (False, "not_segregated")):
+        f2 = [run_missions(cfg, policy, design=design, segregated=seg, world_seeds=[s],
+                           record_paths=False).metrics[0].f2 for s in (2, 3, 4, 5)]
+        np.testing.assert_allclose(rep[tag]["over_reeval_seeds"]["f2"], np.mean(f2), rtol=1e-12)
+    assert rep["segregated"]["figure_world"]["f1"] == budget
+    with pytest.raises(ConfigError, match="not a finished"):
+        from csc_env.optimize.report import report
+
+        report(tmp_path, agents=3)

@@ -80,10 +80,17 @@ def report(run_dir: "str | Path", agents: Optional[int] = None, out_dir: "str | 
     figures: list[str] = []
     for seg in (True, False):
         tag = "segregated" if seg else "not_segregated"
+        frames: list = []
+
+        def keep_frame(sim, frames=frames):
+            frames.append((sim.k, sim.team_uncertainty()[0].astype(np.float32)))
+
         res = run_missions(cfg, policy, design=design, segregated=seg, world_seeds=[fig_seed],
-                           record_paths=True)
-        title = (f"{'segregated' if seg else 'not segregated'}: x = {tuple(x)}, "
-                 f"f2 = {res.metrics[0].f2:.3f}")
+                           record_paths=True, on_step=keep_frame if gif else None)
+        if gif:  # map snapshots for the animation (see csc_env.plots.write_gif)
+            res.extra["frames"] = [(0, res.sim.phi0[0].astype(np.float32))] + frames
+        x_text = ", ".join(f"{v:.2f}" if isinstance(v, float) else str(v) for v in x)
+        title = f"{'segregated' if seg else 'not segregated'}: x = ({x_text})"
         figures += [str(p) for p in write_mission_figures(res, out, prefix=f"{tag}_", title=title, gif=gif)]
         many = evaluate_design(cfg, policy, x, seeds, segregated=seg)
         result[tag] = {"figure_world": res.metrics[0].as_dict(), "over_reeval_seeds": many}
