@@ -29,6 +29,6 @@ ppo:
   shared_trunk: 1             # first hidden layer shared by actor and critic (halves the 1834x64 matmul)
   reward_scale: 10.0          # per-step rewards are ~1e-3 (uncertainty drop / Phi_O(0))
 eval:
-  every_steps: 307200         # 40 rollouts
+  every_steps: 153600         # 20 rollouts
   worlds: 8                   # held-out world seeds 10000..10007 (< 2**31, never trained on)
   first_world_seed: 10000

@@ -236,7 +236,7 @@ def _resolve_run(args: Args) -> Path:
 
 
 def train(args: Args):
-    """Train (or resume) one run; returns the trained SB3 model.
+    """Train (or resume) one run; returns the trained SB3 model (run folder: ``model.csc_run_dir``).
 
     Raises:
         ConfigError: bad config, or a resume target that is not a run folder, or a new run
@@ -309,4 +309,5 @@ def train(args: Args):
     state["timesteps"] = model.num_timesteps
     _write_state(run, state, time.perf_counter() - state["_t0"])
     venv.close()
+    model.csc_run_dir = run
     return model
