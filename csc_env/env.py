@@ -140,6 +140,7 @@ from .task import REWARD_TERMS, SearchTask
 __all__ = ["CSCParallelEnv", "parallel_env", "env", "raw_env", "make_config"]
 
 _KNOWN_OPTIONS = ("world_seed", "sensor_seed")
+_THREE_TERMS = ("uncertainty", "detection", "outside")
 
 
 def make_config(config: "str | Mapping[str, Any] | CSCConfig | None" = None,
@@ -353,10 +354,18 @@ class CSCParallelEnv(ParallelEnv):
         rewards = dict(zip(agents, total[0].tolist()))
         terminations = dict.fromkeys(agents, False)
         truncations = dict.fromkeys(agents, done)
-        term_rows = np.stack([terms[k][0] for k in REWARD_TERMS], axis=1).tolist()
-        infos = {a: {"team": t, "reflections": r, "reward_terms": dict(zip(REWARD_TERMS, row)),
-                     "TimeLimit.truncated": done}
-                 for a, t, r, row in zip(agents, self._team, sim.reflections[0].tolist(), term_rows)}
+        refl = sim.reflections[0].tolist()
+        if REWARD_TERMS == _THREE_TERMS:  # a dict literal per agent: half the time of dict(zip())
+            u, d, o = (terms[k][0].tolist() for k in _THREE_TERMS)
+            infos = {a: {"team": t, "reflections": r,
+                         "reward_terms": {"uncertainty": x, "detection": y, "outside": z},
+                         "TimeLimit.truncated": done}
+                     for a, t, r, x, y, z in zip(agents, self._team, refl, u, d, o)}
+        else:
+            rows = np.stack([terms[k][0] for k in REWARD_TERMS], axis=1).tolist()
+            infos = {a: {"team": t, "reflections": r, "reward_terms": dict(zip(REWARD_TERMS, row)),
+                         "TimeLimit.truncated": done}
+                     for a, t, r, row in zip(agents, self._team, refl, rows)}
         if done:
             m = sim.metrics(0).as_dict()
             m.pop("mean_uncertainty", None)
