@@ -134,3 +134,21 @@ def test_state_space_size():
     s = env.state()
     assert s.shape == env.state_space.shape and s.dtype.name == "float32"
     assert env.state_space.contains(s)
+
+
+def test_supersuit_vec_env_path():
+    # the SuperSuit route to SB3 (parameter sharing): every UAV one SB3 env; episodes end by
+    # truncation at t_f with TimeLimit.truncated passed through for SB3's bootstrapping
+    import numpy as np
+    import supersuit as ss
+
+    v = ss.pettingzoo_env_to_vec_env_v1(csc_env.parallel_env(SMALL, max_cycles=5))
+    v = ss.concat_vec_envs_v1(v, 2, num_cpus=0, base_class="stable_baselines3")
+    obs = v.reset()
+    assert obs.shape == (16, 4 * 21 * 21 + 64 + 6) and v.num_envs == 16
+    for k in range(5):
+        obs, rew, done, info = v.step(np.zeros((16, 1), np.float32))
+        assert done.all() == (k == 4) and not (done.any() and k < 4)
+        assert np.isfinite(rew).all()
+    assert all(i["TimeLimit.truncated"] for i in info) and "terminal_observation" in info[0]
+    v.close()

@@ -399,3 +399,61 @@ def test_paper_scale_episode_returns_equal_q():
     team = env.sim.layout.team_of_agent
     for i, a in enumerate(env.possible_agents):
         assert returns[a] == pytest.approx(m.q[team[i]], rel=1e-9)
+
+
+# --------------------------------------------------------------------------- properties
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@st.composite
+def _env_overrides(draw):
+    ov = {
+        "mission.segregated": draw(st.booleans()),
+        "fusion.mode": draw(st.sampled_from(["consensus", "sum", "none"])),
+        "fusion.comm_range_m": draw(st.one_of(st.none(), st.floats(100.0, 3000.0))),
+        "uav.boundary": draw(st.sampled_from(["reflect", "none"])),
+        "env.obs_mode": draw(st.sampled_from(["flat", "dict"])),
+        "env.action_mode": draw(st.sampled_from(["continuous", "discrete"])),
+        "env.obs_window": draw(st.sampled_from([3, 5, 11, 21, 31])),
+        "env.obs_coarse": draw(st.integers(1, 12)),
+        "env.n_discrete_actions": draw(st.sampled_from([3, 5, 9])),
+        "mission.design.team_sizes": draw(st.lists(st.integers(1, 3), min_size=4, max_size=4)),
+        "mission.design.psi0_deg": draw(st.floats(0.0, 90.0)),
+        "mission.design.speed_m_s": draw(st.floats(15.0, 30.0)),
+        "mission.design.n_cx": draw(st.integers(8, 32)),
+        "mission.design.n_cy": draw(st.integers(8, 32)),
+    }
+    return ov, draw(st.integers(1, 25)), draw(st.integers(0, 2**32 - 1))
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(_env_overrides())
+def test_property_random_configs_and_actions(case):
+    ov, max_cycles, seed = case
+    env = csc_env.parallel_env(SMALL, overrides=ov, max_cycles=max_cycles)
+    rng = np.random.default_rng(seed)
+    obs, _ = env.reset(seed=seed)
+    returns = dict.fromkeys(env.possible_agents, 0.0)
+    discrete = ov["env.action_mode"] == "discrete"
+    while env.agents:
+        for a, o in obs.items():
+            assert env.observation_space(a).contains(o), a
+        assert env.state_space.contains(env.state())
+        if discrete:
+            acts = {a: int(rng.integers(0, ov["env.n_discrete_actions"])) for a in env.agents}
+        else:  # beyond [-1, 1] too: the turn rate saturates (eq. 10)
+            acts = {a: rng.uniform(-3, 3, size=1) for a in env.agents}
+        obs, rew, term, trunc, infos = env.step(acts)
+        for a, r in rew.items():
+            assert np.isfinite(r)
+            returns[a] += r
+    for a, o in obs.items():
+        assert env.observation_space(a).contains(o), a
+    m = env.sim.metrics(0)
+    team = env.sim.layout.team_of_agent
+    for i, a in enumerate(env.possible_agents):
+        assert returns[a] == pytest.approx(m.q[team[i]], rel=1e-9, abs=1e-12)
+    if ov["uav.boundary"] == "reflect":
+        x, y = env.sim.pos[0, :, 0], env.sim.pos[0, :, 1]
+        assert ((x >= 0) & (x <= 2000) & (y >= 0) & (y <= 2000)).all()
