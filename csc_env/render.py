@@ -21,6 +21,7 @@ import numpy as np
 
 __all__ = ["Renderer", "has_display"]
 
+_NON_INTERACTIVE = {"agg", "pdf", "ps", "svg", "pgf", "cairo", "template"}
 _TEAM_COLOURS = ("#ff7f0e", "#e377c2", "#17becf", "#ffffff", "#bcbd22", "#9467bd")
 
 
@@ -129,23 +130,36 @@ class Renderer:
 
     def show(self, trail: np.ndarray) -> None:
         """Show the frame in a window (``human`` mode); without a display warn once, do nothing."""
-        if not has_display():
-            if not self._warned:
-                warnings.warn("csc_v0 render_mode='human': no display found; nothing is shown "
-                              "(use render_mode='rgb_array' to get frames)", stacklevel=3)
-                self._warned = True
+        if self._warned:  # no window can be shown here; said so once
             return
-        frame = self.rgb_array(trail)
+        if not has_display():
+            self._headless("no display found")
+            return
+        import matplotlib
         import matplotlib.pyplot as plt
 
-        if self._window is None or not plt.fignum_exists(self._window[0].number):
-            fig = plt.figure("csc_v0", figsize=(frame.shape[1] / 100, frame.shape[0] / 100))
-            ax = fig.add_axes([0, 0, 1, 1])
-            ax.set_axis_off()
-            self._window = (fig, ax.imshow(frame))
-        else:
-            self._window[1].set_data(frame)
-        plt.pause(1.0 / self.fps)
+        backend = str(matplotlib.get_backend()).lower()
+        if backend in _NON_INTERACTIVE or backend.startswith("module://matplotlib_inline"):
+            self._headless(f"matplotlib backend {backend!r} cannot open a window")
+            return
+        frame = self.rgb_array(trail)
+        try:
+            if self._window is None or not plt.fignum_exists(self._window[0].number):
+                fig = plt.figure("csc_v0", figsize=(frame.shape[1] / 100, frame.shape[0] / 100))
+                ax = fig.add_axes([0, 0, 1, 1])
+                ax.set_axis_off()
+                self._window = (fig, ax.imshow(frame))
+            else:
+                self._window[1].set_data(frame)
+            plt.pause(1.0 / self.fps)
+        except Exception as exc:  # e.g. a DISPLAY that points nowhere (TclError)
+            self._window = None
+            self._headless(f"opening a window failed ({type(exc).__name__}: {exc})")
+
+    def _headless(self, why: str) -> None:
+        warnings.warn(f"csc_v0 render_mode='human': {why}; nothing is shown "
+                      "(use render_mode='rgb_array' to get frames)", stacklevel=4)
+        self._warned = True
 
     def close(self) -> None:
         """Release the figure and close the window."""

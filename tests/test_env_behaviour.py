@@ -457,3 +457,26 @@ def test_property_random_configs_and_actions(case):
     if ov["uav.boundary"] == "reflect":
         x, y = env.sim.pos[0, :, 0], env.sim.pos[0, :, 1]
         assert ((x >= 0) & (x <= 2000) & (y >= 0) & (y <= 2000)).all()
+
+
+def test_render_human_with_a_non_interactive_backend_falls_back(monkeypatch):
+    import matplotlib
+
+    monkeypatch.setenv("DISPLAY", ":99")  # claims a display, but the backend cannot show one
+    monkeypatch.setattr(matplotlib, "get_backend", lambda: "agg")
+    env = csc_env.parallel_env(SMALL, render_mode="human")
+    with pytest.warns(UserWarning, match="'agg' cannot open a window"):
+        env.reset(seed=0)
+    assert env.render() is None
+    env.close()
+
+
+def test_csc_env_env_is_the_aec_constructor_however_imported():
+    import importlib
+
+    mod = importlib.import_module("csc_env.env")  # binds the submodule to csc_env.env
+    from pettingzoo import AECEnv
+
+    assert isinstance(csc_env.env(SMALL), AECEnv)
+    assert isinstance(mod(SMALL), AECEnv)  # the module itself forwards to env()
+    assert isinstance(mod.env(SMALL), AECEnv)
