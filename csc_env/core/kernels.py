@@ -23,6 +23,11 @@ __all__ = [
     "sense_shared",
     "sense_per_agent",
     "voronoi_moments",
+    "voronoi_moments_bruteforce",
+    "voronoi_owner",
+    "unicycle_step",
+    "agent_stream",
+    "cell_uniform",
 ]
 
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
@@ -46,11 +51,26 @@ def mix64(z):
 
 @njit(cache=True, inline="always")
 def uniform01(key, step, agent, cell):
-    """Uniform in [0, 1) for (key, step, agent, cell): three chained SplitMix64 rounds."""
+    """Uniform in [0, 1) for (key, step, agent, cell): three chained SplitMix64 rounds.
+
+    ``u = (mix(mix(mix(key ^ step) ^ agent) ^ cell) >> 11) * 2^-53``; the first two rounds
+    depend on ``(key, step, agent)`` only, so the kernels hoist them out of the cell loop
+    (:func:`agent_stream` then :func:`cell_uniform`), with the same result.
+    """
+    return cell_uniform(agent_stream(key, step, agent), cell)
+
+
+@njit(cache=True, inline="always")
+def agent_stream(key, step, agent):
+    """The first two rounds of :func:`uniform01`: the per-(step, agent) stream state."""
     h = mix64(key ^ np.uint64(step))
-    h = mix64(h ^ np.uint64(agent))
-    h = mix64(h ^ np.uint64(cell))
-    return float(h >> _S11) * _INV53
+    return mix64(h ^ np.uint64(agent))
+
+
+@njit(cache=True, inline="always")
+def cell_uniform(h, cell):
+    """The last round of :func:`uniform01` for one cell of a stream ``h``."""
+    return float(mix64(h ^ np.uint64(cell)) >> _S11) * _INV53
 
 
 @njit(cache=True)
@@ -95,48 +115,49 @@ def sense_shared(step, keys, pos, team_of_agent, rects, dx, dy, r2, target_id, p
     """
     nb, na = pos.shape[0], pos.shape[1]
     r = math.sqrt(r2)
+    nx = log_odds.shape[2]
     for b in range(nb):
         key = keys[b]
-        nx = log_odds.shape[2]
         for i in range(na):
             t = team_of_agent[i]
             x = pos[b, i, 0]
             y = pos[b, i, 1]
             ix0, ix1 = _bbox(x, rects[t, 0], rects[t, 1], dx, r)
             iy0, iy1 = _bbox(y, rects[t, 2], rects[t, 3], dy, r)
-            s = scale[t]
+            v_hit = scale[t] * inc_hit
+            v_miss = scale[t] * inc_miss
+            h = agent_stream(key, step, i)
             n_look = 0
+            acc = 0.0
             for iy in range(iy0, iy1):
                 ddy = (iy + 0.5) * dy - y
-                for ix in range(ix0, ix1):
+                rem = r2 - ddy * ddy
+                if rem < 0.0:
+                    continue
+                # cells of this row that can be within R_s (one spare on each side; the
+                # exact test below decides)
+                hw = math.sqrt(rem)
+                a = max(ix0, int(math.floor((x - hw) / dx - 0.5)))
+                e = min(ix1, int(math.floor((x + hw) / dx - 0.5)) + 2)
+                for ix in range(a, e):
                     ddx = (ix + 0.5) * dx - x
                     if ddx * ddx + ddy * ddy <= r2:
                         n_look += 1
                         tid = target_id[b, iy, ix]
-                        u = uniform01(key, step, i, iy * nx + ix)
+                        u = cell_uniform(h, iy * nx + ix)
                         if u < (p if tid >= 0 else q):
-                            log_odds[b, iy, ix] += s * inc_hit
+                            qv = log_odds[b, iy, ix] + v_hit
                             if tid >= 0 and first_sight[b, tid] < 0:
                                 first_sight[b, tid] = step
                         else:
-                            log_odds[b, iy, ix] += s * inc_miss
-            looks[b, i] = n_look
-        # uncertainty of the cells just observed; a cell seen twice gives a zero second delta
-        for i in range(na):
-            t = team_of_agent[i]
-            x = pos[b, i, 0]
-            y = pos[b, i, 1]
-            ix0, ix1 = _bbox(x, rects[t, 0], rects[t, 1], dx, r)
-            iy0, iy1 = _bbox(y, rects[t, 2], rects[t, 3], dy, r)
-            acc = 0.0
-            for iy in range(iy0, iy1):
-                ddy = (iy + 0.5) * dy - y
-                for ix in range(ix0, ix1):
-                    ddx = (ix + 0.5) * dx - x
-                    if ddx * ddx + ddy * ddy <= r2:
-                        new = math.exp(-k_phi * abs(log_odds[b, iy, ix]))
+                            qv = log_odds[b, iy, ix] + v_miss
+                        log_odds[b, iy, ix] = qv
+                        # uncertainty (eq. 6) after every look: the deltas of a cell seen
+                        # by several agents telescope to its final value
+                        new = math.exp(-k_phi * abs(qv))
                         acc += new - phi[b, iy, ix]
                         phi[b, iy, ix] = new
+            looks[b, i] = n_look
             team_phi_sum[b, t] += acc
 
 
@@ -168,7 +189,7 @@ def sense_per_agent(step, keys, pos, team_of_agent, rects, dx, dy, r2, target_id
                     if ddx * ddx + ddy * ddy <= r2:
                         n_look += 1
                         tid = target_id[b, iy, ix]
-                        u = uniform01(key, step, i, iy * nx + ix)
+                        u = cell_uniform(h, iy * nx + ix)
                         if u < (p if tid >= 0 else q):
                             increments[b, i, iy, ix] += inc_hit
                             if tid >= 0 and first_sight[b, tid] < 0:
@@ -179,9 +200,12 @@ def sense_per_agent(step, keys, pos, team_of_agent, rects, dx, dy, r2, target_id
 
 
 @njit(cache=True)
-def voronoi_moments(pos, phi, map_of_agent, members, n_members, rects, dx, dy,
+def voronoi_moments_bruteforce(pos, phi, map_of_agent, members, n_members, rects, dx, dy,
                     mass, sum_x, sum_y):
-    """Voronoi masses and first moments of every agent's cell (eqs. 8-9), brute force.
+    """Voronoi masses and first moments (eqs. 8-9) by brute force: every cell x every agent.
+
+    Same arguments and outputs as :func:`voronoi_moments`; kept as its slow twin (benchmarks
+    and tests). Summation order per agent is row-major, so the two agree to rounding.
 
     Each team's domain cells are assigned to the team's nearest agent (ties to the lower agent
     index); agent ``j`` accumulates ``phi`` of its own map ``map_of_agent[j]`` over its cell.
@@ -214,3 +238,331 @@ def voronoi_moments(pos, phi, map_of_agent, members, n_members, rects, dx, dy,
                     mass[b, best] += w
                     sum_x[b, best] += w * xc
                     sum_y[b, best] += w * yc
+
+
+_EPS = 2.220446049250313e-16
+
+
+@njit(cache=True)
+def _group_owner(p, xc, hX, he1, hbest, hflag, hgs, hge, srt, e_row):
+    """Lowest agent index among the members of hull group ``p`` nearest to ``xc`` on this row.
+
+    Members of a group share ``x`` exactly, so ``(xc - x)^2`` is the same float for all of them
+    and ``fl(E + e)`` is monotone in ``e``: only members whose sum rounds to the minimum tie.
+    Unless the row's ``hflag`` says a rounding tie is possible, that is ``hbest``.
+    """
+    if not hflag[p]:
+        return hbest[p]
+    ex = xc - hX[p]
+    E = ex * ex
+    dmin = E + he1[p]
+    owner = hbest[p]
+    for k in range(hgs[p], hge[p]):
+        if E + e_row[k] == dmin and srt[k] < owner:
+            owner = srt[k]
+    return owner
+
+
+@njit(cache=True)
+def _team_sorted(pos, b, members, nm):
+    """Team members sorted by x (stable: ties by index) and grouped by exactly equal x."""
+    xs = np.empty(nm)
+    for m in range(nm):
+        xs[m] = pos[b, members[m], 0]
+    order = np.argsort(xs, kind="mergesort")
+    srt = np.empty(nm, dtype=np.int64)
+    sx = np.empty(nm)
+    sy = np.empty(nm)
+    for m in range(nm):
+        j = members[order[m]]
+        srt[m] = j
+        sx[m] = pos[b, j, 0]
+        sy[m] = pos[b, j, 1]
+    gs = np.empty(nm, dtype=np.int64)
+    ge = np.empty(nm, dtype=np.int64)
+    ng = 0
+    for m in range(nm):
+        if m == 0 or sx[m] != sx[m - 1]:
+            gs[ng] = m
+            ng += 1
+        ge[ng - 1] = m + 1
+    return srt, sx, sy, gs, ge, ng
+
+
+@njit(cache=True)
+def _voronoi_pass(pos, phi, map_of_agent, members, n_members, rects, dx, dy,
+                  mass, sum_x, sum_y, owner, want_moments):
+    """Shared body of :func:`voronoi_moments` and :func:`voronoi_owner` (one function, no
+    per-row calls: passing arrays to helpers costs reference counting in numba)."""
+    nb = pos.shape[0]
+    nt = rects.shape[0]
+    if want_moments:
+        mass[:] = 0.0
+        sum_x[:] = 0.0
+        sum_y[:] = 0.0
+    nx = 0
+    for t in range(nt):
+        nx = max(nx, rects[t, 1])
+    rs = np.empty(2 * nx + 4, dtype=np.int64)
+    re = np.empty(2 * nx + 4, dtype=np.int64)
+    ro = np.empty(2 * nx + 4, dtype=np.int64)
+    half_inv_dx = 0.5 / dx
+    nmax = members.shape[1]
+    e_row = np.empty(nmax)
+    hX = np.empty(nmax)
+    hC = np.empty(nmax)
+    he1 = np.empty(nmax)
+    hbest = np.empty(nmax, dtype=np.int64)
+    hflag = np.zeros(nmax, dtype=np.bool_)
+    hgs = np.empty(nmax, dtype=np.int64)
+    hge = np.empty(nmax, dtype=np.int64)
+    for b in range(nb):
+        for t in range(nt):
+            nm = n_members[t]
+            srt, sx, sy, gs, ge, ng = _team_sorted(pos, b, members[t], nm)
+            ix0, ix1 = rects[t, 0], rects[t, 1]
+            xlo = (ix0 + 0.5) * dx
+            xhi = (ix1 - 0.5) * dx
+            for iy in range(rects[t, 2], rects[t, 3]):
+                yc = (iy + 0.5) * dy
+                # ---- the row's lower envelope of lines -2 x_g x + x_g^2 + e_g, by group
+                for k in range(nm):
+                    ey = yc - sy[k]
+                    e_row[k] = ey * ey
+                nh = 0
+                for g in range(ng):
+                    a0, a1 = gs[g], ge[g]
+                    X = sx[a0]
+                    e1 = e_row[a0]
+                    best = srt[a0]
+                    flag = False
+                    if a1 - a0 > 1:
+                        for k in range(a0 + 1, a1):
+                            e = e_row[k]
+                            if e < e1 or (e == e1 and srt[k] < best):
+                                e1 = e
+                                best = srt[k]
+                        e2 = np.inf
+                        for k in range(a0, a1):
+                            e = e_row[k]
+                            if e > e1 and e < e2:
+                                e2 = e
+                        if e2 < np.inf:
+                            emax = max((xlo - X) * (xlo - X), (xhi - X) * (xhi - X))
+                            # fl(E + e1) == fl(E + e2) is possible only this close
+                            flag = (e2 - e1) <= 8.0 * _EPS * (emax + e2)
+                    C = X * X + e1
+                    while nh >= 2:
+                        # drop the last line when its interval [x_ab, x_bc] is empty
+                        # (strictly: a line touching at one point stays, for ties)
+                        if (C - hC[nh - 1]) * (hX[nh - 1] - hX[nh - 2]) < \
+                                (hC[nh - 1] - hC[nh - 2]) * (X - hX[nh - 1]):
+                            nh -= 1
+                        else:
+                            break
+                    hX[nh] = X
+                    hC[nh] = C
+                    he1[nh] = e1
+                    hbest[nh] = best
+                    hflag[nh] = flag
+                    hgs[nh] = a0
+                    hge[nh] = a1
+                    nh += 1
+                # ---- walk the envelope: runs [rs, re) of one owner ro
+                n = 0
+                cur = ix0
+                p = 0
+                while True:
+                    tie = False  # exact float tie of lines p and p+1 at cell s-1
+                    if p + 1 < nh:
+                        q = p + 1
+                        fs = (hC[q] - hC[p]) / (hX[q] - hX[p]) * half_inv_dx - 0.5
+                        if fs < cur - 1.0:
+                            s = cur
+                        elif fs > ix1:
+                            s = ix1
+                        else:
+                            s = min(max(int(math.floor(fs)) + 1, cur), ix1)
+                        # place the breakpoint with the exact float distances: s is the
+                        # first cell where q is strictly nearer
+                        while s > cur:
+                            xc = (s - 0.5) * dx
+                            ep = xc - hX[p]
+                            eq = xc - hX[q]
+                            dp = ep * ep + he1[p]
+                            dq = eq * eq + he1[q]
+                            if dq < dp:
+                                s -= 1
+                            else:
+                                tie = dq == dp
+                                break
+                        if s == cur or not tie:
+                            while s < ix1:
+                                xc = (s + 0.5) * dx
+                                ep = xc - hX[p]
+                                eq = xc - hX[q]
+                                dp = ep * ep + he1[p]
+                                dq = eq * eq + he1[q]
+                                if dq < dp:
+                                    break
+                                tie = dq == dp
+                                s += 1
+                    else:
+                        s = ix1
+                    if s > cur:
+                        if hflag[p]:
+                            c = cur  # rounding ties inside the group: cell by cell
+                        elif tie:
+                            c = s - 1  # the last cell is a breakpoint tie
+                        else:
+                            c = s
+                        if c > cur:  # owner hbest[p], no tie possible
+                            o = hbest[p]
+                            if n > 0 and ro[n - 1] == o and re[n - 1] == cur:
+                                re[n - 1] = c
+                            else:
+                                rs[n] = cur
+                                re[n] = c
+                                ro[n] = o
+                                n += 1
+                        while c < s:
+                            xc = (c + 0.5) * dx
+                            ep = xc - hX[p]
+                            dp = ep * ep + he1[p]
+                            o = _group_owner(p, xc, hX, he1, hbest, hflag, hgs, hge, srt,
+                                             e_row) if hflag[p] else hbest[p]
+                            r = p + 1
+                            while r < nh:
+                                er = xc - hX[r]
+                                if er * er + he1[r] != dp:
+                                    break
+                                o2 = _group_owner(r, xc, hX, he1, hbest, hflag, hgs, hge, srt,
+                                                  e_row) if hflag[r] else hbest[r]
+                                if o2 < o:
+                                    o = o2
+                                r += 1
+                            if n > 0 and ro[n - 1] == o and re[n - 1] == c:
+                                re[n - 1] = c + 1
+                            else:
+                                rs[n] = c
+                                re[n] = c + 1
+                                ro[n] = o
+                                n += 1
+                            c += 1
+                        cur = s
+                    if s >= ix1 or p + 1 >= nh:
+                        break
+                    p += 1
+                # ---- sum each run (4 independent chains; deterministic order)
+                for r in range(n):
+                    j = ro[r]
+                    if not want_moments:
+                        for ix in range(rs[r], re[r]):
+                            owner[b, iy, ix] = j
+                        continue
+                    mj = map_of_agent[j]
+                    w0 = w1 = w2 = w3 = 0.0
+                    x0 = x1 = x2 = x3 = 0.0
+                    ix = rs[r]
+                    end = re[r]
+                    while ix + 4 <= end:
+                        v0 = phi[b, mj, iy, ix]
+                        v1 = phi[b, mj, iy, ix + 1]
+                        v2 = phi[b, mj, iy, ix + 2]
+                        v3 = phi[b, mj, iy, ix + 3]
+                        w0 += v0
+                        w1 += v1
+                        w2 += v2
+                        w3 += v3
+                        x0 += v0 * ((ix + 0.5) * dx)
+                        x1 += v1 * ((ix + 1.5) * dx)
+                        x2 += v2 * ((ix + 2.5) * dx)
+                        x3 += v3 * ((ix + 3.5) * dx)
+                        ix += 4
+                    while ix < end:
+                        v0 = phi[b, mj, iy, ix]
+                        w0 += v0
+                        x0 += v0 * ((ix + 0.5) * dx)
+                        ix += 1
+                    sw = (w0 + w1) + (w2 + w3)
+                    mass[b, j] += sw
+                    sum_x[b, j] += (x0 + x1) + (x2 + x3)
+                    sum_y[b, j] += sw * yc
+
+
+@njit(cache=True)
+def voronoi_moments(pos, phi, map_of_agent, members, n_members, rects, dx, dy,
+                    mass, sum_x, sum_y):
+    """Voronoi masses and first moments of every agent's cell (eqs. 8-9), row envelopes.
+
+    Each team's domain cells are assigned to the team's nearest agent (ties to the lower agent
+    index, exactly as the brute force :func:`voronoi_moments_bruteforce` decides them);
+    agent ``j`` accumulates ``phi`` of its own map ``map_of_agent[j]`` over its cell.
+
+    Per grid row ``y_c``, ``||mu_c - mu_j||^2 = x^2 + (-2 x_j x + x_j^2 + (y_c - y_j)^2)``: the
+    nearest agent along the row is the lower envelope of lines in ``x``, so each agent owns one
+    contiguous run of the row. The envelope (convex-hull trick over agents sorted by ``x_j``)
+    costs ``O(N_t)`` per row; the runs are then summed without any distance test.
+
+    Args:
+        pos: ``(B, N, 2)``; phi: ``(B, M, ny, nx)``; map_of_agent: ``(N,)``;
+        members: ``(T, max_team)`` agent ids per team, ascending (-1 padded);
+        n_members: ``(T,)``; rects: ``(T, 4)`` ``[ix0, ix1, iy0, iy1]``.
+        mass, sum_x, sum_y: ``(B, N)`` outputs (zeroed here): ``mass[b, j] = sum phi`` (without
+            the cell area ``delta``), ``sum_x``, ``sum_y`` the ``phi``-weighted sums of the
+            cell centres.
+    """
+    _voronoi_pass(pos, phi, map_of_agent, members, n_members, rects, dx, dy,
+                  mass, sum_x, sum_y, np.empty((1, 1, 1), dtype=np.int64), True)
+
+
+@njit(cache=True)
+def voronoi_owner(pos, members, n_members, rects, dx, dy, owner):
+    """``owner (B, ny, nx)``: the Voronoi owner of every cell of every team's domain, by the
+    same row envelopes as :func:`voronoi_moments` (cells outside every domain untouched)."""
+    z = np.empty((1, 1), dtype=np.float64)
+    _voronoi_pass(pos, np.empty((1, 1, 1, 1)), np.zeros(1, dtype=np.int64), members,
+                  n_members, rects, dx, dy, z, z, z, owner, False)
+
+
+@njit(cache=True)
+def unicycle_step(pos, heading, speed, turn_rate, dt, turn_rate_max, width, height, reflect,
+                  new_pos, new_heading, reflected):
+    """Compiled :func:`csc_env.core.models.unicycle_step` (sec. 2, eq. 10), into outputs.
+
+    ``psi += clip(u) dt``; ``x += v cos(psi) dt``, ``y += v sin(psi) dt``; with ``reflect`` a
+    UAV whose next position would leave ``[0, W] x [0, H]`` has its heading mirrored off that
+    wall (``pi - psi`` side, ``-psi`` bottom/top) and moves with it. Headings wrapped to
+    ``[-pi, pi)``.
+    """
+    step = speed * dt
+    two_pi = 2.0 * math.pi
+    for b in range(pos.shape[0]):
+        for i in range(pos.shape[1]):
+            u = turn_rate[b, i]
+            if u > turn_rate_max:
+                u = turn_rate_max
+            elif u < -turn_rate_max:
+                u = -turn_rate_max
+            psi = heading[b, i] + u * dt
+            x = pos[b, i, 0]
+            y = pos[b, i, 1]
+            nxp = x + step * math.cos(psi)
+            nyp = y + step * math.sin(psi)
+            hit = False
+            if reflect:
+                out_x = nxp < 0.0 or nxp > width
+                out_y = nyp < 0.0 or nyp > height
+                if out_x or out_y:
+                    hit = True
+                    if out_x:
+                        psi = math.pi - psi
+                    if out_y:
+                        psi = -psi
+                    nxp = x + step * math.cos(psi)
+                    nyp = y + step * math.sin(psi)
+            new_pos[b, i, 0] = nxp
+            new_pos[b, i, 1] = nyp
+            w = (psi + math.pi) % two_pi - math.pi
+            new_heading[b, i] = w
+            reflected[b, i] = hit

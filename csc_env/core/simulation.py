@@ -26,7 +26,7 @@ from ..config import CSCConfig, DesignConfig
 from . import kernels
 from .layout import Layout, make_layout
 from .models import (consensus_weights, log_odds_from_prob, look_increments, neighbour_graph,
-                     prob_from_log_odds, unicycle_step, uncertainty)
+                     prob_from_log_odds, uncertainty)
 from .world import Grid, World, make_world
 
 __all__ = ["Simulation", "MissionMetrics", "sensor_key", "episode_seeds", "STREAM_SEED_FLOOR"]
@@ -157,6 +157,8 @@ class Simulation:
         rects = lay.rects
         self.team_cells = (rects[:, 1] - rects[:, 0]) * (rects[:, 3] - rects[:, 2])
         self.cell_team = lay.cell_team(self.grid)
+        self._umax = float(cfg.uav.turn_rate_max_rad_s)
+        self._reflect = cfg.uav.boundary == "reflect"
         if self.fusion == "consensus":
             self._scale = 1.0 / lay.team_sizes.astype(np.float64)
         else:
@@ -252,10 +254,15 @@ class Simulation:
             raise ValueError(f"turn_rates: non-finite value {u[b, i]} for agent {i} of copy {b}")
         if self.done:
             raise RuntimeError(f"mission is over ({self.n_steps} steps); call reset()")
-        cfg, g = self.cfg, self.grid
-        self.pos, self.heading, reflected = unicycle_step(
-            self.pos, self.heading, self.speed, u, self.dt, cfg.uav.turn_rate_max_rad_s,
-            g.width, g.height, cfg.uav.boundary)
+        g = self.grid
+        # new arrays every step (callers may hold the previous ones); compiled twin of
+        # models.unicycle_step
+        pos = np.empty_like(self.pos)
+        heading = np.empty_like(self.heading)
+        reflected = np.empty(heading.shape, dtype=bool)
+        kernels.unicycle_step(self.pos, self.heading, self.speed, u, self.dt, self._umax,
+                              g.width, g.height, self._reflect, pos, heading, reflected)
+        self.pos, self.heading = pos, heading
         self.reflections += reflected
         self.k += 1
         r2 = self.footprint_radius ** 2
@@ -294,8 +301,8 @@ class Simulation:
                     else:
                         new = consensus_weights(adj) @ (qmap + v)
                 self.log_odds[b, idx, iy0:iy1, ix0:ix1] = new.reshape(n, iy1 - iy0, ix1 - ix0)
-        self.phi = uncertainty(self.log_odds, self.k_phi)
-        self.team_phi_sum = self._team_sums(uncertainty(self.team_log_odds(), self.k_phi))
+        self.phi[...] = uncertainty(self.log_odds, self.k_phi)  # in place: views stay valid
+        self.team_phi_sum[...] = self._team_sums(uncertainty(self.team_log_odds(), self.k_phi))
 
     # ------------------------------------------------------------------ views
     def team_log_odds(self) -> np.ndarray:
@@ -335,17 +342,26 @@ class Simulation:
             ``C_i = (1/A_i) sum_{V_i} mu_c phi delta``; the centroid is NaN where ``A_i = 0``.
         """
         B, N = self.batch, self.n_agents
-        mass = np.empty((B, N))
-        sx = np.empty((B, N))
-        sy = np.empty((B, N))
+        mom = np.empty((3, B, N))
         lay = self.layout
         kernels.voronoi_moments(self.pos, self.phi, self.map_of_agent, self.team_members,
                                 lay.team_sizes, lay.rects, self.grid.dx, self.grid.dy,
-                                mass, sx, sy)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            centroid = np.stack([sx / mass, sy / mass], axis=-1)
-        centroid[mass <= 0] = np.nan
+                                mom[0], mom[1], mom[2])
+        mass = mom[0]
+        centroid = np.full((B, N, 2), np.nan)
+        ok = mass > 0
+        centroid[ok, 0] = mom[1][ok] / mass[ok]
+        centroid[ok, 1] = mom[2][ok] / mass[ok]
         return mass * self.grid.cell_area, centroid
+
+    def voronoi_owner(self) -> np.ndarray:
+        """``(B, ny, nx)`` int: the agent whose Voronoi cell (within its team's sub-area) each
+        cell is in; nearest agent of the cell's team, ties to the lower agent index."""
+        lay = self.layout
+        owner = -np.ones((self.batch, self.grid.ny, self.grid.nx), dtype=np.int64)
+        kernels.voronoi_owner(self.pos, self.team_members, lay.team_sizes, lay.rects,
+                              self.grid.dx, self.grid.dy, owner)
+        return owner
 
     def inside_own_area(self) -> np.ndarray:
         """``(B, N)`` bool: the agent is inside its own team's domain."""
