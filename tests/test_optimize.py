@@ -66,6 +66,20 @@ def test_repair_rounds_only_integer_columns(cfg):
     assert list(INTEGER_COLUMNS) == [0, 1, 2, 3, 4, 5]
 
 
+def test_integer_values_sampled_evenly_bounds_included(cfg):
+    """Rounding over [lo - 0.5, hi + 0.5) gives the bounds the same share as inner integers."""
+    from pymoo.operators.sampling.rnd import FloatRandomSampling
+
+    prob = SegregationProblem(cfg)
+    X = FloatRandomSampling()._do(prob, 20_000, random_state=np.random.default_rng(0))
+    Y = IntegerRepair()._do(prob, X)
+    shares = np.bincount(Y[:, 2].astype(int), minlength=5)[1:] / len(Y)  # N_S1 in [1, 4]
+    np.testing.assert_allclose(shares, 0.25, atol=0.015)
+    assert Y[:, :6].min(axis=0).tolist() == [8, 8, 1, 1, 1, 1]
+    assert Y[:, :6].max(axis=0).tolist() == [32, 32, 4, 4, 4, 4]
+    np.testing.assert_array_equal(Y[:, 6:], X[:, 6:])
+
+
 def test_seeds_are_common_and_disjoint(cfg):
     # world_seed 0, k = 2 search seeds, 4 re-evaluation seeds after them
     assert search_seeds(cfg) == [0, 1]

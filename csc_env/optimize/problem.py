@@ -20,7 +20,8 @@ and its ``f2``, ``g1`` and ``g2`` are the means over those seeds. Missions are f
 :func:`csc_env.mission.run_missions`, the project's one mission runner.
 
 Integers are kept integer by :class:`IntegerRepair`, which rounds only the six integer columns
-after pymoo's real-coded operators (``FloatRandomSampling``, ``SBX``, ``PM``). That keeps NSGA-II
+after pymoo's real-coded operators (``FloatRandomSampling``, ``SBX``, ``PM``); an integer column is
+searched over ``[lo - 0.5, hi + 0.5)`` so that rounding gives each integer the same share. That keeps NSGA-II
 exactly as the paper describes it (one crossover probability, one mutation probability, over a
 plain float matrix ``X`` that CSV files and duplicate elimination handle directly), where pymoo's
 typed mixed-variable machinery would replace the mating with per-type operators of its own.
@@ -47,6 +48,8 @@ __all__ = [
 VARIABLE_NAMES = ("n_cX", "n_cY", "N_S1", "N_S2", "N_S3", "N_S4", "psi0_deg", "v_m_s")
 #: Columns that hold integers (sub-area split and team sizes).
 INTEGER_COLUMNS = (0, 1, 2, 3, 4, 5)
+#: Half-width (less a hair) added to each side of an integer column's bounds in the search space.
+INTEGER_MARGIN = 0.5 - 1e-6
 #: The paper's optimum (Table 4): 54 agents, 53.89 % of the uncertainty removed segregated.
 TABLE4_DESIGN = (160, 112, 16, 14, 15, 9, 60.2014, 72.6563)
 
@@ -141,7 +144,7 @@ def evaluate_design(cfg: CSCConfig, policy, x: Sequence[float], world_seeds: Seq
 
 
 class IntegerRepair(Repair):
-    """Round the integer columns (:data:`INTEGER_COLUMNS`) of ``X`` and clip them to the bounds.
+    """Round the integer columns (:data:`INTEGER_COLUMNS`) of ``X`` and clip them to ``cfg.bounds``.
 
     The real columns (``psi0``, ``v``) are left untouched.
     """
@@ -149,7 +152,8 @@ class IntegerRepair(Repair):
     def _do(self, problem, X, **kwargs):
         X = np.array(X, dtype=float, copy=True)
         cols = list(INTEGER_COLUMNS)
-        X[:, cols] = np.clip(np.round(X[:, cols]), problem.xl[cols], problem.xu[cols])
+        lo, hi = design_bounds(problem.cfg)
+        X[:, cols] = np.clip(np.round(X[:, cols]), lo[cols], hi[cols])
         return X
 
 
@@ -169,6 +173,11 @@ class SegregationProblem(Problem):
 
     def __init__(self, cfg: CSCConfig, executor=None):
         xl, xu = design_bounds(cfg)
+        # the search space of an integer column is [lo - 0.5, hi + 0.5) (less a hair), so that
+        # rounding gives every integer, the bounds included, the same share of it
+        cols = list(INTEGER_COLUMNS)
+        xl[cols] -= INTEGER_MARGIN
+        xu[cols] += INTEGER_MARGIN
         super().__init__(n_var=8, n_obj=2, n_ieq_constr=2, xl=xl, xu=xu, vtype=float)
         self.cfg = cfg
         self.world_seeds = search_seeds(cfg)
