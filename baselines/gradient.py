@@ -34,9 +34,12 @@ __all__ = ["GradientPolicy", "exact_turn_rate", "gradient_turn_rate"]
 
 def exact_turn_rate(pos: np.ndarray, heading: np.ndarray, centroid: np.ndarray,
                     dt: float, turn_rate_max: float) -> np.ndarray:
-    """Closed-form minimiser of ``J_i``: turn toward the centroid, clipped (eq. 10).
+    """Closed-form minimiser of ``J_i`` (eq. 7): turn toward the centroid, clipped (eq. 10).
 
-    NaN centroids (empty cells) give ``u = 0``.
+    ``u = clip(wrap(atan2(C_i - mu_i) - psi_i) / dt, -psi_dot_max, psi_dot_max)``: ``J_i(u) =
+    A_i ||mu_i + v dt e(psi_i + u dt) - C_i||^2 + const`` grows with the angle between the new
+    heading and the bearing to ``C_i``, so the best admissible ``u`` is the one closest to that
+    bearing. NaN centroids (empty cells, ``A_i = 0``) give ``u = 0`` (fly straight).
     """
     d = centroid - pos
     err = wrap_angle(np.arctan2(d[..., 1], d[..., 0]) - heading)
@@ -50,7 +53,19 @@ def gradient_turn_rate(pos: np.ndarray, heading: np.ndarray, centroid: np.ndarra
     """First-order minimisation of ``J_i(u)`` from ``u = 0`` (eq. 7 with ``A_i`` factored out).
 
     ``iterations`` steps ``u <- u - gamma g`` with ``g = (dJ/du) / (2 A_i v dt^3 ||mu_i - C_i||)``,
-    then the clip of eq. 10.
+    then the clip of eq. 10. With ``x = u dt`` and ``err`` the heading error to ``C_i`` this is
+    ``x <- x + gamma sin(err - x)``: it converges to the exact solver's ``x = wrap(err)`` for
+    ``0 < gamma < 2`` (linearly, factor ``|1 - gamma|`` per step near the solution), except at
+    ``|err| = pi`` exactly, where ``u = 0`` is a stationary point (a tie either way).
+
+    Args:
+        pos: ``(..., 2)`` positions ``mu_i`` (m); heading ``(...)`` (rad);
+        centroid: ``(..., 2)`` ``C_i`` (m), NaN for an empty cell (gives ``u = 0``).
+        speed, dt, turn_rate_max: ``v`` (m/s), step (s), ``psi_dot_max`` (rad/s).
+        iterations, step: number of steps and normalised step ``gamma``.
+
+    Returns:
+        ``(...)`` turn rates (rad/s).
     """
     d0 = pos - centroid  # mu_i - C_i
     dist = np.hypot(d0[..., 0], d0[..., 1])
@@ -83,6 +98,13 @@ class GradientPolicy(Policy):
     def __init__(self, solver: str = "exact", iterations: int = 50, step: float = 0.5):
         if solver not in ("exact", "gradient"):
             raise ValueError(f"solver must be 'exact' or 'gradient', got {solver!r}")
+        if int(iterations) < 1:
+            raise ValueError(f"controller.gradient_iterations must be >= 1, got {iterations}")
+        # the normalised iteration is x <- x + gamma sin(err - x) (x = u dt): it converges to
+        # x = err for 0 < gamma < 2 and oscillates beyond
+        if not 0.0 < float(step) < 2.0:
+            raise ValueError(f"controller.gradient_step must be in (0, 2) for the gradient "
+                             f"iterations to converge, got {step}")
         self.solver = solver
         self.iterations = int(iterations)
         self.step = float(step)

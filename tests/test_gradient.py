@@ -191,6 +191,10 @@ def test_policy_from_config_and_bad_solver():
     assert (p.solver, p.iterations) == ("gradient", 7)
     with pytest.raises(ValueError, match="solver"):
         GradientPolicy("newton")
+    with pytest.raises(ValueError, match="gradient_step"):
+        GradientPolicy("gradient", step=2.5)  # x <- x + 2.5 sin(err - x) does not converge
+    with pytest.raises(ValueError, match="gradient_iterations"):
+        GradientPolicy("gradient", iterations=0)
 
 
 def test_gradient_mission_reduces_uncertainty_and_respects_clip():
