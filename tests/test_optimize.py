@@ -362,3 +362,19 @@ def test_report_flies_the_point_segregated_and_not(serial_run, cfg, policy, tmp_
         from csc_env.optimize.report import report
 
         report(tmp_path, agents=3)
+
+
+def test_no_feasible_design_gives_an_empty_front(cfg, tmp_path):
+    """g1 = mean ratio - (-1) > 0 always: nothing is feasible, the Pareto set is empty but written."""
+    from csc_env.optimize.report import report
+    from csc_env.optimize.run import optimize
+
+    summary = optimize(cfg.replace(**{"mission.g1_limit": -1.0, "optimizer.generations": 1}),
+                       tmp_path, executor="serial", progress=False, log=lambda s: None)
+    assert summary["front_size"] == 0 and summary["evaluations"] == 8
+    assert json.loads((tmp_path / "pareto.json").read_text())["points"] == []
+    assert summary["reference"]["front_reaches"] is False
+    rows = list(csv.DictReader((tmp_path / "evaluations.csv").open()))
+    assert all(float(r["g1"]) > 0 and r["feasible"] == "False" for r in rows)
+    with pytest.raises(ConfigError, match="empty"):
+        report(tmp_path)
