@@ -18,6 +18,7 @@ env step in <= ~1.1 ms.
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from pathlib import Path
 
@@ -61,13 +62,16 @@ def bench(config: str, episodes: int, seed: int = 0, overrides: dict | None = No
     task.rewards = timed(task.rewards, "reward")
     steps = 0
     total = 0.0
+    per_episode = []
     for ep in range(episodes):
         env.reset(seed=seed + 1 + ep)
         acts = [actions() for _ in range(sim.n_steps)]  # sampled outside the timed loop
         t0 = time.perf_counter()
         for a in acts:
             env.step(a)
-        total += time.perf_counter() - t0
+        dt = time.perf_counter() - t0
+        per_episode.append(dt / len(acts))
+        total += dt
         steps += len(acts)
     per = total / steps
     out = {
@@ -78,6 +82,8 @@ def bench(config: str, episodes: int, seed: int = 0, overrides: dict | None = No
         "obs_ms": 1e3 * acc["obs"] / steps,
         "reward_ms": 1e3 * acc["reward"] / steps,
         "agent_steps_per_s": n / per,
+        "agent_steps_per_s_median_episode": n / float(np.median(per_episode)),
+        "agent_steps_per_s_best_episode": n / float(np.min(per_episode)),
     }
     out["env_overhead_ms"] = out["step_ms"] - out["core_ms"] - out["obs_ms"] - out["reward_ms"]
     return out
@@ -101,22 +107,25 @@ def main() -> None:
     for c in it:
         rows.append(bench(c, args.episodes, overrides=over))
     head = (f"{'config':<22} {'agents':>6} {'grid':>9} {'step ms':>8} {'core':>7} {'obs':>7} "
-            f"{'reward':>7} {'env':>7} {'agent-steps/s':>14}")
+            f"{'reward':>7} {'env':>7} {'agent-steps/s':>14} {'best episode':>13}")
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"csc_v0 ParallelEnv, random actions, obs_mode={args.obs_mode}, "
-          f"action_mode={args.action_mode}, {args.episodes} episodes per config")
+          f"action_mode={args.action_mode}, {args.episodes} episodes per config, "
+          f"load average {load:.2f} on {os.cpu_count()} cores (other jobs slow it down)")
     print(head)
     print("-" * len(head))
     for r in rows:
         print(f"{r['config']:<22} {r['agents']:>6} {r['grid']:>9} {r['step_ms']:>8.3f} "
               f"{r['core_ms']:>7.3f} {r['obs_ms']:>7.3f} {r['reward_ms']:>7.3f} "
-              f"{r['env_overhead_ms']:>7.3f} {r['agent_steps_per_s']:>14,.0f}")
+              f"{r['env_overhead_ms']:>7.3f} {r['agent_steps_per_s']:>14,.0f} "
+              f"{r['agent_steps_per_s_best_episode']:>13,.0f}")
     print("(ms per env step: core = Simulation.step, obs = ObservationBuilder.build, "
           "reward = SearchTask.rewards, env = the adapter's own work)")
     if args.json is not None:
         from csc_env.io import write_json
 
         write_json(args.json, {"obs_mode": args.obs_mode, "action_mode": args.action_mode,
-                               "episodes": args.episodes, "results": rows})
+                               "episodes": args.episodes, "load_average": load, "results": rows})
 
 
 if __name__ == "__main__":
