@@ -198,6 +198,15 @@ def test_run_outputs_are_consistent(serial_run, cfg):
     assert ref["front_reaches"] == dominated
 
 
+def test_reference_point_is_flown_in_the_same_model(serial_run, cfg, policy):
+    from csc_env.mission import run_missions
+
+    ref = serial_run[1]["reference"]
+    for key, seeds in (("search", [0, 1]), ("reeval", [2, 3, 4, 5])):
+        f2 = [run_missions(cfg, policy, world_seeds=[s], record_paths=False).metrics[0].f2 for s in seeds]
+        np.testing.assert_allclose(ref[key]["f2"], np.mean(f2), rtol=1e-12)
+
+
 def test_reevaluation_matches_independent_missions(serial_run, cfg, policy):
     out, _ = serial_run
     pts = json.loads((out / "pareto.json").read_text())["points"]
@@ -378,3 +387,25 @@ def test_no_feasible_design_gives_an_empty_front(cfg, tmp_path):
     assert all(float(r["g1"]) > 0 and r["feasible"] == "False" for r in rows)
     with pytest.raises(ConfigError, match="empty"):
         report(tmp_path)
+
+
+@pytest.mark.slow
+def test_paper_scale_executors_agree_and_table4_reference(tmp_path):
+    """Paper region (200 x 200 cells): serial and 2 processes agree; Table 4 flown as in run_missions."""
+    from baselines import make_policy
+    from csc_env.mission import run_missions
+    from csc_env.optimize.problem import TABLE4_DESIGN
+    from csc_env.optimize.run import optimize
+
+    cfg = load_config(ROOT / "configs" / "paper_nsga2.yaml",
+                      overrides={"optimizer.population": 10, "optimizer.generations": 2,
+                                 "optimizer.reeval_seeds": 2})
+    s1 = optimize(cfg, tmp_path / "s", executor="serial", progress=False, log=lambda s: None)
+    optimize(cfg, tmp_path / "p", executor="process", workers=2, progress=False, log=lambda s: None)
+    for a, b in zip(_front(tmp_path / "s"), _front(tmp_path / "p")):
+        np.testing.assert_array_equal(a, b)
+    ref = s1["reference"]
+    assert ref["label"] == "Table 4 (paper)" and ref["search"]["f1"] == 54
+    m = run_missions(cfg, make_policy("gradient", cfg), design=validate_design_vector(TABLE4_DESIGN, cfg),
+                     world_seeds=[0], record_paths=False).metrics[0]
+    np.testing.assert_allclose(ref["search"]["f2"], m.f2, rtol=1e-12)
