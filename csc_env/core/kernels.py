@@ -181,6 +181,7 @@ def sense_per_agent(step, keys, pos, team_of_agent, rects, dx, dy, r2, target_id
             y = pos[b, i, 1]
             ix0, ix1 = _bbox(x, rects[t, 0], rects[t, 1], dx, r)
             iy0, iy1 = _bbox(y, rects[t, 2], rects[t, 3], dy, r)
+            h = agent_stream(key, step, i)
             n_look = 0
             for iy in range(iy0, iy1):
                 ddy = (iy + 0.5) * dy - y
