@@ -409,3 +409,23 @@ def test_paper_scale_executors_agree_and_table4_reference(tmp_path):
     m = run_missions(cfg, make_policy("gradient", cfg), design=validate_design_vector(TABLE4_DESIGN, cfg),
                      world_seeds=[0], record_paths=False).metrics[0]
     np.testing.assert_allclose(ref["search"]["f2"], m.f2, rtol=1e-12)
+
+
+def test_validate_accepts_every_repaired_vector_and_round_trips(cfg):
+    """Property: whatever pymoo proposes in the search space, repair + validation give the design."""
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+
+    prob = SegregationProblem(cfg)
+    xl, xu = prob.xl, prob.xu
+
+    @settings(max_examples=200, deadline=None)
+    @given(st.lists(st.floats(0, 1), min_size=8, max_size=8))
+    def check(u):
+        x = xl + np.array(u) * (xu - xl)
+        y = IntegerRepair()._do(prob, x[None])[0]
+        d = validate_design_vector(y, cfg)
+        assert (d.n_cx, d.n_cy, *d.team_sizes) == tuple(int(v) for v in y[:6])
+        assert d.psi0_deg == y[6] == x[6] and d.speed_m_s == y[7] == x[7]
+
+    check()
