@@ -24,7 +24,7 @@ __all__ = ["write_mission_figures", "plot_paths", "plot_uncertainty_history", "s
            "write_gif", "group_of_agent", "TEAM_COLOURS"]
 
 #: One colour per start group / team (S1..S4).
-TEAM_COLOURS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728")
+TEAM_COLOURS = ("#1f9bff", "#ff7f0e", "#e633ff", "#ff2020")
 
 
 def _plt():
@@ -61,21 +61,22 @@ def _area_labels(sim) -> list:
     lay, g = sim.layout, sim.grid
     km2 = lay.sub_area_km2(g)
     if lay.segregated:
-        return [f"S{t + 1} ({a:.1f} km²)" for t, a in enumerate(km2)]
-    return [f"O ({km2[0]:.0f} km², one team)"]
+        return [f"S{t + 1}\n{a:.1f} km²" for t, a in enumerate(km2)]
+    return [f"O, one team\n{km2[0]:.0f} km²"]
 
 
 def _draw_map(ax, sim, b: int, field: np.ndarray, fig, cbar: bool = True):
     g = sim.grid
     ext = (0, g.width / 1e3, 0, g.height / 1e3)
-    im = ax.imshow(field, origin="lower", extent=ext, cmap="viridis", vmin=0.0, vmax=1.0,
+    # grey map (black = certain, white = phi 1) so coloured paths and markers stand out
+    im = ax.imshow(field, origin="lower", extent=ext, cmap="gray", vmin=0.0, vmax=1.0,
                    interpolation="nearest")
     if cbar:
         cb = fig.colorbar(im, ax=ax, fraction=0.046, pad=0.03)
         cb.set_label("uncertainty φ = exp(−k_φ |Q|)")
     for t, (ix0, ix1, iy0, iy1) in enumerate(sim.layout.rects):
         x0, x1, y0, y1 = ix0 * g.dx / 1e3, ix1 * g.dx / 1e3, iy0 * g.dy / 1e3, iy1 * g.dy / 1e3
-        ax.plot([x0, x1, x1, x0, x0], [y0, y0, y1, y1, y0], color="white", lw=1.6, ls="--")
+        ax.plot([x0, x1, x1, x0, x0], [y0, y0, y1, y1, y0], color="#ffd400", lw=1.8, ls="--")
         ax.text((x0 + x1) / 2, (y0 + y1) / 2, _area_labels(sim)[t], color="white", fontsize=10,
                 ha="center", va="center", fontweight="bold",
                 bbox=dict(boxstyle="round,pad=0.2", fc="black", alpha=0.45, lw=0))
@@ -97,7 +98,7 @@ def _draw_targets(ax, sim, b: int, upto_step: Optional[int] = None):
     ys = (tg[:, 0] + 0.5) * g.dy / 1e3
     fs = sim.first_sight[b, :n_t]
     found = fs >= 0 if upto_step is None else (fs >= 0) & (fs <= upto_step)
-    ax.scatter(xs[found], ys[found], marker="o", s=28, facecolor="#ffffff", edgecolor="black",
+    ax.scatter(xs[found], ys[found], marker="o", s=30, facecolor="#39ff14", edgecolor="black",
                lw=0.8, zorder=5, label=f"target found ({int(found.sum())})")
     ax.scatter(xs[~found], ys[~found], marker="x", s=28, color="#ff2d55", lw=1.4, zorder=5,
                label=f"target missed ({int((~found).sum())})")
@@ -122,7 +123,7 @@ def plot_paths(result, b: int = 0, title: str = ""):
                        lw=0.5, zorder=6,
                        label=(f"team {gi + 1} ({sel.sum()} UAVs)" if sim.layout.segregated
                               else f"start group {gi + 1} ({sel.sum()} UAVs)"))
-        ax.scatter(p[-1, :, 0], p[-1, :, 1], s=18, marker="^", color="white", edgecolor="black",
+        ax.scatter(p[-1, :, 0], p[-1, :, 1], s=22, marker="^", color="#ffd400", edgecolor="black",
                    lw=0.5, zorder=6, label="position at t_f")
     _draw_targets(ax, sim, b)
     m = result.metrics[b]
@@ -146,7 +147,7 @@ def plot_uncertainty_history(result, b: int = 0, title: str = ""):
     labels = _area_labels(sim)
     for j in range(hist.shape[1]):
         c = TEAM_COLOURS[j % len(TEAM_COLOURS)] if sim.layout.segregated else "black"
-        ax.plot(t, hist[:, j], color=c, lw=2, label=labels[j])
+        ax.plot(t, hist[:, j], color=c, lw=2, label=labels[j].replace("\n", " (") + ")")
     cells = sim.team_cells.astype(float)
     region = (hist * cells).sum(1) / cells.sum()
     if sim.layout.segregated:
@@ -207,10 +208,18 @@ def write_gif(result, path: "str | Path", b: int = 0, title: str = "", fps: int 
     im = _draw_map(ax, sim, b, maps[0] if maps else sim.team_uncertainty()[b], fig)
     grp = group_of_agent(result)
     p = result.paths[b] / 1e3
-    lines = [ax.plot([], [], color=TEAM_COLOURS[grp[i] % 4], lw=1.0)[0] for i in range(p.shape[1])]
-    heads = ax.scatter(p[0, :, 0], p[0, :, 1], s=14, c=[TEAM_COLOURS[x % 4] for x in grp],
-                       edgecolor="black", lw=0.4, zorder=6)
-    _draw_targets(ax, sim, b)
+    lines = [ax.plot([], [], color=TEAM_COLOURS[grp[i] % 4], lw=1.5)[0] for i in range(p.shape[1])]
+    heads = ax.scatter(p[0, :, 0], p[0, :, 1], s=18, c=[TEAM_COLOURS[x % 4] for x in grp],
+                       edgecolor="black", lw=0.6, zorder=6)
+    n_t = int(sim.n_targets[b])
+    tg = sim.targets[b, :n_t]
+    txy = np.stack([(tg[:, 1] + 0.5) * sim.grid.dx / 1e3, (tg[:, 0] + 0.5) * sim.grid.dy / 1e3], 1)
+    fs = sim.first_sight[b, :n_t]
+    found_sc = ax.scatter([], [], marker="o", s=22, facecolor="#39ff14", edgecolor="black", lw=0.7,
+                          zorder=5, label="target found")
+    missed_sc = ax.scatter([], [], marker="x", s=22, color="#ff2d55", lw=1.2, zorder=5,
+                           label="target not yet found")
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=2, fontsize=7)
     bg = "" if maps else " (final map)"
     ttl = ax.set_title("", fontsize=9)
 
@@ -221,8 +230,12 @@ def write_gif(result, path: "str | Path", b: int = 0, title: str = "", fps: int 
         for i, ln in enumerate(lines):
             ln.set_data(p[: k + 1, i, 0], p[: k + 1, i, 1])
         heads.set_offsets(p[k])
-        ttl.set_text((title + "\n" if title else "") + f"t = {k * sim.dt:.0f} s{bg}")
-        return [im, heads, ttl, *lines]
+        seen = (fs >= 0) & (fs <= k)
+        found_sc.set_offsets(txy[seen] if seen.any() else np.empty((0, 2)))
+        missed_sc.set_offsets(txy[~seen] if (~seen).any() else np.empty((0, 2)))
+        ttl.set_text((title + "\n" if title else "") + f"t = {k * sim.dt:.0f} s{bg}, "
+                     f"{int(seen.sum())}/{n_t} targets seen")
+        return [im, heads, ttl, found_sc, missed_sc, *lines]
 
     anim = FuncAnimation(fig, update, frames=len(steps), blit=False)
     path = Path(path)
