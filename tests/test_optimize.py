@@ -161,14 +161,28 @@ def test_bad_policy_and_out_dir_rejected_before_missions(cfg, tmp_path, serial_r
         optimize(None, tmp_path / "empty", executor="serial", resume=True, progress=False)
 
 
-def test_cli_reports_bad_population(tmp_path, capsys):
+@pytest.mark.parametrize("extra, words", [
+    (["--population", "2"], "optimizer.population"),
+    (["--generations", "0"], "optimizer.generations"),
+    (["--workers", "0"], "--workers must be >= 1"),
+    (["--address", "auto"], "use it with --executor ray"),
+    (["--set", "bounds.psi0_deg=[90, 0]"], "psi0_deg: lower bound 90"),
+    (["--set", "optimizer.population"], "expected KEY=VALUE"),
+])
+def test_cli_reports_bad_input(tmp_path, capsys, extra, words):
     from csc_env.cli import main
 
-    rc = main(["optimize", "--config", str(TINY), "--population", "2", "--out", str(tmp_path / "o"),
-               "--no-progress"])
+    rc = main(["optimize", "--config", str(TINY), "--out", str(tmp_path / "o"), "--no-progress"] + extra)
     assert rc == 2
-    assert "optimizer.population" in capsys.readouterr().err
+    assert words in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
+
+
+def test_cli_resume_keeps_the_run_settings(serial_run, capsys):
+    from csc_env.cli import main
+
+    assert main(["optimize", "--resume", str(serial_run[0]), "--population", "10"]) == 2
+    assert "--resume keeps the run's own settings" in capsys.readouterr().err
 
 
 # ---------------------------------------------------------------------------- the run and outputs

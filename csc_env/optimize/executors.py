@@ -23,7 +23,7 @@ from typing import Any, Optional, Sequence
 
 import numpy as np
 
-from ..config import CSCConfig, config_to_dict, load_config
+from ..config import ConfigError, CSCConfig, config_to_dict, load_config
 
 __all__ = ["SerialExecutor", "ProcessExecutor", "RayExecutor", "make_executor"]
 
@@ -148,7 +148,7 @@ class RayExecutor(SerialExecutor):
         try:
             import ray
         except ImportError:
-            raise RuntimeError("the Ray executor needs ray: pip install 'csc-env[ray]'") from None
+            raise ConfigError("--executor ray needs ray: pip install 'csc-env[ray]'") from None
         self._ray = ray
         self.workers = int(workers)
         self.address = address
@@ -182,11 +182,11 @@ def make_executor(kind: str, cfg: CSCConfig, policy_spec: str, workers: int = 1,
                   address: Optional[str] = None):
     """An executor by name: ``serial``, ``process`` (``workers`` processes) or ``ray``."""
     if address and kind != "ray":
-        raise ValueError("--address joins a Ray cluster: use it with --executor ray")
+        raise ConfigError("--address joins a Ray cluster: use it with --executor ray")
     if kind == "serial":
         return SerialExecutor(cfg, policy_spec)
     if kind == "process":
         return ProcessExecutor(cfg, policy_spec, workers=workers)
     if kind == "ray":
         return RayExecutor(cfg, policy_spec, workers=workers, address=address)
-    raise ValueError(f"unknown executor {kind!r}; choose serial, process or ray")
+    raise ConfigError(f"unknown executor {kind!r}; choose serial, process or ray")
