@@ -213,16 +213,11 @@ class CSCParallelEnv(ParallelEnv):
         if self._discrete:
             n_act = int(cfg.env.n_discrete_actions)
             self._turn_rates = np.linspace(-self._psi_max, self._psi_max, n_act)
-            act_space = spaces.Discrete(n_act)
-        else:
-            act_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
         g = sim.grid
         reflect_keeps_inside = (cfg.uav.boundary == "reflect"
                                 and sim.speed * sim.dt <= min(g.width, g.height))
         margin = 0.0 if reflect_keeps_inside else sim.speed * sim.dt * sim.n_steps
         mx, my = margin / g.width, margin / g.height
-        self._pos_low = np.array([-mx, -my], dtype=np.float32)
-        self._pos_high = np.array([1.0 + mx, 1.0 + my], dtype=np.float32)
         b = self.builder
         st_low = np.array([-mx, -my, -1.0, -1.0, 0.0, 0.0], dtype=np.float32)
         st_high = np.array([1.0 + mx, 1.0 + my, 1.0, 1.0, max(1.0, sim.speed / b.speed_max), 1.0],
@@ -240,7 +235,7 @@ class CSCParallelEnv(ParallelEnv):
             low[-N_STATE:], high[-N_STATE:] = st_low, st_high
             obs_space = spaces.Box(low, high, dtype=np.float32)
         # each agent gets its own (equal) space objects, so seeding one does not seed another
-        self._action_spaces = {a: (spaces.Discrete(act_space.n) if self._discrete
+        self._action_spaces = {a: (spaces.Discrete(len(self._turn_rates)) if self._discrete
                                    else spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32))
                                for a in self.possible_agents}
         self._observation_spaces = {a: (obs_space if i == 0 else _copy_space(obs_space))

@@ -480,3 +480,20 @@ def test_csc_env_env_is_the_aec_constructor_however_imported():
     assert isinstance(csc_env.env(SMALL), AECEnv)
     assert isinstance(mod(SMALL), AECEnv)  # the module itself forwards to env()
     assert isinstance(mod.env(SMALL), AECEnv)
+
+
+def test_state_blocks_when_the_grid_does_not_divide():
+    # 40 cells in 7 blocks: cell i is in block (7 i) // 40, so blocks hold 6 or 5 cells
+    env = csc_env.parallel_env(SMALL, env__obs_coarse=7)
+    env.reset(seed=4)
+    for _ in range(8):
+        env.step({a: np.full(1, 0.7) for a in env.agents})
+    phi = env.sim.team_uncertainty()[0]
+    acc = np.zeros((7, 7))
+    cnt = np.zeros((7, 7))
+    for iy in range(40):
+        for ix in range(40):
+            acc[(7 * iy) // 40, (7 * ix) // 40] += phi[iy, ix]
+            cnt[(7 * iy) // 40, (7 * ix) // 40] += 1
+    assert set(cnt.ravel()) == {25.0, 30.0, 36.0}
+    np.testing.assert_allclose(env.state()[:49], (acc / cnt).ravel(), rtol=1e-6)
