@@ -25,9 +25,9 @@ def mix64(z: int) -> int:
 
 def uniform01(key: int, step: int, agent: int, cell: int) -> float:
     """The sensor's uniform for (key, step, agent, flat cell index ``iy * nx + ix``)."""
-    h = mix64(int(key) ^ step)
-    h = mix64(h ^ agent)
-    h = mix64(h ^ cell)
+    h = mix64(int(key) ^ int(step))
+    h = mix64(h ^ int(agent))
+    h = mix64(h ^ int(cell))
     return (h >> 11) * (2.0 ** -53)
 
 
