@@ -443,3 +443,20 @@ def test_validate_accepts_every_repaired_vector_and_round_trips(cfg):
         assert d.psi0_deg == y[6] == x[6] and d.speed_m_s == y[7] == x[7]
 
     check()
+
+
+def test_resume_with_more_generations_extends_the_run(cfg, tmp_path):
+    """3 generations, then resumed to 5: the same as 5 generations in one go."""
+    from csc_env.optimize.run import optimize
+
+    quiet = dict(executor="serial", progress=False, log=lambda s: None)
+    optimize(cfg.replace(**{"optimizer.generations": 5}), tmp_path / "five", **quiet)
+    optimize(cfg, tmp_path / "ext", **quiet)
+    s = optimize(None, tmp_path / "ext", resume=True, generations=5, **quiet)
+    assert s["generations"] == 5 and s["evaluations"] == 40
+    assert load_config(tmp_path / "ext" / "config.yaml").optimizer.generations == 5
+    for a, b in zip(_front(tmp_path / "five"), _front(tmp_path / "ext")):
+        np.testing.assert_array_equal(a, b)
+    assert (tmp_path / "five" / "evaluations.csv").read_text() == (tmp_path / "ext" / "evaluations.csv").read_text()
+    with pytest.raises(ConfigError, match="already done 5 generations"):
+        optimize(None, tmp_path / "ext", resume=True, generations=4, **quiet)

@@ -29,26 +29,29 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
     from .run import optimize
 
     overrides = _parse_set(args.set)
-    for flag, key in (("generations", "optimizer.generations"), ("population", "optimizer.population"),
-                      ("seed", "optimizer.seed"), ("policy", "optimizer.policy")):
+    for flag, key in (("population", "optimizer.population"), ("seed", "optimizer.seed"),
+                      ("policy", "optimizer.policy")):
         if getattr(args, flag) is not None:
             overrides[key] = getattr(args, flag)
     if args.resume:
         if overrides:
-            raise ConfigError("--resume keeps the run's own settings: drop --set/--generations/"
-                              "--population/--seed/--policy")
+            raise ConfigError("--resume keeps the run's own settings: drop --set/--population/"
+                              "--seed/--policy (--generations may extend the run)")
         if args.out and Path(args.out) != Path(args.resume):
             raise ConfigError("--resume writes into the resumed run's folder: drop --out")
         cfg = load_config(args.config) if args.config else None
         out = Path(args.resume)
     else:
+        if args.generations is not None:
+            overrides["optimizer.generations"] = args.generations
         if not args.config:
             raise ConfigError("--config is required for a new run (or --resume DIR)")
         cfg = load_config(args.config, overrides=overrides)
         out = Path(args.out) if args.out else Path("runs") / "optimize" / (
             f"{Path(args.config).stem}-seed{cfg.optimizer.seed}-{time.strftime('%Y%m%d-%H%M%S')}")
     optimize(cfg, out, executor=args.executor, workers=args.workers, address=args.address,
-             resume=bool(args.resume), progress=not args.no_progress)
+             resume=bool(args.resume), generations=args.generations if args.resume else None,
+             progress=not args.no_progress)
     return 0
 
 
@@ -75,7 +78,8 @@ def register(sub) -> None:
     p.add_argument("--address", help="join this Ray cluster (with --executor ray), e.g. auto")
     p.add_argument("--out", help="output folder (default runs/optimize/<config>-seed<S>-<time>)")
     p.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its last checkpoint")
-    p.add_argument("--generations", type=int, help="override optimizer.generations")
+    p.add_argument("--generations", type=int,
+                   help="override optimizer.generations (with --resume: extend the run to this many)")
     p.add_argument("--population", type=int, help="override optimizer.population")
     p.add_argument("--seed", type=int, help="override optimizer.seed")
     p.add_argument("--policy", help="override optimizer.policy (gradient | lawnmower | random | ppo:PATH)")

@@ -181,7 +181,7 @@ class _Progress:
 # ---------------------------------------------------------------------------- the run
 def optimize(cfg: Optional[CSCConfig], out_dir: "str | Path", *, executor: str = "process",
              workers: int = 1, address: Optional[str] = None, resume: bool = False,
-             progress: bool = True, log: Callable[[str], None] = lambda s: print(s, file=sys.stderr),
+             generations: Optional[int] = None, progress: bool = True, log: Callable[[str], None] = lambda s: print(s, file=sys.stderr),
              ) -> dict[str, Any]:
     """Run (or resume) NSGA-II mission segregation and write the results to ``out_dir``.
 
@@ -192,6 +192,8 @@ def optimize(cfg: Optional[CSCConfig], out_dir: "str | Path", *, executor: str =
         workers: processes (``process``) or CPUs of a local Ray instance.
         address: Ray cluster to join (``ray`` only).
         resume: continue the run in ``out_dir`` from its last checkpoint.
+        generations: with ``resume``, a new total number of generations (at least the ones done),
+            to extend a run; the saved ``config.yaml`` is updated.
         progress: show the per-generation progress display.
 
     Returns:
@@ -217,6 +219,22 @@ def optimize(cfg: Optional[CSCConfig], out_dir: "str | Path", *, executor: str =
         cfg = saved_cfg
         state = load_checkpoint(out)
         _clean_stale_temporaries(out)
+        if generations is not None and generations != cfg.optimizer.generations:
+            if generations < state["generations_done"]:
+                raise ConfigError(f"--generations {generations}: the run in {out} has already done "
+                                  f"{state['generations_done']} generations")
+            from pymoo.termination.max_gen import MaximumGenerationTermination
+
+            cfg = cfg.replace(**{"optimizer.generations": generations})
+            term = state["algorithm"].termination = MaximumGenerationTermination(generations)
+            if state["generations_done"] >= generations:  # a new criterion starts as "not done"
+                term.terminate()
+                term.update(state["algorithm"])
+            state["algorithm"].problem.cfg = cfg
+            write_text(out / CONFIG_FILE, yaml.safe_dump(config_to_dict(cfg), sort_keys=False))
+    elif generations is not None:
+        raise ConfigError("optimize: generations= is for extending a resumed run; set "
+                          "optimizer.generations in the config of a fresh run")
     else:
         if cfg is None:
             raise ConfigError("optimize: a config is needed for a fresh run")
