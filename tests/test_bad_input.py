@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 import csc_env
 from csc_env.config import ConfigError, load_config
 
-SMALL = "configs/small.yaml"
+SMALL = str(Path(__file__).resolve().parents[1] / "configs" / "small.yaml")
 
 # (dotted field, bad value): each out of its allowed range; the error must name the field
 OUT_OF_RANGE = [

@@ -12,7 +12,10 @@ import yaml
 
 from csc_env.config import ConfigError, CSCConfig, config_to_dict, load_config
 
-CONFIGS = sorted(glob.glob("configs/*.yaml"))
+ROOT = Path(__file__).resolve().parents[1]
+CONFIGS = sorted(glob.glob(str(ROOT / "configs" / "*.yaml")))
+SMALL = str(ROOT / "configs" / "small.yaml")
+PAPER = str(ROOT / "configs" / "paper.yaml")
 
 
 def _is_train_config(path: str) -> bool:
@@ -44,7 +47,7 @@ def test_every_shipped_config_loads(path):
 
 
 def test_paper_yaml_equals_the_defaults():
-    assert load_config("configs/paper.yaml") == load_config(None) == CSCConfig()
+    assert load_config(PAPER) == load_config(None) == CSCConfig()
     cfg = load_config(None)
     # the paper's numbers (SPEC sections 1-8)
     assert (cfg.region.nx, cfg.region.ny) == (200, 200)
@@ -54,7 +57,7 @@ def test_paper_yaml_equals_the_defaults():
 
 
 def test_small_yaml_is_the_small_world():
-    cfg = load_config("configs/small.yaml")
+    cfg = load_config(SMALL)
     assert (cfg.region.nx, cfg.region.ny) == (40, 40)
     assert cfg.n_agents == 8 and cfg.mission.n_steps == 60
     # inherited from paper.yaml through `base:`
@@ -63,8 +66,8 @@ def test_small_yaml_is_the_small_world():
 
 
 def test_overrides_change_only_what_they_name():
-    base = load_config("configs/small.yaml")
-    cfg = load_config("configs/small.yaml", overrides={"fusion.mode": "sum",
+    base = load_config(SMALL)
+    cfg = load_config(SMALL, overrides={"fusion.mode": "sum",
                                                        "mission.design.speed_m_s": 20.0})
     assert cfg.fusion.mode == "sum" and cfg.mission.design.speed_m_s == 20.0
     assert cfg.fusion.comm_range_m == base.fusion.comm_range_m
@@ -75,13 +78,13 @@ def test_overrides_change_only_what_they_name():
 
 
 def test_base_inheritance_relative_and_chained(tmp_path):
-    (tmp_path / "a.yaml").write_text(yaml.safe_dump({"base": str(Path("configs/small.yaml").resolve()),
+    (tmp_path / "a.yaml").write_text(yaml.safe_dump({"base": SMALL,
                                                      "fusion": {"mode": "none"}}))
     (tmp_path / "sub").mkdir()
     (tmp_path / "sub" / "b.yaml").write_text("base: ../a.yaml\nsensor:\n  p_detect: 0.8\n")
     a = load_config(tmp_path / "a.yaml")
     b = load_config(tmp_path / "sub" / "b.yaml")
-    small = load_config("configs/small.yaml")
+    small = load_config(SMALL)
     assert a == small.replace(**{"fusion.mode": "none"})
     assert b == small.replace(**{"fusion.mode": "none", "sensor.p_detect": 0.8})
     # a child's section merges with the base's, key by key
@@ -95,7 +98,7 @@ def test_base_missing_file_is_named(tmp_path):
 
 
 def test_replace_returns_a_validated_copy():
-    cfg = load_config("configs/small.yaml")
+    cfg = load_config(SMALL)
     new = cfg.replace(**{"uav.altitude_m": 400.0})
     assert new.uav.altitude_m == 400.0 and cfg.uav.altitude_m == 300.0
     assert new.uav.footprint_radius_m == pytest.approx(400.0 * 0.4227932187381618)  # tan(0.4)

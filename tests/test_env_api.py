@@ -8,6 +8,8 @@ actions.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import functools
 import types
 import warnings
@@ -19,7 +21,7 @@ from pettingzoo.test import (api_test, max_cycles_test, parallel_api_test, paral
 
 import csc_env
 
-SMALL = "configs/small.yaml"
+SMALL = str(Path(__file__).resolve().parents[1] / "configs" / "small.yaml")
 
 MATRIX = {
     "seg-consensus-inf-flat-cont": {},

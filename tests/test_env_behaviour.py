@@ -6,6 +6,8 @@ env must be a thin adapter: same seeds and turn rates, same maps).
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import math
 import warnings
 
@@ -16,7 +18,7 @@ import csc_env
 from csc_env.config import load_config
 from csc_env.core import Simulation, episode_seeds, make_world
 
-SMALL = "configs/small.yaml"
+SMALL = str(Path(__file__).resolve().parents[1] / "configs" / "small.yaml")
 
 
 def _random_episode(env, seed, rng_seed=0):
