@@ -28,18 +28,30 @@ from .core.simulation import Simulation
 __all__ = ["ObservationBuilder", "N_WINDOW_CHANNELS", "N_STATE"]
 
 N_WINDOW_CHANNELS = 4
+_ONE32 = np.float32(1.0)
 N_STATE = 6
 
 
 @njit(cache=True)
-def _window_kernel(pos, heading, log_odds, log_odds0, map_of_agent, team_of_agent, members,
-                   n_members, rects, dx, dy, nx, ny, k_phi, K, out):
-    """Fill ``out (B, N, 4, K, K)`` with the rotated local windows."""
+def _obs_kernel(pos, heading, log_odds, phi, log_odds0, phi0, map_of_agent, team_of_agent,
+                members, n_members, rects, dx, dy, nx, ny, K, coarse, coarse_of_agent,
+                width, height, speed_ratio, remaining, out):
+    """Fill ``out (B, N, size)`` (float32): rotated windows, coarse summaries, own state.
+
+    ``phi`` is read from the maps (``exp(-k_phi |Q|)``, eq. 6, kept by the core), ``P`` is
+    ``1 / (1 + e^Q)``: one ``exp`` per window sample.
+    """
     nb, na = pos.shape[0], pos.shape[1]
     half = (K - 1) // 2
-    out[:] = 0.0
+    kk = K * K
+    G2 = coarse.shape[2] * coarse.shape[3]
+    off_c = 4 * kk
+    off_s = off_c + G2
     for b in range(nb):
         for i in range(na):
+            o = out[b, i]
+            for n in range(off_c):
+                o[n] = 0.0
             x = pos[b, i, 0]
             y = pos[b, i, 1]
             c = math.cos(heading[b, i])
@@ -47,6 +59,10 @@ def _window_kernel(pos, heading, log_odds, log_odds0, map_of_agent, team_of_agen
             m = map_of_agent[i]
             t = team_of_agent[i]
             rx0, rx1, ry0, ry1 = rects[t, 0], rects[t, 1], rects[t, 2], rects[t, 3]
+            qa = log_odds[b, m]
+            pa = phi[b, m]
+            q0 = log_odds0[b]
+            p0 = phi0[b]
             for r in range(K):
                 f = (half - r) * dx  # forward offset (m)
                 for col in range(K):
@@ -59,11 +75,16 @@ def _window_kernel(pos, heading, log_odds, log_odds0, map_of_agent, team_of_agen
                     iy = int(py / dy)
                     if ix >= nx or iy >= ny:
                         continue
-                    inside = rx0 <= ix < rx1 and ry0 <= iy < ry1
-                    qv = log_odds[b, m, iy, ix] if inside else log_odds0[b, iy, ix]
-                    out[b, i, 0, r, col] = math.exp(-k_phi * abs(qv))
-                    out[b, i, 1, r, col] = 1.0 / (1.0 + math.exp(qv))
-                    out[b, i, 2, r, col] = 1.0 if inside else 0.0
+                    n = r * K + col
+                    if rx0 <= ix < rx1 and ry0 <= iy < ry1:
+                        qv = qa[iy, ix]
+                        o[n] = pa[iy, ix]
+                        o[2 * kk + n] = 1.0
+                    else:
+                        qv = q0[iy, ix]
+                        o[n] = p0[iy, ix]
+                    # float32 exp: the observation is float32 anyway
+                    o[kk + n] = _ONE32 / (_ONE32 + math.exp(np.float32(qv)))
             for mm in range(n_members[t]):
                 j = members[t, mm]
                 if j == i:
@@ -75,33 +96,45 @@ def _window_kernel(pos, heading, log_odds, log_odds0, map_of_agent, team_of_agen
                 r = int(math.floor(half - f + 0.5))
                 col = int(math.floor(sd + half + 0.5))
                 if 0 <= r < K and 0 <= col < K:
-                    out[b, i, 3, r, col] = 1.0
+                    o[3 * kk + r * K + col] = 1.0
+            cj = coarse_of_agent[i]
+            n = off_c
+            for gy in range(coarse.shape[2]):
+                for gx in range(coarse.shape[3]):
+                    o[n] = coarse[b, cj, gy, gx]
+                    n += 1
+            o[off_s] = x / width
+            o[off_s + 1] = y / height
+            o[off_s + 2] = c
+            o[off_s + 3] = s
+            o[off_s + 4] = speed_ratio
+            o[off_s + 5] = remaining
 
 
 @njit(cache=True)
-def _coarse_kernel(phi, map_idx, rect_idx, rects, G, out):
-    """Block means ``out (B, J, G, G)`` of ``phi[b, map_idx[j]]`` over ``rects[rect_idx[j]]``."""
+def _coarse_kernel(phi, map_idx, rect_idx, rects, gxs, gys, inv_cnt, out):
+    """Block means ``out (B, J, G, G)`` of ``phi[b, map_idx[j]]`` over ``rects[rect_idx[j]]``.
+
+    ``gxs[t, ix - ix0]``, ``gys[t, iy - iy0]``: block of each column / row of rect ``t``;
+    ``inv_cnt[t]``: 1 / cells per block (0 for an empty block).
+    """
     nb = phi.shape[0]
     nj = map_idx.shape[0]
-    cnt = np.zeros((G, G))
+    G = out.shape[2]
+    acc = np.zeros((G, G))
     for b in range(nb):
         for j in range(nj):
             m = map_idx[j]
             t = rect_idx[j]
             ix0, ix1, iy0, iy1 = rects[t, 0], rects[t, 1], rects[t, 2], rects[t, 3]
-            w = ix1 - ix0
-            h = iy1 - iy0
-            acc = np.zeros((G, G))
-            cnt[:] = 0.0
+            acc[:] = 0.0
             for iy in range(iy0, iy1):
-                gy = ((iy - iy0) * G) // h
+                gy = gys[t, iy - iy0]
                 for ix in range(ix0, ix1):
-                    gx = ((ix - ix0) * G) // w
-                    acc[gy, gx] += phi[b, m, iy, ix]
-                    cnt[gy, gx] += 1.0
+                    acc[gy, gxs[t, ix - ix0]] += phi[b, m, iy, ix]
             for gy in range(G):
                 for gx in range(G):
-                    out[b, j, gy, gx] = acc[gy, gx] / cnt[gy, gx] if cnt[gy, gx] > 0 else 0.0
+                    out[b, j, gy, gx] = acc[gy, gx] * inv_cnt[t, gy, gx]
 
 
 class ObservationBuilder:
@@ -130,31 +163,49 @@ class ObservationBuilder:
             self._map_idx = np.arange(sim.n_agents, dtype=np.int64)
             self._rect_idx = lay.team_of_agent.astype(np.int64)
             self._coarse_of_agent = np.arange(sim.n_agents, dtype=np.int64)
+        # block index of every column / row of each team's domain, and 1 / block size
+        G = self.G
+        rects = lay.rects
+        T = len(rects)
+        w = rects[:, 1] - rects[:, 0]
+        h = rects[:, 3] - rects[:, 2]
+        self._gxs = np.zeros((T, int(w.max())), dtype=np.int64)
+        self._gys = np.zeros((T, int(h.max())), dtype=np.int64)
+        self._inv_cnt = np.zeros((T, G, G))
+        for t in range(T):
+            gx = (np.arange(w[t]) * G) // w[t]
+            gy = (np.arange(h[t]) * G) // h[t]
+            self._gxs[t, : w[t]] = gx
+            self._gys[t, : h[t]] = gy
+            cnt = np.outer(np.bincount(gy, minlength=G), np.bincount(gx, minlength=G))
+            self._inv_cnt[t] = np.divide(1.0, cnt, out=np.zeros((G, G)), where=cnt > 0)
+        self._coarse = None
 
     def build(self, out: np.ndarray | None = None) -> np.ndarray:
         """``(B, N, size)`` float32 flat observations (written into ``out`` if given)."""
-        sim, K, G = self.sim, self.K, self.G
+        sim, K = self.sim, self.K
         B, N = sim.batch, sim.n_agents
+        shape = (B, N, self.size)
         if out is None:
-            out = np.empty((B, N, self.size), dtype=np.float32)
-        win = np.empty((B, N, N_WINDOW_CHANNELS, K, K), dtype=np.float32)
+            out = np.empty(shape, dtype=np.float32)
+        if out.shape != shape:
+            raise ValueError(f"out: expected shape {shape}, got {out.shape}")
+        direct = out.dtype == np.float32 and out.flags.c_contiguous
+        dst = out if direct else np.empty(shape, dtype=np.float32)
         g = sim.grid
         lay = sim.layout
-        _window_kernel(sim.pos, sim.heading, sim.log_odds, sim.log_odds0, sim.map_of_agent,
-                       lay.team_of_agent, sim.team_members, lay.team_sizes, lay.rects,
-                       g.dx, g.dy, g.nx, g.ny, sim.k_phi, K, win)
-        coarse = np.empty((B, len(self._map_idx), G, G), dtype=np.float32)
-        _coarse_kernel(sim.phi, self._map_idx, self._rect_idx, lay.rects, G, coarse)
-        out[..., : self.window_size] = win.reshape(B, N, -1)
-        out[..., self.window_size: self.window_size + self.coarse_size] = \
-            coarse[:, self._coarse_of_agent].reshape(B, N, -1)
-        st = out[..., self.window_size + self.coarse_size:]
-        st[..., 0] = sim.pos[..., 0] / g.width
-        st[..., 1] = sim.pos[..., 1] / g.height
-        st[..., 2] = np.cos(sim.heading)
-        st[..., 3] = np.sin(sim.heading)
-        st[..., 4] = sim.speed / self.speed_max
-        st[..., 5] = (sim.n_steps - sim.k) / sim.n_steps
+        nj = len(self._map_idx)
+        if self._coarse is None or self._coarse.shape[0] != B:
+            self._coarse = np.empty((B, nj, self.G, self.G))
+        _coarse_kernel(sim.phi, self._map_idx, self._rect_idx, lay.rects, self._gxs, self._gys,
+                       self._inv_cnt, self._coarse)
+        _obs_kernel(sim.pos, sim.heading, sim.log_odds, sim.phi, sim.log_odds0, sim.phi0,
+                    sim.map_of_agent, lay.team_of_agent, sim.team_members, lay.team_sizes,
+                    lay.rects, g.dx, g.dy, g.nx, g.ny, K, self._coarse, self._coarse_of_agent,
+                    g.width, g.height, sim.speed / self.speed_max,
+                    (sim.n_steps - sim.k) / sim.n_steps, dst)
+        if not direct:
+            out[...] = dst
         return out
 
     def split(self, flat: np.ndarray) -> dict:
