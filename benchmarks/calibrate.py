@@ -263,7 +263,6 @@ def _plot(rows, defaults, path, worlds):
         ax.scatter([r["level_L"] for r in pts], [r[f"{key}_mean"] for r in pts], color=c,
                    marker=m, s=18, label=key)
         ax.axhline(PAPER[key], color=c, ls=":", lw=1.2)
-    ax.set_xscale("log")
     ax.set_xlabel("L = k_phi (h / 100 m)^2 / dt")
     ax.set_ylabel("f2 (%)")
     ax.set_title("collapse onto L (h, k_phi, dt sweeps)", fontsize=10)

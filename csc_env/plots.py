@@ -299,6 +299,7 @@ def plot_compare(rows: Sequence[dict], path: "str | Path", paper: Optional[dict]
     fig, axes = plt.subplots(1, len(fusions), figsize=(4.2 * len(fusions) + 1, 4.6), sharey=True,
                              squeeze=False)
     width = 0.38
+    ymin = 0.0
     for a, fu in enumerate(fusions):
         ax = axes[0, a]
         for s_i, seg in enumerate((True, False)):
@@ -317,14 +318,13 @@ def plot_compare(rows: Sequence[dict], path: "str | Path", paper: Optional[dict]
             if not xs:
                 continue
             ax.bar(xs, mean, width * 0.95, yerr=sd, capsize=4, alpha=0.85,
-                   color="#1f77b4" if seg else "#ff7f0e",
+                   color="#1f77b4" if seg else "#ff7f0e", error_kw=dict(lw=1.4),
                    label="segregated (4 teams)" if seg else "not segregated (1 team)")
-            ax.vlines(xs, lo, hi, color="black", lw=0.8)
-            ax.scatter(xs, lo, marker="_", color="black", s=40)
-            ax.scatter(xs, hi, marker="_", color="black", s=40)
-            for x, mval in zip(xs, mean):
-                ax.text(x, mval + 1.5, f"{mval:.1f}", ha="center", va="bottom", fontsize=7,
-                        rotation=90)
+            ax.scatter(xs + xs, lo + hi, marker="D", s=14, facecolor="none", edgecolor="black",
+                       lw=0.8, zorder=5, label="min / max over worlds" if s_i == 0 else None)
+            for x, mval, top in zip(xs, mean, hi):
+                ax.text(x, top + 2.0, f"{mval:.1f}", ha="center", va="bottom", fontsize=8)
+            ymin = min(ymin, min(lo))
         if paper and fu == "consensus" and "gradient" in policies:
             p_i = policies.index("gradient")  # the paper's controller
             for s_i, seg in enumerate((True, False)):
@@ -337,8 +337,10 @@ def plot_compare(rows: Sequence[dict], path: "str | Path", paper: Optional[dict]
         ax.grid(axis="y", alpha=0.3)
         if a == 0:
             ax.set_ylabel("f2: uncertainty removed (%)")
-        ax.set_ylim(0, 105)
-    axes[0, 0].legend(fontsize=8, loc="upper left")
+    for ax in axes[0]:
+        ax.set_ylim(min(0.0, ymin - 5.0), 108)
+        ax.axhline(0.0, color="black", lw=0.6)
+    axes[0, 0].legend(fontsize=8, loc="upper right")
     if title:
         fig.suptitle(title, fontsize=10)
     return save_figure(fig, path)
