@@ -273,6 +273,8 @@ def write_mission_figures(result, out_dir: "str | Path", prefix: str = "", title
     Returns:
         The paths written.
     """
+    if gif and result.paths is None:
+        raise ValueError("gif=True needs recorded paths (run_missions(record_paths=True))")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     written = [save_figure(plot_paths(result, 0, title), out / f"{prefix}paths.png")]

@@ -147,3 +147,17 @@ def test_table4_point_detection():
     assert is_table4_point(load_config("configs/paper.yaml"))
     assert not is_table4_point(load_config(SMALL))
     assert PAPER_F2 == {True: 0.5389, False: 0.1299}
+
+
+def test_write_mission_figures_public_api(tmp_path):
+    # the NSGA-II report calls it; per-agent maps (fusion none) and no recorded paths must work
+    from csc_env.plots import write_mission_figures
+
+    cfg = load_config(SMALL, overrides={"fusion.mode": "none"})
+    res = run_missions(cfg, make_policy("gradient", cfg), world_seeds=[1, 2], record_paths=False)
+    files = write_mission_figures(res, tmp_path / "fig", prefix="best_", title="t")
+    assert [f.name for f in files] == ["best_paths.png", "best_uncertainty.png",
+                                       "best_uncertainty.csv"]
+    assert all(f.stat().st_size > 0 for f in files)
+    with pytest.raises(ValueError, match="paths"):
+        write_mission_figures(res, tmp_path / "fig", gif=True)
