@@ -291,6 +291,27 @@ class CSCConfig(_Frozen):
         return load_config(config_to_dict(self), overrides=overrides)
 
 
+def _field_bounds(loc: tuple) -> dict:
+    """Both bounds (``ge``/``gt``/``le``/``lt``) declared on the field at a validation path."""
+    model: Any = CSCConfig
+    info = None
+    for part in loc:
+        if isinstance(part, int) or model is None:
+            continue
+        fields = getattr(model, "model_fields", None)
+        if not fields or part not in fields:
+            return {}
+        info = fields[part]
+        ann = info.annotation
+        model = ann if isinstance(ann, type) and issubclass(ann, BaseModel) else None
+    out = {}
+    for m in getattr(info, "metadata", ()):
+        for key in ("ge", "gt", "le", "lt"):
+            if getattr(m, key, None) is not None:
+                out[key] = getattr(m, key)
+    return out
+
+
 def _format_error(err: ValidationError) -> str:
     lines = []
     for e in err.errors():
@@ -300,8 +321,9 @@ def _format_error(err: ValidationError) -> str:
             msg = "unknown key"
         ctx = e.get("ctx") or {}
         if "ge" in ctx or "gt" in ctx or "le" in ctx or "lt" in ctx:
-            lo = f"[{ctx['ge']}" if "ge" in ctx else (f"({ctx['gt']}" if "gt" in ctx else "(-inf")
-            hi = f"{ctx['le']}]" if "le" in ctx else (f"{ctx['lt']})" if "lt" in ctx else "inf)")
+            bounds = _field_bounds(e["loc"]) or ctx
+            lo = f"[{bounds['ge']}" if "ge" in bounds else (f"({bounds['gt']}" if "gt" in bounds else "(-inf")
+            hi = f"{bounds['le']}]" if "le" in bounds else (f"{bounds['lt']})" if "lt" in bounds else "inf)")
             msg = f"{msg} (allowed range {lo}, {hi})"
         inp = e.get("input")
         shown = "" if e["type"] == "extra_forbidden" or isinstance(inp, dict) else f", got {inp!r}"
