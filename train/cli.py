@@ -28,6 +28,11 @@ def _evaluate(args) -> int:
 
     from .evaluate import evaluate_policies, markdown_table, write_results
 
+    import torch
+
+    # one thread: matmul reduction order, hence every learned action, is then the same on every
+    # machine and run (with 2 threads f2 can differ in the 6th digit)
+    torch.set_num_threads(1)
     cfg = load_config(args.config)
     specs = [s for s in args.policies.split(",") if s.strip()]
     res = evaluate_policies(cfg, specs, worlds=args.worlds, first_world_seed=args.first_world,

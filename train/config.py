@@ -28,6 +28,8 @@ class PPOHyper(_Frozen):
     """Hyperparameters passed to ``stable_baselines3.PPO`` (names as in SB3)."""
 
     learning_rate: float = Field(3e-4, gt=0, le=1)
+    lr_schedule: str = Field("constant", pattern="^(constant|linear)$",
+                             description="linear: learning_rate * (1 - timesteps / total_timesteps)")
     n_steps: int = Field(60, ge=1, le=100_000, description="steps per env (agent) per rollout")
     batch_size: int = Field(1920, ge=2, description="minibatch size (agent-steps)")
     n_epochs: int = Field(5, ge=1, le=100)

@@ -119,10 +119,16 @@ def evaluate_model(model, env_cfg, world_seeds) -> dict:
             "detections_sd": float(det.std(ddof=1)) if len(det) > 1 else 0.0}
 
 
+#: Not saved in checkpoints: the last rollout observation (256 x 1834 floats, 1.9 MB) and
+#: friends. Loading resets the env anyway (SB3 ``load(force_reset=True)``).
+_CHECKPOINT_EXCLUDE = ("_last_obs", "_last_original_obs", "_last_episode_starts")
+
+
 def _save_model(model, path: Path) -> None:
     """``model.save`` through an atomic write: a checkpoint is whole or absent."""
     with atomic_write(path, "wb") as fh:
-        model.save(fh)
+        model.save(fh, exclude=list(_CHECKPOINT_EXCLUDE))
+    os.chmod(path, 0o644)  # mkstemp files are 0600; checkpoints are for sharing
 
 
 def _make_callback(run: Path, tc: TrainConfig, env_cfg, base_env, state: dict, total: int,
@@ -211,6 +217,16 @@ def _make_callback(run: Path, tc: TrainConfig, env_cfg, base_env, state: dict, t
     return RunCallback()
 
 
+class _LinearSchedule:
+    """``lr(progress_remaining) = lr0 * progress_remaining`` (picklable, so checkpoints keep it)."""
+
+    def __init__(self, lr0: float):
+        self.lr0 = float(lr0)
+
+    def __call__(self, progress_remaining: float) -> float:
+        return self.lr0 * max(0.0, float(progress_remaining))
+
+
 def _csv_format(path: Path):
     from stable_baselines3.common.logger import CSVOutputFormat
 
@@ -285,8 +301,9 @@ def train(args: Args):
     else:
         from .policies import policy_kwargs
 
+        lr = p.learning_rate if p.lr_schedule == "constant" else _LinearSchedule(p.learning_rate)
         model = PPO(
-            "MlpPolicy", venv, learning_rate=p.learning_rate, n_steps=p.n_steps,
+            "MlpPolicy", venv, learning_rate=lr, n_steps=p.n_steps,
             batch_size=p.batch_size, n_epochs=p.n_epochs, gamma=p.gamma, gae_lambda=p.gae_lambda,
             clip_range=p.clip_range, ent_coef=p.ent_coef, vf_coef=p.vf_coef,
             max_grad_norm=p.max_grad_norm, target_kl=p.target_kl,
