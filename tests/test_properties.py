@@ -93,7 +93,10 @@ def test_invariants_over_random_configs_and_actions(cfg, data):
         want = ref.voronoi_owner(sim.pos, sim.team_members, lay.team_sizes, lay.rects, g)
         np.testing.assert_array_equal(sim.voronoi_owner(), want)
     m = sim.metrics(0)
-    assert np.isfinite(m.f2) and -1e-12 <= m.f2 <= 1 + 1e-12
+    # f2 = 1 - Phi(t_f) / Phi_O(0) with 0 < phi <= 1; it may be negative: a look that moves a
+    # confident prior cell towards P = 1/2 raises its uncertainty
+    lo = 1.0 - g.nx * g.ny / sim.region_phi_sum0[0]
+    assert np.isfinite(m.f2) and lo - 1e-12 <= m.f2 <= 1 + 1e-12
     assert np.all(m.ratio >= 0)
 
 

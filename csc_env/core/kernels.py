@@ -126,6 +126,13 @@ def sense_shared(step, keys, pos, team_of_agent, rects, dx, dy, r2, target_id, p
             iy0, iy1 = _bbox(y, rects[t, 2], rects[t, 3], dy, r)
             v_hit = scale[t] * inc_hit
             v_miss = scale[t] * inc_miss
+            # phi factors of one look on the positive / negative side of Q = 0; used only when
+            # Q stays at least |v| away from 0 (so phi stays < 1 under rounding)
+            a_min = max(abs(v_hit), abs(v_miss))
+            f_pos_hit = math.exp(-k_phi * v_hit)
+            f_pos_miss = math.exp(-k_phi * v_miss)
+            f_neg_hit = math.exp(k_phi * v_hit)
+            f_neg_miss = math.exp(k_phi * v_miss)
             h = agent_stream(key, step, i)
             n_look = 0
             acc = 0.0
@@ -145,17 +152,28 @@ def sense_shared(step, keys, pos, team_of_agent, rects, dx, dy, r2, target_id, p
                         n_look += 1
                         tid = target_id[b, iy, ix]
                         u = cell_uniform(h, iy * nx + ix)
-                        if u < (p if tid >= 0 else q):
-                            qv = log_odds[b, iy, ix] + v_hit
+                        q_old = log_odds[b, iy, ix]
+                        hit = u < (p if tid >= 0 else q)
+                        if hit:
+                            qv = q_old + v_hit
                             if tid >= 0 and first_sight[b, tid] < 0:
                                 first_sight[b, tid] = step
                         else:
-                            qv = log_odds[b, iy, ix] + v_miss
+                            qv = q_old + v_miss
                         log_odds[b, iy, ix] = qv
-                        # uncertainty (eq. 6) after every look: the deltas of a cell seen
-                        # by several agents telescope to its final value
-                        new = math.exp(-k_phi * abs(qv))
-                        acc += new - phi[b, iy, ix]
+                        # uncertainty (eq. 6) after every look (the deltas of a cell seen by
+                        # several agents telescope to its final value). Away from Q = 0,
+                        # exp(-k|Q + v|) = exp(-k|Q|) exp(-+k v): one multiplication
+                        old = phi[b, iy, ix]
+                        if qv >= a_min:
+                            new = old * (f_pos_hit if hit else f_pos_miss) if q_old > 0.0 \
+                                else math.exp(-k_phi * qv)
+                        elif qv <= -a_min:
+                            new = old * (f_neg_hit if hit else f_neg_miss) if q_old < 0.0 \
+                                else math.exp(k_phi * qv)
+                        else:
+                            new = math.exp(-k_phi * abs(qv))
+                        acc += new - old
                         phi[b, iy, ix] = new
             looks[b, i] = n_look
             team_phi_sum[b, t] += acc
