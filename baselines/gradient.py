@@ -43,7 +43,8 @@ def exact_turn_rate(pos: np.ndarray, heading: np.ndarray, centroid: np.ndarray,
     """
     d = centroid - pos
     err = wrap_angle(np.arctan2(d[..., 1], d[..., 0]) - heading)
-    u = np.clip(err / dt, -turn_rate_max, turn_rate_max)
+    # np.minimum/maximum instead of np.clip: same result, a few microseconds less per step
+    u = np.minimum(np.maximum(err / dt, -turn_rate_max), turn_rate_max)
     return np.where(np.isfinite(u), u, 0.0)
 
 
@@ -115,8 +116,7 @@ class GradientPolicy(Policy):
         return cls(solver=c.solver, iterations=c.gradient_iterations, step=c.gradient_step)
 
     def act(self, sim: Simulation, obs: Optional[np.ndarray] = None) -> np.ndarray:
-        mass, centroid = sim.voronoi_moments()
-        centroid = np.where((mass > 0)[..., None], centroid, np.nan)
+        _, centroid = sim.voronoi_moments()  # NaN where A_i = 0 (empty cell): u = 0
         umax = sim.cfg.uav.turn_rate_max_rad_s
         if self.solver == "exact":
             return exact_turn_rate(sim.pos, sim.heading, centroid, sim.dt, umax)
