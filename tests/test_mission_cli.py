@@ -161,3 +161,32 @@ def test_write_mission_figures_public_api(tmp_path):
     assert all(f.stat().st_size > 0 for f in files)
     with pytest.raises(ValueError, match="paths"):
         write_mission_figures(res, tmp_path / "fig", gif=True)
+
+
+def _table4(worlds, fusion="consensus"):
+    cfg = load_config("configs/paper.yaml", overrides={"fusion.mode": fusion})
+    out = {}
+    for seg in (True, False):
+        res = run_missions(cfg, make_policy("gradient", cfg), segregated=seg, world_seeds=worlds,
+                           policy_seed=0, record_paths=False)
+        out[seg] = np.array([m.f2 for m in res.metrics])
+    return out
+
+
+def test_table4_segregation_wins_tiny_budget():
+    # 3 paper-scale worlds: segregation removes well over twice the uncertainty, every world
+    f2 = _table4([0, 1, 2])
+    assert np.all(f2[True] > 2 * np.maximum(f2[False], 0.0))
+    assert 0.35 < f2[True].mean() < 0.65
+
+
+@pytest.mark.slow
+def test_table4_headline_numbers_over_30_worlds():
+    # the paper: 53.89 % segregated, 12.99 % not (Table 4 point, consensus fusion)
+    f2 = _table4(list(range(30)))
+    assert abs(100 * f2[True].mean() - 53.89) <= 5.0
+    assert abs(100 * f2[False].mean() - 12.99) <= 5.0
+    assert f2[True].mean() / f2[False].mean() > 2.5
+    # with sum fusion the advantage vanishes: both remove almost everything
+    s = _table4(list(range(30)), fusion="sum")
+    assert abs(s[True].mean() - s[False].mean()) < 0.02 and s[False].mean() > 0.95
