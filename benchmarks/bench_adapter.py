@@ -7,8 +7,9 @@ auto-reset; no PPO update) on the small config, one torch thread, side by side:
 * ``supersuit``: ``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1(B, num_cpus=0)`` over
   the PettingZoo env (:mod:`train.supersuit_env`).
 
-Also prints a breakdown for the batched adapter: env step alone (observations included) and
-policy forward alone. Results go to ``benchmarks/results/bench_adapter.json``.
+Also the bare acting loop (sample actions for all agents in one forward, step the env; no
+rollout buffer) through both, and for the batched adapter the env step alone (observations
+included) and the policy forward alone. Results go to ``benchmarks/results/bench_adapter.json``.
 
 Usage::
 
@@ -57,6 +58,23 @@ def collect_rate(venv, n_steps: int, rollouts: int) -> float:
     return rollouts * n_steps * venv.num_envs / dt
 
 
+def act_loop_rate(venv, steps: int) -> float:
+    """Agent-steps/s of the bare acting loop: sample actions for all agents, step the env.
+
+    Policy inference (one batched forward over all ``B * N`` agents, with sampling) is
+    included; SB3's rollout-buffer bookkeeping is not.
+    """
+    model = _ppo(venv, 60)
+    obs = venv.reset()
+    with torch.no_grad():
+        for _ in range(3):
+            obs, *_ = venv.step(model.policy(torch.as_tensor(obs))[0].numpy())
+        t = time.perf_counter()
+        for _ in range(steps):
+            obs, *_ = venv.step(model.policy(torch.as_tensor(obs))[0].numpy())
+    return steps * venv.num_envs / (time.perf_counter() - t)
+
+
 def breakdown(venv, steps: int) -> dict:
     """Env step alone (zero actions) and policy forward alone, agent-steps/s."""
     venv.reset()
@@ -101,18 +119,22 @@ def main(argv=None) -> int:
     res["obs_size"] = int(venv.observation_space.shape[0])
     res["num_envs"] = venv.num_envs
     res["batched_collect"] = collect_rate(venv, n_steps, args.rollouts)
+    res["batched_act_loop"] = act_loop_rate(venv, 2 * n_steps)
     res["batched_breakdown"] = breakdown(venv, 30)
-    print(f"batched adapter : {res['batched_collect']:>10,.0f} agent-steps/s "
-          f"(env step alone {res['batched_breakdown']['env_step']:,.0f}, "
-          f"policy forward alone {res['batched_breakdown']['policy_forward']:,.0f})")
+    print("agent-steps/s        SB3 collect_rollouts   act loop (env + policy)")
+    print(f"batched adapter      {res['batched_collect']:>20,.0f}   {res['batched_act_loop']:>23,.0f}")
     if not args.skip_supersuit:
         from train.supersuit_env import make_supersuit_vec_env
 
         ss = make_supersuit_vec_env(cfg, n_copies=args.copies, seed=0)
         res["supersuit_collect"] = collect_rate(ss, n_steps, max(1, args.rollouts // 2))
-        print(f"SuperSuit       : {res['supersuit_collect']:>10,.0f} agent-steps/s")
-        res["speedup"] = res["batched_collect"] / res["supersuit_collect"]
-        print(f"speed-up        : {res['speedup']:.1f}x")
+        res["supersuit_act_loop"] = act_loop_rate(ss, n_steps)
+        print(f"SuperSuit            {res['supersuit_collect']:>20,.0f}   {res['supersuit_act_loop']:>23,.0f}")
+        res["speedup_collect"] = res["batched_collect"] / res["supersuit_collect"]
+        res["speedup_act_loop"] = res["batched_act_loop"] / res["supersuit_act_loop"]
+        print(f"speed-up             {res['speedup_collect']:>19.1f}x   {res['speedup_act_loop']:>22.1f}x")
+    print(f"batched breakdown: env step alone {res['batched_breakdown']['env_step']:,.0f}, "
+          f"policy forward alone {res['batched_breakdown']['policy_forward']:,.0f} agent-steps/s")
     write_json(args.out, res)
     print(f"wrote {args.out}")
     return 0

@@ -116,6 +116,15 @@ def markdown_table(summary: list) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _short(spec: str) -> str:
+    """``ppo:runs/x/best.zip`` -> ``ppo:x/best`` for axis labels."""
+    name, _, arg = spec.partition(":")
+    if not arg:
+        return spec
+    p = Path(arg)
+    return f"{name}:{p.parent.name + '/' if p.parent.name else ''}{p.stem}"
+
+
 def _plot(result: dict, path: Path, title: str) -> None:
     import matplotlib
 
@@ -134,10 +143,10 @@ def _plot(result: dict, path: Path, title: str) -> None:
         for i, n in enumerate(names):
             v = [r[key] for r in result["rows"] if r["policy"] == n]
             ax.plot(np.full(len(v), i) + np.linspace(-0.2, 0.2, len(v)), v, ".", color="k", ms=3)
-            ax.annotate(f"{mean[i]:.3g}", (i, mean[i]), ha="center", va="bottom", fontsize=8,
-                        xytext=(0, 2), textcoords="offset points")
-        ax.set_xticks(x, [n if len(n) < 18 else "…" + n[-16:] for n in names], rotation=20,
-                      ha="right", fontsize=8)
+            ax.annotate(f"{mean[i]:.3g}", (i, mean[i] + sd[i]), ha="center", va="bottom",
+                        fontsize=8, xytext=(0, 3), textcoords="offset points")
+        ax.set_xticks(x, [_short(n) for n in names], rotation=20, ha="right", fontsize=8)
+        ax.margins(y=0.12)
         ax.set_ylabel(label)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
