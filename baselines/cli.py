@@ -108,10 +108,14 @@ def simulate(args) -> int:
     policy = _check_policy(args.policy, cfg)
     segregated = False if args.no_segregation else cfg.mission.segregated
     world_seed = cfg.world_seed if args.world_seed is None else args.world_seed
-    if world_seed < 0:
-        from csc_env.config import ConfigError
+    from csc_env.config import ConfigError
 
+    if world_seed < 0:
         raise ConfigError(f"--world-seed must be >= 0, got {world_seed}")
+    if args.policy_seed < 0:
+        raise ConfigError(f"--policy-seed must be >= 0, got {args.policy_seed}")
+    if args.gif_every < 1:
+        raise ConfigError(f"--gif-every must be >= 1, got {args.gif_every}")
     frames: list = []
 
     def keep_frame(sim):
@@ -310,6 +314,10 @@ def compare(args) -> int:
         raise ConfigError(f"--worlds must be >= 1, got {args.worlds}")
     if args.workers < 1:
         raise ConfigError(f"--workers must be >= 1, got {args.workers}")
+    if args.first_world < 0:
+        raise ConfigError(f"--first-world must be >= 0, got {args.first_world}")
+    if args.policy_seed < 0:
+        raise ConfigError(f"--policy-seed must be >= 0, got {args.policy_seed}")
     policies = [p.strip() for p in args.policies.split(",") if p.strip()]
     fusions = [f.strip() for f in args.fusion.split(",") if f.strip()]
     if not policies:

@@ -37,6 +37,8 @@ class RandomPolicy(Policy):
 
     def reset(self, sim: Simulation, seed: Optional[int] = None) -> None:
         base = 0 if seed is None else int(seed)
+        if base < 0:
+            raise ValueError(f"RandomPolicy: seed must be >= 0, got {seed}")
         # user-supplied worlds have no seed: key them as 0, seeded worlds as seed + 1
         keys = [(0 if w is None else int(w) + 1, int(z)) for w, z in zip(sim.world_seeds,
                                                                         sim.sensor_seeds)]

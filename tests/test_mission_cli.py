@@ -66,6 +66,10 @@ def test_simulate_bad_input(tmp_path, capsys):
     assert "uav.altitude_m" in capsys.readouterr().err
     assert main(["simulate", "--config", SMALL, "--set", "nonsense", "--out", str(tmp_path)]) == 2
     assert main(["simulate", "--config", "no/such.yaml", "--out", str(tmp_path)]) == 2
+    assert main(["simulate", "--config", SMALL, "--world-seed", "-1", "--out", str(tmp_path)]) == 2
+    assert main(["simulate", "--config", SMALL, "--gif", "--gif-every", "0", "--out",
+                 str(tmp_path)]) == 2
+    assert "--gif-every" in capsys.readouterr().err
     assert not (tmp_path / "metrics.json").exists()
 
 
