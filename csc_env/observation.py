@@ -35,11 +35,12 @@ N_STATE = 6
 @njit(cache=True)
 def _obs_kernel(pos, heading, log_odds, phi, log_odds0, phi0, map_of_agent, team_of_agent,
                 members, n_members, rects, dx, dy, nx, ny, K, coarse, coarse_of_agent,
-                width, height, speed_ratio, remaining, out):
+                width, height, speed_ratio, remaining, use_prob, prob, prob0, out):
     """Fill ``out (B, N, size)`` (float32): rotated windows, coarse summaries, own state.
 
-    ``phi`` is read from the maps (``exp(-k_phi |Q|)``, eq. 6, kept by the core), ``P`` is
-    ``1 / (1 + e^Q)``: one ``exp`` per window sample.
+    ``phi`` is read from the maps (``exp(-k_phi |Q|)``, eq. 6, kept by the core); ``P`` is
+    read from the float32 maps ``prob, prob0`` if ``use_prob``, else ``1 / (1 + e^Q)`` per
+    sample.
     """
     nb, na = pos.shape[0], pos.shape[1]
     half = (K - 1) // 2
@@ -50,7 +51,7 @@ def _obs_kernel(pos, heading, log_odds, phi, log_odds0, phi0, map_of_agent, team
     for b in range(nb):
         for i in range(na):
             o = out[b, i]
-            for n in range(off_c):
+            for n in range(3 * kk, off_c):  # teammates channel; the others are all written
                 o[n] = 0.0
             x = pos[b, i, 0]
             y = pos[b, i, 1]
@@ -69,22 +70,28 @@ def _obs_kernel(pos, heading, log_odds, phi, log_odds0, phi0, map_of_agent, team
                     sd = (col - half) * dx  # rightward offset (m)
                     px = x + f * c + sd * s
                     py = y + f * s - sd * c
-                    if px < 0.0 or py < 0.0:
-                        continue
+                    n = r * K + col
                     ix = int(px / dx)
                     iy = int(py / dy)
-                    if ix >= nx or iy >= ny:
+                    if px < 0.0 or py < 0.0 or ix >= nx or iy >= ny:
+                        o[n] = 0.0  # outside the region: phi, P and the mask are 0
+                        o[kk + n] = 0.0
+                        o[2 * kk + n] = 0.0
                         continue
-                    n = r * K + col
                     if rx0 <= ix < rx1 and ry0 <= iy < ry1:
-                        qv = qa[iy, ix]
                         o[n] = pa[iy, ix]
                         o[2 * kk + n] = 1.0
+                        if use_prob:
+                            o[kk + n] = prob[b, m, iy, ix]
+                        else:
+                            o[kk + n] = _ONE32 / (_ONE32 + math.exp(np.float32(qa[iy, ix])))
                     else:
-                        qv = q0[iy, ix]
                         o[n] = p0[iy, ix]
-                    # float32 exp: the observation is float32 anyway
-                    o[kk + n] = _ONE32 / (_ONE32 + math.exp(np.float32(qv)))
+                        o[2 * kk + n] = 0.0
+                        if use_prob:
+                            o[kk + n] = prob0[b, iy, ix]
+                        else:
+                            o[kk + n] = _ONE32 / (_ONE32 + math.exp(np.float32(q0[iy, ix])))
             for mm in range(n_members[t]):
                 j = members[t, mm]
                 if j == i:
@@ -112,11 +119,26 @@ def _obs_kernel(pos, heading, log_odds, phi, log_odds0, phi0, map_of_agent, team
 
 
 @njit(cache=True)
-def _coarse_kernel(phi, map_idx, rect_idx, rects, gxs, gys, inv_cnt, out):
+def _refresh_prob(log_odds, q_seen, prob):
+    """``prob = 1 / (1 + e^Q)`` (float32) where ``Q`` changed since the last call (flat views).
+
+    Between two builds only the cells just observed change, so this costs one comparison per
+    cell and one ``exp`` per changed cell. ``q_seen`` starts as NaN (never equal).
+    """
+    for n in range(log_odds.shape[0]):
+        qv = log_odds[n]
+        if qv != q_seen[n]:
+            q_seen[n] = qv
+            prob[n] = _ONE32 / (_ONE32 + math.exp(np.float32(qv)))
+
+
+@njit(cache=True)
+def _coarse_kernel(phi, map_idx, rect_idx, rects, bx, gys, inv_cnt, out):
     """Block means ``out (B, J, G, G)`` of ``phi[b, map_idx[j]]`` over ``rects[rect_idx[j]]``.
 
-    ``gxs[t, ix - ix0]``, ``gys[t, iy - iy0]``: block of each column / row of rect ``t``;
-    ``inv_cnt[t]``: 1 / cells per block (0 for an empty block).
+    Block column ``gx`` of rect ``t`` spans columns ``ix0 + bx[t, gx] <= ix < ix0 + bx[t, gx+1]``;
+    ``gys[t, iy - iy0]`` is the block row of each row; ``inv_cnt[t]``: 1 / cells per block
+    (0 for an empty block).
     """
     nb = phi.shape[0]
     nj = map_idx.shape[0]
@@ -126,12 +148,16 @@ def _coarse_kernel(phi, map_idx, rect_idx, rects, gxs, gys, inv_cnt, out):
         for j in range(nj):
             m = map_idx[j]
             t = rect_idx[j]
-            ix0, ix1, iy0, iy1 = rects[t, 0], rects[t, 1], rects[t, 2], rects[t, 3]
+            ix0, iy0, iy1 = rects[t, 0], rects[t, 2], rects[t, 3]
             acc[:] = 0.0
             for iy in range(iy0, iy1):
                 gy = gys[t, iy - iy0]
-                for ix in range(ix0, ix1):
-                    acc[gy, gxs[t, ix - ix0]] += phi[b, m, iy, ix]
+                row = phi[b, m, iy]
+                for gx in range(G):
+                    sacc = 0.0
+                    for ix in range(ix0 + bx[t, gx], ix0 + bx[t, gx + 1]):
+                        sacc += row[ix]
+                    acc[gy, gx] += sacc
             for gy in range(G):
                 for gx in range(G):
                     out[b, j, gy, gx] = acc[gy, gx] * inv_cnt[t, gy, gx]
@@ -169,17 +195,22 @@ class ObservationBuilder:
         T = len(rects)
         w = rects[:, 1] - rects[:, 0]
         h = rects[:, 3] - rects[:, 2]
-        self._gxs = np.zeros((T, int(w.max())), dtype=np.int64)
+        self._bx = np.zeros((T, G + 1), dtype=np.int64)
         self._gys = np.zeros((T, int(h.max())), dtype=np.int64)
         self._inv_cnt = np.zeros((T, G, G))
         for t in range(T):
             gx = (np.arange(w[t]) * G) // w[t]
             gy = (np.arange(h[t]) * G) // h[t]
-            self._gxs[t, : w[t]] = gx
+            self._bx[t] = np.searchsorted(gx, np.arange(G + 1), side="left")
             self._gys[t, : h[t]] = gy
             cnt = np.outer(np.bincount(gy, minlength=G), np.bincount(gx, minlength=G))
             self._inv_cnt[t] = np.divide(1.0, cnt, out=np.zeros((G, G)), where=cnt > 0)
         self._coarse = None
+        # float32 P maps kept up to date incrementally, when scanning the maps is cheaper than
+        # one exp per window sample (shared maps); per-agent maps are sampled directly
+        cells = sim.n_maps * sim.grid.nx * sim.grid.ny
+        self._use_prob = cells <= 2 * sim.n_agents * self.K * self.K
+        self._prob_for = None  # the (log_odds, log_odds0) arrays the caches belong to
 
     def build(self, out: np.ndarray | None = None) -> np.ndarray:
         """``(B, N, size)`` float32 flat observations (written into ``out`` if given)."""
@@ -197,16 +228,36 @@ class ObservationBuilder:
         nj = len(self._map_idx)
         if self._coarse is None or self._coarse.shape[0] != B:
             self._coarse = np.empty((B, nj, self.G, self.G))
-        _coarse_kernel(sim.phi, self._map_idx, self._rect_idx, lay.rects, self._gxs, self._gys,
+        _coarse_kernel(sim.phi, self._map_idx, self._rect_idx, lay.rects, self._bx, self._gys,
                        self._inv_cnt, self._coarse)
+        if self._use_prob:
+            self._refresh_probabilities()
+            prob, prob0 = self._prob, self._prob0
+        else:
+            prob = np.zeros((1, 1, 1, 1), dtype=np.float32)
+            prob0 = np.zeros((1, 1, 1), dtype=np.float32)
         _obs_kernel(sim.pos, sim.heading, sim.log_odds, sim.phi, sim.log_odds0, sim.phi0,
                     sim.map_of_agent, lay.team_of_agent, sim.team_members, lay.team_sizes,
                     lay.rects, g.dx, g.dy, g.nx, g.ny, K, self._coarse, self._coarse_of_agent,
                     g.width, g.height, sim.speed / self.speed_max,
-                    (sim.n_steps - sim.k) / sim.n_steps, dst)
+                    (sim.n_steps - sim.k) / sim.n_steps, self._use_prob, prob, prob0, dst)
         if not direct:
             out[...] = dst
         return out
+
+    def _refresh_probabilities(self) -> None:
+        sim = self.sim
+        if self._prob_for is None or self._prob_for[0] is not sim.log_odds \
+                or self._prob_for[1] is not sim.log_odds0:
+            # new maps (a reset): start the caches afresh
+            self._prob_for = (sim.log_odds, sim.log_odds0)
+            self._q_seen = np.full(sim.log_odds.shape, np.nan)
+            self._prob = np.empty(sim.log_odds.shape, dtype=np.float32)
+            self._q0_seen = np.full(sim.log_odds0.shape, np.nan)
+            self._prob0 = np.empty(sim.log_odds0.shape, dtype=np.float32)
+            _refresh_prob(sim.log_odds0.reshape(-1), self._q0_seen.reshape(-1),
+                          self._prob0.reshape(-1))
+        _refresh_prob(sim.log_odds.reshape(-1), self._q_seen.reshape(-1), self._prob.reshape(-1))
 
     def split(self, flat: np.ndarray) -> dict:
         """Views of a flat observation ``(..., size)`` as the ``Dict`` parts."""
