@@ -102,6 +102,8 @@ def test_train_save_load_predict_resume_batched(tmp_path):
     assert (run / "progress_from_640.csv").is_file() and (run / "progress.csv").is_file()
     with pytest.raises(ConfigError, match="already holds a run"):
         train(Args(config=cfg_path, name="r", runs_dir=str(tmp_path), progress=False))
+    with pytest.raises(ConfigError, match="cannot change"):
+        train(Args(resume=str(run), seed=9, progress=False))
     with pytest.raises(ConfigError, match="no run"):
         train(Args(resume=str(tmp_path / "nope"), progress=False))
 
@@ -151,3 +153,27 @@ def test_csc_train_command_subprocess(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "csc_env.cli", "train", "--config",
                           str(tmp_path / "missing.yaml")], capture_output=True, text=True, cwd=ROOT)
     assert bad.returncode == 2 and "not found" in bad.stderr
+
+
+@pytest.mark.slow
+def test_ppo_learns_beyond_random_on_held_out_worlds(tmp_path):
+    """About 300k agent-steps (a minute on one core) lift f2 above the random policy's."""
+    from baselines import make_policy
+    from csc_env.mission import run_missions
+    from train.ppo import Args, train
+
+    cfg_path = _tiny(tmp_path, env_overrides={}, n_copies=16, total_timesteps=307_200,
+                     ppo={"n_steps": 60, "batch_size": 1920, "n_epochs": 5, "net_arch": [64, 64]},
+                     eval={"every_steps": 153_600, "worlds": 4, "first_world_seed": 20_000},
+                     checkpoint_every_steps=10**7)
+    cfg_path_tree = yaml.safe_load(open(cfg_path))
+    cfg_path_tree["ppo"]["reward_scale"] = 10.0
+    open(cfg_path, "w").write(yaml.safe_dump(cfg_path_tree))
+    train(Args(config=cfg_path, name="learn", runs_dir=str(tmp_path), progress=False))
+    cfg = load_config(SMALL)
+    seeds = list(range(40, 48))
+    learned = run_missions(cfg, make_policy(f"ppo:{tmp_path / 'learn' / 'best.zip'}", cfg),
+                           world_seeds=seeds, record_paths=False).mean("f2")
+    rand = run_missions(cfg, make_policy("random", cfg), world_seeds=seeds, policy_seed=0,
+                        record_paths=False).mean("f2")
+    assert learned > rand + 0.05

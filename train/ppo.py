@@ -262,6 +262,9 @@ def train(args: Args):
     from stable_baselines3.common.logger import Logger, make_output_format
 
     if args.resume is not None:
+        if args.seed is not None or args.adapter is not None:
+            raise ConfigError("--resume continues a run with its own config; --seed and --adapter "
+                              "cannot change it (start a new run with --name instead)")
         run = _resolve_run(args)
         saved = yaml.safe_load((run / "config.yaml").read_text())
         tc = TrainConfig.model_validate(saved["train"])
