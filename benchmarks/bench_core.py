@@ -15,9 +15,9 @@ counted) and reports, for ``configs/paper.yaml`` and ``configs/small.yaml``, seg
 * for small.yaml also a batch of ``--batch`` copies (the RL adapter's shape): core step and
   observation build per batch, and agent-steps/s of core + observations.
 
-Each number is the median over ``--repeats`` missions of the mean time per step (after a
-warm-up mission that compiles the numba kernels); the machine may be shared, so the minimum
-is printed too. Run with one thread::
+Each number is the median over all steps of ``--repeats`` missions (after a warm-up mission
+that compiles the numba kernels) of the time of one step; the mean is printed beside the core
+time (it includes the start-up steps and any preemption on a shared machine). Run with one thread::
 
     OMP_NUM_THREADS=1 python benchmarks/bench_core.py
     OMP_NUM_THREADS=1 python benchmarks/bench_core.py --repeats 7 --json results/bench_core.json
@@ -124,8 +124,8 @@ class NumpyStep:
         return sums, mass, cen
 
 
-def _median_min(xs):
-    return float(np.median(xs)), float(np.min(xs))
+def _median_mean(xs):
+    return float(np.median(xs)), float(np.mean(xs))
 
 
 def bench_config(name, segregated, repeats, batch=None):
@@ -141,46 +141,39 @@ def bench_config(name, segregated, repeats, batch=None):
     lay, g = sim.layout, sim.grid
     n_steps = sim.n_steps
 
-    def mission(measure_brute=False, with_obs=True):
+    def mission(measure_brute=False):
+        """Per-step times (s) of one mission: step, voronoi, obs, brute."""
         sim.reset(world_seeds=list(range(B)), sensor_seeds=list(range(B)))
-        t_step = t_vor = t_obs = t_brute = 0.0
+        times = np.zeros((n_steps, 4))
         _, cen = sim.voronoi_moments()
         out = np.empty((B, sim.n_agents, builder.size), dtype=np.float32)
         bufs = [np.empty((B, sim.n_agents)) for _ in range(3)]
-        for _ in range(n_steps):
+        for k in range(n_steps):
             u = turn_to_centroid(sim.pos, sim.heading, cen, sim.dt, umax)
             t0 = time.perf_counter()
             sim.step(u)
             t1 = time.perf_counter()
             _, cen = sim.voronoi_moments()
             t2 = time.perf_counter()
-            t_step += t1 - t0
-            t_vor += t2 - t1
-            if with_obs:
-                t3 = time.perf_counter()
-                builder.build(out)
-                t_obs += time.perf_counter() - t3
+            builder.build(out)
+            t3 = time.perf_counter()
+            times[k, :3] = (t1 - t0, t2 - t1, t3 - t2)
             if measure_brute:
-                t4 = time.perf_counter()
                 kernels.voronoi_moments_bruteforce(sim.pos, sim.phi, sim.map_of_agent,
                                                    sim.team_members, lay.team_sizes, lay.rects,
                                                    g.dx, g.dy, *bufs)
-                t_brute += time.perf_counter() - t4
-        k = n_steps
-        return t_step / k, t_vor / k, t_obs / k, t_brute / k
+                times[k, 3] = time.perf_counter() - t3
+        return times
 
     mission(measure_brute=True)  # warm-up: compile / load the numba caches
-    runs = [mission(measure_brute=(r == 0)) for r in range(repeats)]
-    step_us = [r[0] * 1e6 for r in runs]
-    vor_us = [r[1] * 1e6 for r in runs]
-    core_us = [(r[0] + r[1]) * 1e6 for r in runs]
-    obs_us = [r[2] * 1e6 for r in runs]
+    t = np.concatenate([mission(measure_brute=True) for _ in range(repeats)]) * 1e6
+    core = t[:, 0] + t[:, 1]
     row = {
         "config": name, "segregated": segregated, "batch": B, "agents": sim.n_agents,
-        "cells": g.nx * g.ny, "steps": n_steps,
-        "core_us": _median_min(core_us), "step_us": _median_min(step_us),
-        "voronoi_us": _median_min(vor_us), "voronoi_brute_us": runs[0][3] * 1e6,
-        "obs_us": _median_min(obs_us),
+        "cells": g.nx * g.ny, "steps": n_steps, "missions": repeats,
+        "core_us": _median_mean(core), "step_us": _median_mean(t[:, 0]),
+        "voronoi_us": _median_mean(t[:, 1]), "voronoi_brute_us": _median_mean(t[:, 3]),
+        "obs_us": _median_mean(t[:, 2]),
     }
     c = row["core_us"][0]
     row["core_steps_per_s"] = 1e6 / c
@@ -192,14 +185,12 @@ def bench_config(name, segregated, repeats, batch=None):
             sim.reset(world_seeds=[0], sensor_seeds=[0])
             base.reset()
             cen = np.full((sim.n_agents, 2), np.nan)
-            t = 0.0
             for _ in range(n_steps):
                 u = turn_to_centroid(base.pos, base.heading, cen, sim.dt, umax)
                 t0 = time.perf_counter()
                 _, _, cen = base.step(u)
-                t += time.perf_counter() - t0
-            times.append(t / n_steps * 1e6)
-        row["numpy_us"] = _median_min(times)
+                times.append((time.perf_counter() - t0) * 1e6)
+        row["numpy_us"] = _median_mean(np.array(times))
         row["speedup"] = row["numpy_us"][0] / c
     return row
 
@@ -216,7 +207,7 @@ def main(argv=None):
             ("small.yaml", True, None), ("small.yaml", False, None),
             ("small.yaml", True, args.batch)]
     rows = [bench_config(n, s, args.repeats, b) for n, s, b in tqdm(jobs, desc="bench_core")]
-    hdr = (f"{'config':<11} {'seg':>3} {'B':>3} {'N':>3} {'core us':>9} {'(min)':>7} "
+    hdr = (f"{'config':<11} {'seg':>3} {'B':>3} {'N':>3} {'core us':>9} {'(mean)':>7} "
            f"{'step':>7} {'voronoi':>8} {'brute':>8} {'numpy us':>9} {'x':>6} {'obs us':>8} "
            f"{'core st/s':>9} {'agent st/s':>11}")
     print(hdr)
@@ -225,11 +216,11 @@ def main(argv=None):
         sp = f"{r['speedup']:6.1f}" if "speedup" in r else f"{'-':>6}"
         print(f"{r['config']:<11} {'yes' if r['segregated'] else 'no':>3} {r['batch']:>3} "
               f"{r['agents']:>3} {r['core_us'][0]:9.1f} {r['core_us'][1]:7.1f} "
-              f"{r['step_us'][0]:7.1f} {r['voronoi_us'][0]:8.1f} {r['voronoi_brute_us']:8.1f} "
+              f"{r['step_us'][0]:7.1f} {r['voronoi_us'][0]:8.1f} {r['voronoi_brute_us'][0]:8.1f} "
               f"{npu} {sp} {r['obs_us'][0]:8.1f} {r['core_steps_per_s']:9.0f} "
               f"{r['agent_steps_per_s_core_obs']:11.0f}")
-    print("times per step (batch: per step of all copies); median over missions, (min) = "
-          "fastest mission; agent st/s = agents x copies / (core + obs)")
+    print("us per step (batch: per step of all copies), median over all steps, (mean) beside "
+          "the core time; x = numpy / core; agent st/s = agents x copies / (core + obs)")
     if args.json is not None:
         from csc_env.io import write_json
 

@@ -330,6 +330,7 @@ def _voronoi_pass(pos, phi, map_of_agent, members, n_members, rects, dx, dy,
     e_row = np.empty(nmax)
     hX = np.empty(nmax)
     hC = np.empty(nmax)
+    hfs = np.empty(nmax)
     he1 = np.empty(nmax)
     hbest = np.empty(nmax, dtype=np.int64)
     hflag = np.zeros(nmax, dtype=np.bool_)
@@ -342,8 +343,25 @@ def _voronoi_pass(pos, phi, map_of_agent, members, n_members, rects, dx, dy,
             ix0, ix1 = rects[t, 0], rects[t, 1]
             xlo = (ix0 + 0.5) * dx
             xhi = (ix1 - 0.5) * dx
+            n = 0
             for iy in range(rects[t, 2], rects[t, 3]):
                 yc = (iy + 0.5) * dy
+                # bound on every cell's nearest distance in this row: the previous row's owner
+                # of the cell's run is at most this far (d is convex in x along a run); an
+                # agent with (y_c - y_j)^2 above it is strictly farther than the nearest at
+                # every cell, so it cannot own or tie (the margin covers rounding)
+                dmax = np.inf
+                if n > 0:
+                    dmax = 0.0
+                    for r in range(n):
+                        j = ro[r]
+                        ey = yc - pos[b, j, 1]
+                        ea = (rs[r] + 0.5) * dx - pos[b, j, 0]
+                        eb = (re[r] - 0.5) * dx - pos[b, j, 0]
+                        d = max(ea * ea, eb * eb) + ey * ey
+                        if d > dmax:
+                            dmax = d
+                    dmax = dmax * (1.0 + 1e-9) + 1e-9
                 # ---- the row's lower envelope of lines -2 x_g x + x_g^2 + e_g, by group
                 for k in range(nm):
                     ey = yc - sy[k]
@@ -370,6 +388,8 @@ def _voronoi_pass(pos, phi, map_of_agent, members, n_members, rects, dx, dy,
                             emax = max((xlo - X) * (xlo - X), (xhi - X) * (xhi - X))
                             # fl(E + e1) == fl(E + e2) is possible only this close
                             flag = (e2 - e1) <= 8.0 * _EPS * (emax + e2)
+                    if e1 > dmax:
+                        continue
                     C = X * X + e1
                     while nh >= 2:
                         # drop the last line when its interval [x_ab, x_bc] is empty
@@ -387,6 +407,10 @@ def _voronoi_pass(pos, phi, map_of_agent, members, n_members, rects, dx, dy,
                     hgs[nh] = a0
                     hge[nh] = a1
                     nh += 1
+                # breakpoint estimates first: independent divisions pipeline, while inside
+                # the walk each would wait for the previous one
+                for k in range(nh - 1):
+                    hfs[k] = (hC[k + 1] - hC[k]) / (hX[k + 1] - hX[k]) * half_inv_dx - 0.5
                 # ---- walk the envelope: runs [rs, re) of one owner ro
                 n = 0
                 cur = ix0
@@ -395,7 +419,7 @@ def _voronoi_pass(pos, phi, map_of_agent, members, n_members, rects, dx, dy,
                     tie = False  # exact float tie of lines p and p+1 at cell s-1
                     if p + 1 < nh:
                         q = p + 1
-                        fs = (hC[q] - hC[p]) / (hX[q] - hX[p]) * half_inv_dx - 0.5
+                        fs = hfs[p]
                         if fs < cur - 1.0:
                             s = cur
                         elif fs > ix1:
