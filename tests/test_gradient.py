@@ -213,3 +213,19 @@ def test_gradient_mission_reduces_uncertainty_and_respects_clip():
     for b in range(2):
         m = sim.metrics(b)
         assert m.f2 > 0.3
+
+
+def test_controller_uses_only_its_teams_positions():
+    # teams partition only their own sub-area among their own members: moving team 2's UAV
+    # into the middle of S1 leaves team 1's Voronoi cell, centroid and command unchanged
+    sim = two_agent_sim()
+    sim.phi[:] = 1.0
+    before_m, before_c = sim.voronoi_moments()
+    u_before = GradientPolicy("exact").act(sim)[0, :2].copy()
+    sim.pos[0, 2] = (450.0, 300.0)  # team 2's agent, now inside S1 between team 1's agents
+    after_m, after_c = sim.voronoi_moments()
+    np.testing.assert_array_equal(after_m[0, :2], before_m[0, :2])
+    np.testing.assert_array_equal(after_c[0, :2], before_c[0, :2])
+    np.testing.assert_array_equal(GradientPolicy("exact").act(sim)[0, :2], u_before)
+    # team 2's own cell is still all of S2 (800 x 1000 m), centroid (1600, 500)
+    np.testing.assert_allclose(after_c[0, 2], [1600.0, 500.0])
