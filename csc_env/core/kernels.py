@@ -25,6 +25,7 @@ __all__ = [
     "voronoi_moments",
     "voronoi_moments_bruteforce",
     "voronoi_owner",
+    "voronoi_mass_centroid",
     "unicycle_step",
     "agent_stream",
     "cell_uniform",
@@ -557,6 +558,29 @@ def voronoi_moments(pos, phi, map_of_agent, members, n_members, rects, dx, dy,
     """
     _voronoi_pass(pos, phi, map_of_agent, members, n_members, rects, dx, dy,
                   mass, sum_x, sum_y, np.empty((1, 1, 1), dtype=np.int64), True)
+
+
+@njit(cache=True)
+def voronoi_mass_centroid(pos, phi, map_of_agent, members, n_members, rects, dx, dy,
+                          mass, centroid):
+    """:func:`voronoi_moments` finished: ``mass (B, N) = A_i = sum phi delta`` (eq. 8) and
+    ``centroid (B, N, 2) = C_i`` (eq. 9), NaN where ``A_i = 0`` (one call from Python)."""
+    nb, na = pos.shape[0], pos.shape[1]
+    sx = np.empty((nb, na))
+    sy = np.empty((nb, na))
+    _voronoi_pass(pos, phi, map_of_agent, members, n_members, rects, dx, dy,
+                  mass, sx, sy, np.empty((1, 1, 1), dtype=np.int64), True)
+    area = dx * dy
+    for b in range(nb):
+        for i in range(na):
+            m = mass[b, i]
+            if m > 0.0:
+                centroid[b, i, 0] = sx[b, i] / m
+                centroid[b, i, 1] = sy[b, i] / m
+            else:
+                centroid[b, i, 0] = np.nan
+                centroid[b, i, 1] = np.nan
+            mass[b, i] = m * area
 
 
 @njit(cache=True)

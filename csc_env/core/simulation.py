@@ -342,17 +342,13 @@ class Simulation:
             ``C_i = (1/A_i) sum_{V_i} mu_c phi delta``; the centroid is NaN where ``A_i = 0``.
         """
         B, N = self.batch, self.n_agents
-        mom = np.empty((3, B, N))
+        mass = np.empty((B, N))
+        centroid = np.empty((B, N, 2))
         lay = self.layout
-        kernels.voronoi_moments(self.pos, self.phi, self.map_of_agent, self.team_members,
-                                lay.team_sizes, lay.rects, self.grid.dx, self.grid.dy,
-                                mom[0], mom[1], mom[2])
-        mass = mom[0]
-        centroid = np.full((B, N, 2), np.nan)
-        ok = mass > 0
-        centroid[ok, 0] = mom[1][ok] / mass[ok]
-        centroid[ok, 1] = mom[2][ok] / mass[ok]
-        return mass * self.grid.cell_area, centroid
+        kernels.voronoi_mass_centroid(self.pos, self.phi, self.map_of_agent, self.team_members,
+                                      lay.team_sizes, lay.rects, self.grid.dx, self.grid.dy,
+                                      mass, centroid)
+        return mass, centroid
 
     def voronoi_owner(self) -> np.ndarray:
         """``(B, ny, nx)`` int: the agent whose Voronoi cell (within its team's sub-area) each
