@@ -12,9 +12,7 @@ command, batch or worker flew it.
 
 from __future__ import annotations
 
-import argparse
 import csv
-import json
 import platform
 import sys
 import time
