@@ -3,11 +3,24 @@
 Every kernel has a plain reference twin in ``tests/reference.py`` and a test holding the two
 equal. Arrays carry the batch axis first: ``pos (B, N, 2)``, maps ``(B, M, ny, nx)``.
 
+* :func:`unicycle_step`: the kinematics (sec. 2, eq. 10), twin of
+  :func:`csc_env.core.models.unicycle_step`.
+* :func:`sense_shared`: sense, fuse and update ``phi`` for teams that share one map (the
+  fully connected consensus / sum fast path); :func:`sense_per_agent`: the looks of every agent
+  into increment maps, for the general fusion done in :class:`~csc_env.core.Simulation`.
+* :func:`voronoi_moments` / :func:`voronoi_mass_centroid` / :func:`voronoi_owner`: the Voronoi
+  partition of each team's sub-area by row envelopes (each agent owns one contiguous run of a
+  grid row; see ``docs/core.md``), exact to the brute force :func:`voronoi_moments_bruteforce`,
+  ties to the lower agent index.
+
 Random numbers: sensor observations use a counter-based generator: the uniform for agent ``i``
-looking at cell ``(iy, ix)`` at step ``k`` is a fixed hash of ``(key, k, i, iy, ix)``, with
-``key`` derived from the sensor seed through ``numpy.random.SeedSequence``. A mission's
+looking at cell ``(iy, ix)`` at step ``k`` is a fixed hash of ``(key, k, i, iy * nx + ix)``,
+with ``key`` derived from the sensor seed through ``numpy.random.SeedSequence``. A mission's
 observations therefore do not depend on how many copies run beside it, in which order agents
 are processed, or which process runs it.
+
+Numba note: helpers that take many arrays are avoided in hot loops (passing an array costs
+reference counting), so the Voronoi pass is one function.
 """
 
 from __future__ import annotations
