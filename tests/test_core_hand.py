@@ -270,3 +270,22 @@ def test_f2_equals_sum_of_team_returns(segregated):
             assert ret_solo[b, members].sum() == pytest.approx(m.q[t], rel=1e-9)
         first = [np.flatnonzero(team == t)[0] for t in range(sim.n_teams)]
         assert ret[b, first].sum() == pytest.approx(m.f2, rel=1e-9)
+
+
+def test_bad_turn_rates_name_the_agent_and_leave_the_state_alone():
+    sim = Simulation(small(), batch=2)
+    sim.reset()
+    pos, head = sim.pos.copy(), sim.heading.copy()
+    u = np.zeros((2, sim.n_agents))
+    u[1, 5] = np.nan
+    with pytest.raises(ValueError, match="agent 5 of copy 1"):
+        sim.step(u)
+    with pytest.raises(ValueError, match="expected shape"):
+        sim.step(np.zeros((2, sim.n_agents + 1)))
+    np.testing.assert_array_equal(sim.pos, pos)
+    np.testing.assert_array_equal(sim.heading, head)
+    assert sim.k == 0
+    for _ in range(sim.n_steps):
+        sim.step(np.zeros((2, sim.n_agents)))
+    with pytest.raises(RuntimeError, match="mission is over"):
+        sim.step(np.zeros((2, sim.n_agents)))

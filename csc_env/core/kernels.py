@@ -613,13 +613,16 @@ def unicycle_step(pos, heading, speed, turn_rate, dt, turn_rate_max, width, heig
     ``psi += clip(u) dt``; ``x += v cos(psi) dt``, ``y += v sin(psi) dt``; with ``reflect`` a
     UAV whose next position would leave ``[0, W] x [0, H]`` has its heading mirrored off that
     wall (``pi - psi`` side, ``-psi`` bottom/top) and moves with it. Headings wrapped to
-    ``[-pi, pi)``.
+    ``[-pi, pi)``. Returns the number of non-finite turn rates (the outputs are then invalid).
     """
     step = speed * dt
     two_pi = 2.0 * math.pi
+    bad = 0
     for b in range(pos.shape[0]):
         for i in range(pos.shape[1]):
             u = turn_rate[b, i]
+            if not math.isfinite(u):
+                bad += 1
             if u > turn_rate_max:
                 u = turn_rate_max
             elif u < -turn_rate_max:
@@ -646,3 +649,4 @@ def unicycle_step(pos, heading, speed, turn_rate, dt, turn_rate_max, width, heig
             w = (psi + math.pi) % two_pi - math.pi
             new_heading[b, i] = w
             reflected[b, i] = hit
+    return bad

@@ -249,19 +249,18 @@ class Simulation:
         u = np.asarray(turn_rates, dtype=np.float64)
         if u.shape != (self.batch, self.n_agents):
             raise ValueError(f"turn_rates: expected shape {(self.batch, self.n_agents)}, got {u.shape}")
-        if not np.all(np.isfinite(u)):
+        g = self.grid
+        # new arrays every step (callers may hold the previous ones); compiled twin of
+        # models.unicycle_step, which also counts non-finite turn rates (state untouched then)
+        pos = np.empty_like(self.pos)
+        heading = np.empty_like(self.heading)
+        reflected = np.empty(heading.shape, dtype=bool)
+        if kernels.unicycle_step(self.pos, self.heading, self.speed, u, self.dt, self._umax,
+                                 g.width, g.height, self._reflect, pos, heading, reflected):
             b, i = np.argwhere(~np.isfinite(u))[0]
             raise ValueError(f"turn_rates: non-finite value {u[b, i]} for agent {i} of copy {b}")
         if self.done:
             raise RuntimeError(f"mission is over ({self.n_steps} steps); call reset()")
-        g = self.grid
-        # new arrays every step (callers may hold the previous ones); compiled twin of
-        # models.unicycle_step
-        pos = np.empty_like(self.pos)
-        heading = np.empty_like(self.heading)
-        reflected = np.empty(heading.shape, dtype=bool)
-        kernels.unicycle_step(self.pos, self.heading, self.speed, u, self.dt, self._umax,
-                              g.width, g.height, self._reflect, pos, heading, reflected)
         self.pos, self.heading = pos, heading
         self.reflections += reflected
         self.k += 1
