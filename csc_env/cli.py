@@ -12,7 +12,7 @@ import sys
 
 # module that owns each group of sub-commands; each has register(subparsers)
 _PROVIDERS = (
-    "baselines.cli",          # simulate, compare, calibrate
+    "baselines.cli",          # simulate, compare
     "csc_env.optimize.cli",   # optimize, report
     "train.cli",              # train, evaluate
 )

@@ -200,7 +200,7 @@ class ControllerConfig(_Frozen):
 
     solver: Literal["exact", "gradient"] = Field("exact")
     gradient_iterations: int = Field(50, ge=1, le=10_000)
-    gradient_step: float = Field(0.5, gt=0, le=10, description="normalised step gamma")
+    gradient_step: float = Field(0.5, gt=0, lt=2, description="normalised step gamma (converges for 0 < gamma < 2)")
 
 
 class RewardConfig(_Frozen):
