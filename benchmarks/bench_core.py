@@ -141,10 +141,12 @@ def bench_config(name, segregated, repeats, batch=None):
     lay, g = sim.layout, sim.grid
     n_steps = sim.n_steps
 
-    def mission(measure_brute=False):
-        """Per-step times (s) of one mission: step, voronoi, obs, brute."""
+    def mission(extra=None):
+        """Per-step times (s) of one mission: step, voronoi, extra. ``extra`` ("obs" or
+        "brute") runs after each core step in missions of its own, so that its cache traffic
+        does not slow the core steps timed in the plain missions."""
         sim.reset(world_seeds=list(range(B)), sensor_seeds=list(range(B)))
-        times = np.zeros((n_steps, 4))
+        times = np.zeros((n_steps, 3))
         _, cen = sim.voronoi_moments()
         out = np.empty((B, sim.n_agents, builder.size), dtype=np.float32)
         bufs = [np.empty((B, sim.n_agents)) for _ in range(3)]
@@ -155,25 +157,27 @@ def bench_config(name, segregated, repeats, batch=None):
             t1 = time.perf_counter()
             _, cen = sim.voronoi_moments()
             t2 = time.perf_counter()
-            builder.build(out)
-            t3 = time.perf_counter()
-            times[k, :3] = (t1 - t0, t2 - t1, t3 - t2)
-            if measure_brute:
+            if extra == "obs":
+                builder.build(out)
+            elif extra == "brute":
                 kernels.voronoi_moments_bruteforce(sim.pos, sim.phi, sim.map_of_agent,
                                                    sim.team_members, lay.team_sizes, lay.rects,
                                                    g.dx, g.dy, *bufs)
-                times[k, 3] = time.perf_counter() - t3
+            times[k] = (t1 - t0, t2 - t1, time.perf_counter() - t2)
         return times
 
-    mission(measure_brute=True)  # warm-up: compile / load the numba caches
-    t = np.concatenate([mission(measure_brute=True) for _ in range(repeats)]) * 1e6
+    for extra in (None, "obs", "brute"):  # warm-up: compile / load the numba caches
+        mission(extra)
+    t = np.concatenate([mission() for _ in range(repeats)]) * 1e6
+    t_obs = np.concatenate([mission("obs")[:, 2] for _ in range(repeats)]) * 1e6
+    t_brute = np.concatenate([mission("brute")[:, 2] for _ in range(max(1, repeats // 2))]) * 1e6
     core = t[:, 0] + t[:, 1]
     row = {
         "config": name, "segregated": segregated, "batch": B, "agents": sim.n_agents,
         "cells": g.nx * g.ny, "steps": n_steps, "missions": repeats,
         "core_us": _median_mean(core), "step_us": _median_mean(t[:, 0]),
-        "voronoi_us": _median_mean(t[:, 1]), "voronoi_brute_us": _median_mean(t[:, 3]),
-        "obs_us": _median_mean(t[:, 2]),
+        "voronoi_us": _median_mean(t[:, 1]), "voronoi_brute_us": _median_mean(t_brute),
+        "obs_us": _median_mean(t_obs),
     }
     c = row["core_us"][0]
     row["core_steps_per_s"] = 1e6 / c
