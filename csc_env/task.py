@@ -55,25 +55,32 @@ class SearchTask:
         """
         sim = self.sim
         team = sim.layout.team_of_agent
-        drop = (self._prev_sum - sim.team_phi_sum) / sim.region_phi_sum0[:, None]  # (B, T)
-        self._prev_sum = sim.team_phi_sum.copy()
+        B, T = sim.batch, sim.n_teams
+        cur = sim.team_phi_sum
+        drop = (self._prev_sum - cur) / sim.region_phi_sum0[:, None]  # (B, T)
+        self._prev_sum = cur.copy()  # the core updates team_phi_sum in place
         unc = drop[:, team]
         c = self.cfg.team_credit
         if c < 1.0:
             looks = sim.looks.astype(np.float64)
-            team_looks = np.zeros((sim.batch, sim.n_teams))
-            np.add.at(team_looks.T, team, looks.T)
+            team_looks = np.zeros((B, T))
+            for t in range(T):
+                team_looks[:, t] = looks[:, team == t].sum(axis=1)
             tl = team_looks[:, team]
             share = np.divide(looks, tl, out=np.zeros_like(looks), where=tl > 0)
-            unc = c * unc + (1.0 - c) * drop[:, team] * share
+            unc = c * unc + (1.0 - c) * unc * share
         seen = sim.first_sight >= 0
         new = seen & ~self._prev_seen
         self._prev_seen = seen
-        new_per_team = np.zeros((sim.batch, sim.n_teams))
-        for t in range(sim.n_teams):
-            new_per_team[:, t] = (new & (self._target_team == t)).sum(axis=1)
-        det = new_per_team[:, team]
-        out = -(~sim.inside_own_area()).astype(np.float64)
+        if new.any():
+            # team t of copy b -> bin b * T + t (padded targets are never seen)
+            bins = (self._target_team + T * np.arange(B)[:, None])[new]
+            new_per_team = np.bincount(bins, minlength=B * T).reshape(B, T).astype(np.float64)
+            det = new_per_team[:, team]
+        else:
+            det = np.zeros((B, sim.n_agents))
+        out = sim.inside_own_area().astype(np.float64) - 1.0
         terms = {"uncertainty": unc, "detection": det, "outside": out}
-        total = sum(self.weights[k] * v for k, v in terms.items())
+        w = self.weights
+        total = w["uncertainty"] * unc + w["detection"] * det + w["outside"] * out
         return total, terms

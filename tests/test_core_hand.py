@@ -253,13 +253,27 @@ def test_f2_equals_sum_of_team_returns(segregated):
     rng = np.random.default_rng(0)
     ret = np.zeros((2, sim.n_agents))
     ret_solo = np.zeros((2, sim.n_agents))
+    det = np.zeros((2, sim.n_agents))
+    outside = np.zeros((2, sim.n_agents))
     while not sim.done:
         u = rng.uniform(-0.3, 0.3, size=(2, sim.n_agents))
         sim.step(u)
         sim_b.step(u)
-        ret += task.rewards()[0]
+        total, terms = task.rewards()
+        ret += total
+        det += terms["detection"]
+        outside += terms["outside"]
         ret_solo += solo.rewards()[0]
     team = sim.layout.team_of_agent
+    # detection term: each agent counts the targets of its team's sub-area sighted by the end
+    for b in range(2):
+        for i in range(sim.n_agents):
+            ix0, ix1, iy0, iy1 = sim.layout.rects[team[i]]
+            n = sum(1 for k, (iy, ix) in enumerate(sim.worlds[b].targets)
+                    if sim.first_sight[b, k] >= 0 and ix0 <= ix < ix1 and iy0 <= iy < iy1)
+            assert det[b, i] == n
+    assert det.sum() > 0
+    assert (outside <= 0).all() and (outside >= -sim.n_steps).all()
     for b in range(2):
         m = sim.metrics(b)
         assert m.f2 > 0.05

@@ -157,6 +157,10 @@ class Simulation:
         rects = lay.rects
         self.team_cells = (rects[:, 1] - rects[:, 0]) * (rects[:, 3] - rects[:, 2])
         self.cell_team = lay.cell_team(self.grid)
+        # each agent's own domain in metres: [x0, y0] .. [x1, y1]
+        r = rects[lay.team_of_agent].astype(np.float64)
+        self._own_lo = np.stack([r[:, 0] * self.grid.dx, r[:, 2] * self.grid.dy], axis=-1)
+        self._own_hi = np.stack([r[:, 1] * self.grid.dx, r[:, 3] * self.grid.dy], axis=-1)
         self._umax = float(cfg.uav.turn_rate_max_rad_s)
         self._reflect = cfg.uav.boundary == "reflect"
         if self.fusion == "consensus":
@@ -360,11 +364,8 @@ class Simulation:
 
     def inside_own_area(self) -> np.ndarray:
         """``(B, N)`` bool: the agent is inside its own team's domain."""
-        r = self.layout.rects[self.layout.team_of_agent].astype(np.float64)
-        x, y = self.pos[..., 0], self.pos[..., 1]
-        g = self.grid
-        return ((x >= r[:, 0] * g.dx) & (x <= r[:, 1] * g.dx)
-                & (y >= r[:, 2] * g.dy) & (y <= r[:, 3] * g.dy))
+        pos = self.pos
+        return ((pos >= self._own_lo) & (pos <= self._own_hi)).all(axis=-1)
 
     # ------------------------------------------------------------------ metrics
     def metrics(self, b: int = 0) -> MissionMetrics:
