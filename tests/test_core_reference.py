@@ -163,6 +163,10 @@ def test_voronoi_envelope_matches_brute_force(segregated, per_agent):
             sim.pos = pos
         elif trial % 4 == 3:
             sim.pos = scatter(rng, sim, True)
+        else:  # some agents outside the region (boundary "none" lets them fly out)
+            pos = scatter(rng, sim, False)
+            pos[:, ::3] = pos[:, ::3] * 1.6 - 0.3 * np.array([g.width, g.height])
+            sim.pos = pos
         _check_voronoi(sim)
 
 
