@@ -13,7 +13,6 @@ from typing import Optional
 
 import numpy as np
 import torch
-from gymnasium import spaces
 
 from baselines.base import Policy
 from csc_env.config import ConfigError
