@@ -35,12 +35,12 @@ N_STATE = 6
 @njit(cache=True)
 def _obs_kernel(pos, heading, log_odds, phi, log_odds0, phi0, map_of_agent, team_of_agent,
                 members, n_members, rects, dx, dy, nx, ny, K, coarse, coarse_of_agent,
-                width, height, speed_ratio, remaining, use_prob, prob, prob0, out):
+                width, height, speed_ratio, remaining, use_prob, view, out):
     """Fill ``out (B, N, size)`` (float32): rotated windows, coarse summaries, own state.
 
-    ``phi`` is read from the maps (``exp(-k_phi |Q|)``, eq. 6, kept by the core); ``P`` is
-    read from the float32 maps ``prob, prob0`` if ``use_prob``, else ``1 / (1 + e^Q)`` per
-    sample.
+    ``phi`` is read from the maps (``exp(-k_phi |Q|)``, eq. 6, kept by the core) and ``P`` is
+    ``1 / (1 + e^Q)`` per sample; or, if ``use_prob``, both from the float32 team views
+    ``view (B, T, ny, nx, 2)`` kept by :func:`_refresh_views`.
     """
     nb, na = pos.shape[0], pos.shape[1]
     half = (K - 1) // 2
@@ -78,20 +78,18 @@ def _obs_kernel(pos, heading, log_odds, phi, log_odds0, phi0, map_of_agent, team
                         o[kk + n] = 0.0
                         o[2 * kk + n] = 0.0
                         continue
-                    if rx0 <= ix < rx1 and ry0 <= iy < ry1:
+                    ins = rx0 <= ix < rx1 and ry0 <= iy < ry1
+                    o[2 * kk + n] = 1.0 if ins else 0.0
+                    if use_prob:
+                        # the team's view: (phi, P) of its map inside, of the prior outside
+                        o[n] = view[b, t, iy, ix, 0]
+                        o[kk + n] = view[b, t, iy, ix, 1]
+                    elif ins:
                         o[n] = pa[iy, ix]
-                        o[2 * kk + n] = 1.0
-                        if use_prob:
-                            o[kk + n] = prob[b, m, iy, ix]
-                        else:
-                            o[kk + n] = _ONE32 / (_ONE32 + math.exp(np.float32(qa[iy, ix])))
+                        o[kk + n] = _ONE32 / (_ONE32 + math.exp(np.float32(qa[iy, ix])))
                     else:
                         o[n] = p0[iy, ix]
-                        o[2 * kk + n] = 0.0
-                        if use_prob:
-                            o[kk + n] = prob0[b, iy, ix]
-                        else:
-                            o[kk + n] = _ONE32 / (_ONE32 + math.exp(np.float32(q0[iy, ix])))
+                        o[kk + n] = _ONE32 / (_ONE32 + math.exp(np.float32(q0[iy, ix])))
             for mm in range(n_members[t]):
                 j = members[t, mm]
                 if j == i:
@@ -119,17 +117,22 @@ def _obs_kernel(pos, heading, log_odds, phi, log_odds0, phi0, map_of_agent, team
 
 
 @njit(cache=True)
-def _refresh_prob(log_odds, q_seen, prob):
-    """``prob = 1 / (1 + e^Q)`` (float32) where ``Q`` changed since the last call (flat views).
+def _refresh_views(log_odds, phi, q_seen, cell_team, view):
+    """Update the team views ``view[b, t] = (phi, P)`` (float32) where the shared map changed.
 
+    ``log_odds, phi (B, ny, nx)``: the shared maps; ``q_seen``: ``Q`` at the last refresh.
     Between two builds only the cells just observed change, so this costs one comparison per
-    cell and one ``exp`` per changed cell. ``q_seen`` starts as NaN (never equal).
+    cell and one ``exp`` per changed cell; a cell belongs to the view of its own team only.
     """
-    for n in range(log_odds.shape[0]):
-        qv = log_odds[n]
-        if qv != q_seen[n]:
-            q_seen[n] = qv
-            prob[n] = _ONE32 / (_ONE32 + math.exp(np.float32(qv)))
+    for b in range(log_odds.shape[0]):
+        for iy in range(log_odds.shape[1]):
+            for ix in range(log_odds.shape[2]):
+                qv = log_odds[b, iy, ix]
+                if qv != q_seen[b, iy, ix]:
+                    q_seen[b, iy, ix] = qv
+                    t = cell_team[iy, ix]
+                    view[b, t, iy, ix, 0] = phi[b, iy, ix]
+                    view[b, t, iy, ix, 1] = _ONE32 / (_ONE32 + math.exp(np.float32(qv)))
 
 
 @njit(cache=True)
@@ -206,11 +209,12 @@ class ObservationBuilder:
             cnt = np.outer(np.bincount(gy, minlength=G), np.bincount(gx, minlength=G))
             self._inv_cnt[t] = np.divide(1.0, cnt, out=np.zeros((G, G)), where=cnt > 0)
         self._coarse = None
-        # float32 P maps kept up to date incrementally, when scanning the maps is cheaper than
-        # one exp per window sample (shared maps); per-agent maps are sampled directly
-        cells = sim.n_maps * sim.grid.nx * sim.grid.ny
-        self._use_prob = cells <= 2 * sim.n_agents * self.K * self.K
-        self._prob_for = None  # the (log_odds, log_odds0) arrays the caches belong to
+        # shared maps: float32 (phi, P) views of each team kept up to date incrementally (one
+        # exp per changed cell instead of one per window sample); per-agent maps are sampled
+        # directly
+        self._use_prob = bool(sim.shared)
+        self._prob_for = None  # the (log_odds, log_odds0) arrays the views belong to
+        self._no_view = np.zeros((1, 1, 1, 1, 2), dtype=np.float32)
 
     def build(self, out: np.ndarray | None = None) -> np.ndarray:
         """``(B, N, size)`` float32 flat observations (written into ``out`` if given)."""
@@ -231,33 +235,31 @@ class ObservationBuilder:
         _coarse_kernel(sim.phi, self._map_idx, self._rect_idx, lay.rects, self._bx, self._gys,
                        self._inv_cnt, self._coarse)
         if self._use_prob:
-            self._refresh_probabilities()
-            prob, prob0 = self._prob, self._prob0
+            self._refresh_views()
+            view = self._view
         else:
-            prob = np.zeros((1, 1, 1, 1), dtype=np.float32)
-            prob0 = np.zeros((1, 1, 1), dtype=np.float32)
+            view = self._no_view
         _obs_kernel(sim.pos, sim.heading, sim.log_odds, sim.phi, sim.log_odds0, sim.phi0,
                     sim.map_of_agent, lay.team_of_agent, sim.team_members, lay.team_sizes,
                     lay.rects, g.dx, g.dy, g.nx, g.ny, K, self._coarse, self._coarse_of_agent,
                     g.width, g.height, sim.speed / self.speed_max,
-                    (sim.n_steps - sim.k) / sim.n_steps, self._use_prob, prob, prob0, dst)
+                    (sim.n_steps - sim.k) / sim.n_steps, self._use_prob, view, dst)
         if not direct:
             out[...] = dst
         return out
 
-    def _refresh_probabilities(self) -> None:
+    def _refresh_views(self) -> None:
         sim = self.sim
         if self._prob_for is None or self._prob_for[0] is not sim.log_odds \
                 or self._prob_for[1] is not sim.log_odds0:
-            # new maps (a reset): start the caches afresh
+            # new maps (a reset): every team's view starts as the prior
             self._prob_for = (sim.log_odds, sim.log_odds0)
-            self._q_seen = np.full(sim.log_odds.shape, np.nan)
-            self._prob = np.empty(sim.log_odds.shape, dtype=np.float32)
-            self._q0_seen = np.full(sim.log_odds0.shape, np.nan)
-            self._prob0 = np.empty(sim.log_odds0.shape, dtype=np.float32)
-            _refresh_prob(sim.log_odds0.reshape(-1), self._q0_seen.reshape(-1),
-                          self._prob0.reshape(-1))
-        _refresh_prob(sim.log_odds.reshape(-1), self._q_seen.reshape(-1), self._prob.reshape(-1))
+            B, T = sim.batch, sim.n_teams
+            prior = np.stack([sim.phi0, 1.0 / (1.0 + np.exp(sim.log_odds0))], axis=-1)
+            self._view = np.repeat(prior[:, None].astype(np.float32), T, axis=1)
+            self._q_seen = sim.log_odds0.copy()  # the shared map starts as the prior too
+        _refresh_views(sim.log_odds[:, 0], sim.phi[:, 0], self._q_seen, sim.cell_team,
+                       self._view)
 
     def split(self, flat: np.ndarray) -> dict:
         """Views of a flat observation ``(..., size)`` as the ``Dict`` parts."""
