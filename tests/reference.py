@@ -253,13 +253,14 @@ def unicycle_step(pos, heading, speed, turn_rate, dt, umax, width, height, refle
         psi = heading[idx] + u * dt
         x, y = pos[idx]
         nx_, ny_ = x + speed * dt * math.cos(psi), y + speed * dt * math.sin(psi)
-        if reflect and (nx_ < 0 or nx_ > width or ny_ < 0 or ny_ > height):
-            hit[idx] = True
-            if nx_ < 0 or nx_ > width:
-                psi = math.pi - psi
-            if ny_ < 0 or ny_ > height:
-                psi = -psi
-            nx_, ny_ = x + speed * dt * math.cos(psi), y + speed * dt * math.sin(psi)
+        for _ in range(2):  # the second time only if rounding left it outside a wall
+            if reflect and (nx_ < 0 or nx_ > width or ny_ < 0 or ny_ > height):
+                hit[idx] = True
+                if nx_ < 0 or nx_ > width:
+                    psi = math.pi - psi
+                if ny_ < 0 or ny_ > height:
+                    psi = -psi
+                nx_, ny_ = x + speed * dt * math.cos(psi), y + speed * dt * math.sin(psi)
         new_pos[idx] = (nx_, ny_)
         new_head[idx] = (psi + math.pi) % (2 * math.pi) - math.pi
     return new_pos, new_head, hit

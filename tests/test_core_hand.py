@@ -303,3 +303,21 @@ def test_bad_turn_rates_name_the_agent_and_leave_the_state_alone():
         sim.step(np.zeros((2, sim.n_agents)))
     with pytest.raises(RuntimeError, match="mission is over"):
         sim.step(np.zeros((2, sim.n_agents)))
+
+
+def test_reflect_along_a_wall_stays_inside_despite_rounding():
+    """On the bottom wall flying west into the left wall: mirroring pi - psi alone rounds the
+    new heading a hair below the x axis (y = -1e-14); the bottom wall mirrors it back."""
+    from csc_env.core import kernels, models
+
+    pos = np.array([[[5.803323859868507, 0.0]]])
+    head = np.array([[-3.1415926535897936]])
+    u = np.zeros((1, 1))
+    out = [np.empty_like(pos), np.empty_like(head), np.empty(head.shape, dtype=bool)]
+    kernels.unicycle_step(pos, head, 45.0, u, 1.0, 0.3, 150.0, 150.0, True, *out)
+    for p, h, hit in (out, models.unicycle_step(pos, head, 45.0, u, 1.0, 0.3, 150.0, 150.0),
+                      ref.unicycle_step(pos, head, 45.0, u, 1.0, 0.3, 150.0, 150.0, True)):
+        assert hit[0, 0]
+        assert 0.0 <= p[0, 0, 1] <= 150.0 and 0.0 <= p[0, 0, 0] <= 150.0
+        np.testing.assert_allclose(p[0, 0], [5.803323859868507 + 45.0, 0.0], atol=1e-9)
+        assert abs(math.sin(h[0, 0])) < 1e-12 and math.cos(h[0, 0]) > 0  # now flying east

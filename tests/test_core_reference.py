@@ -230,3 +230,25 @@ def test_observations_match_per_sample_reference(mode, comm, segregated):
     again = np.zeros_like(obs)
     assert builder.build(out=again) is again
     np.testing.assert_array_equal(again, obs)
+
+
+def test_voronoi_near_parallel_agents_match_brute_force():
+    """Agents whose x differ by an ulp or a micrometre and whose y mirror each other about a
+    row: distances equal up to rounding, so the owner flips cell by cell in the brute force
+    (found by hypothesis); the envelope must reproduce it exactly."""
+    sim = Simulation(small(**{"mission.segregated": False,
+                              "mission.design.team_sizes": [3, 3, 2, 2]}), batch=1)
+    sim.reset()
+    rng = np.random.default_rng(4)
+    g = sim.grid
+    for trial in range(40):
+        pos = scatter(rng, sim, False)
+        x0 = rng.uniform(0, g.width)
+        yc = (rng.integers(0, g.ny) + 0.5) * g.dy
+        h = rng.uniform(0.1, 60.0)
+        gap = [0.0, 1e-12, 1e-9, 1e-6, 1e-3][trial % 5]
+        for k in range(4):
+            pos[0, k] = [np.nextafter(x0, np.inf) if k % 2 else x0 + k * gap,
+                         yc + (h if k % 2 == 0 else -h) * (1 + 1e-16 * k)]
+        sim.pos = pos
+        _check_voronoi(sim)

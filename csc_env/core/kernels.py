@@ -277,28 +277,25 @@ _EPS = 2.220446049250313e-16
 
 
 @njit(cache=True)
-def _group_owner(p, xc, hX, he1, hbest, hflag, hgs, hge, srt, e_row):
-    """Lowest agent index among the members of hull group ``p`` nearest to ``xc`` on this row.
-
-    Members of a group share ``x`` exactly, so ``(xc - x)^2`` is the same float for all of them
-    and ``fl(E + e)`` is monotone in ``e``: only members whose sum rounds to the minimum tie.
-    Unless the row's ``hflag`` says a rounding tie is possible, that is ``hbest``.
-    """
-    if not hflag[p]:
-        return hbest[p]
-    ex = xc - hX[p]
-    E = ex * ex
-    dmin = E + he1[p]
-    owner = hbest[p]
+def _group_min(p, xc, hgs, hge, sx, srt, e_row):
+    """``(d, owner)``: the exact float distance of the nearest member of hull group ``p`` to the
+    cell centre ``(xc, y_c)`` and its agent index (lowest index among equal distances), as the
+    brute force computes them. Used only for groups whose owner may change along the row."""
+    dmin = np.inf
+    owner = -1
     for k in range(hgs[p], hge[p]):
-        if E + e_row[k] == dmin and srt[k] < owner:
+        ex = xc - sx[k]
+        d = ex * ex + e_row[k]
+        if d < dmin or (d == dmin and srt[k] < owner):
+            dmin = d
             owner = srt[k]
-    return owner
+    return dmin, owner
 
 
 @njit(cache=True)
-def _team_sorted(pos, b, members, nm):
-    """Team members sorted by x (stable: ties by index) and grouped by exactly equal x."""
+def _team_sorted(pos, b, members, nm, tol):
+    """Team members sorted by x (stable: ties by index), grouped where consecutive x differ
+    by at most ``tol`` (near-parallel lines, whose breakpoints rounding would blur)."""
     xs = np.empty(nm)
     for m in range(nm):
         xs[m] = pos[b, members[m], 0]
@@ -315,7 +312,7 @@ def _team_sorted(pos, b, members, nm):
     ge = np.empty(nm, dtype=np.int64)
     ng = 0
     for m in range(nm):
-        if m == 0 or sx[m] != sx[m - 1]:
+        if m == 0 or sx[m] - sx[m - 1] > tol:
             gs[ng] = m
             ng += 1
         ge[ng - 1] = m + 1
@@ -340,6 +337,10 @@ def _voronoi_pass(pos, phi, map_of_agent, members, n_members, rects, dx, dy,
     re = np.empty(2 * nx + 4, dtype=np.int64)
     ro = np.empty(2 * nx + 4, dtype=np.int64)
     half_inv_dx = 0.5 / dx
+    # agents closer than this in x form one group: between groups the exact distance
+    # difference changes by >= 2 tol dx per cell, far above rounding, so the float comparison
+    # flips once along a row; inside a group the owner is resolved with exact distances
+    group_tol = 1e-4 * dx
     nmax = members.shape[1]
     e_row = np.empty(nmax)
     hX = np.empty(nmax)
@@ -353,7 +354,7 @@ def _voronoi_pass(pos, phi, map_of_agent, members, n_members, rects, dx, dy,
     for b in range(nb):
         for t in range(nt):
             nm = n_members[t]
-            srt, sx, sy, gs, ge, ng = _team_sorted(pos, b, members[t], nm)
+            srt, sx, sy, gs, ge, ng = _team_sorted(pos, b, members[t], nm, group_tol)
             ix0, ix1 = rects[t, 0], rects[t, 1]
             xlo = (ix0 + 0.5) * dx
             xhi = (ix1 - 0.5) * dx
@@ -383,25 +384,29 @@ def _voronoi_pass(pos, phi, map_of_agent, members, n_members, rects, dx, dy,
                 nh = 0
                 for g in range(ng):
                     a0, a1 = gs[g], ge[g]
-                    X = sx[a0]
+                    kb = a0
                     e1 = e_row[a0]
-                    best = srt[a0]
                     flag = False
                     if a1 - a0 > 1:
                         for k in range(a0 + 1, a1):
                             e = e_row[k]
-                            if e < e1 or (e == e1 and srt[k] < best):
+                            if e < e1 or (e == e1 and srt[k] < srt[kb]):
                                 e1 = e
-                                best = srt[k]
-                        e2 = np.inf
+                                kb = k
+                        # the best member (least e) is nearer than every other member at
+                        # every cell of the row unless some e_k - e1 is within what the x
+                        # spread and rounding can make up: then resolve cell by cell
+                        span = sx[a1 - 1] - sx[a0]
+                        L = max(abs(xlo - sx[kb]), abs(xhi - sx[kb])) + span
+                        lim = 2.0 * span * (L + span)
                         for k in range(a0, a1):
-                            e = e_row[k]
-                            if e > e1 and e < e2:
-                                e2 = e
-                        if e2 < np.inf:
-                            emax = max((xlo - X) * (xlo - X), (xhi - X) * (xhi - X))
-                            # fl(E + e1) == fl(E + e2) is possible only this close
-                            flag = (e2 - e1) <= 8.0 * _EPS * (emax + e2)
+                            if k != kb:
+                                ek = e_row[k]
+                                if ek - e1 - lim <= 8.0 * _EPS * (L * L + ek):
+                                    flag = True
+                                    break
+                    X = sx[kb]
+                    best = srt[kb]
                     if e1 > dmax:
                         continue
                     C = X * X + e1
@@ -444,10 +449,16 @@ def _voronoi_pass(pos, phi, map_of_agent, members, n_members, rects, dx, dy,
                         # first cell where q is strictly nearer
                         while s > cur:
                             xc = (s - 0.5) * dx
-                            ep = xc - hX[p]
-                            eq = xc - hX[q]
-                            dp = ep * ep + he1[p]
-                            dq = eq * eq + he1[q]
+                            if hflag[p]:
+                                dp = _group_min(p, xc, hgs, hge, sx, srt, e_row)[0]
+                            else:
+                                ep = xc - hX[p]
+                                dp = ep * ep + he1[p]
+                            if hflag[q]:
+                                dq = _group_min(q, xc, hgs, hge, sx, srt, e_row)[0]
+                            else:
+                                eq = xc - hX[q]
+                                dq = eq * eq + he1[q]
                             if dq < dp:
                                 s -= 1
                             else:
@@ -456,10 +467,16 @@ def _voronoi_pass(pos, phi, map_of_agent, members, n_members, rects, dx, dy,
                         if s == cur or not tie:
                             while s < ix1:
                                 xc = (s + 0.5) * dx
-                                ep = xc - hX[p]
-                                eq = xc - hX[q]
-                                dp = ep * ep + he1[p]
-                                dq = eq * eq + he1[q]
+                                if hflag[p]:
+                                    dp = _group_min(p, xc, hgs, hge, sx, srt, e_row)[0]
+                                else:
+                                    ep = xc - hX[p]
+                                    dp = ep * ep + he1[p]
+                                if hflag[q]:
+                                    dq = _group_min(q, xc, hgs, hge, sx, srt, e_row)[0]
+                                else:
+                                    eq = xc - hX[q]
+                                    dq = eq * eq + he1[q]
                                 if dq < dp:
                                     break
                                 tie = dq == dp
@@ -468,7 +485,7 @@ def _voronoi_pass(pos, phi, map_of_agent, members, n_members, rects, dx, dy,
                         s = ix1
                     if s > cur:
                         if hflag[p]:
-                            c = cur  # rounding ties inside the group: cell by cell
+                            c = cur  # the group's owner may change: cell by cell
                         elif tie:
                             c = s - 1  # the last cell is a breakpoint tie
                         else:
@@ -484,17 +501,22 @@ def _voronoi_pass(pos, phi, map_of_agent, members, n_members, rects, dx, dy,
                                 n += 1
                         while c < s:
                             xc = (c + 0.5) * dx
-                            ep = xc - hX[p]
-                            dp = ep * ep + he1[p]
-                            o = _group_owner(p, xc, hX, he1, hbest, hflag, hgs, hge, srt,
-                                             e_row) if hflag[p] else hbest[p]
+                            if hflag[p]:
+                                dp, o = _group_min(p, xc, hgs, hge, sx, srt, e_row)
+                            else:
+                                ep = xc - hX[p]
+                                dp = ep * ep + he1[p]
+                                o = hbest[p]
                             r = p + 1
                             while r < nh:
-                                er = xc - hX[r]
-                                if er * er + he1[r] != dp:
+                                if hflag[r]:
+                                    dr, o2 = _group_min(r, xc, hgs, hge, sx, srt, e_row)
+                                else:
+                                    er = xc - hX[r]
+                                    dr = er * er + he1[r]
+                                    o2 = hbest[r]
+                                if dr != dp:
                                     break
-                                o2 = _group_owner(r, xc, hX, he1, hbest, hflag, hgs, hge, srt,
-                                                  e_row) if hflag[r] else hbest[r]
                                 if o2 < o:
                                     o = o2
                                 r += 1
@@ -644,6 +666,17 @@ def unicycle_step(pos, heading, speed, turn_rate, dt, turn_rate_max, width, heig
                         psi = -psi
                     nxp = x + step * math.cos(psi)
                     nyp = y + step * math.sin(psi)
+                    # a UAV on one wall flying along it can be put a hair outside it by the
+                    # rounding of the mirrored heading: mirror off that wall too
+                    out_x = nxp < 0.0 or nxp > width
+                    out_y = nyp < 0.0 or nyp > height
+                    if out_x or out_y:
+                        if out_x:
+                            psi = math.pi - psi
+                        if out_y:
+                            psi = -psi
+                        nxp = x + step * math.cos(psi)
+                        nyp = y + step * math.sin(psi)
             new_pos[b, i, 0] = nxp
             new_pos[b, i, 1] = nyp
             w = (psi + math.pi) % two_pi - math.pi

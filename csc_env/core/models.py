@@ -74,7 +74,9 @@ def unicycle_step(pos: np.ndarray, heading: np.ndarray, speed: float, turn_rate:
     ``psi += clip(u, -psi_dot_max, psi_dot_max) dt``, then ``x += v cos(psi) dt``,
     ``y += v sin(psi) dt``. With ``boundary="reflect"`` a UAV whose next position would leave
     the region has its heading mirrored off that wall (``psi -> pi - psi`` for a side wall,
-    ``psi -> -psi`` for the bottom or top) and moves with the mirrored heading.
+    ``psi -> -psi`` for the bottom or top) and moves with the mirrored heading; if rounding
+    of the mirrored heading still puts it outside a wall (a UAV flying along a wall), it is
+    mirrored off that wall too.
 
     Args:
         pos: ``(..., 2)`` positions (m); heading, turn_rate: ``(...)`` (rad, rad/s).
@@ -88,10 +90,15 @@ def unicycle_step(pos: np.ndarray, heading: np.ndarray, speed: float, turn_rate:
     nxp = pos[..., 0] + step * np.cos(psi)
     nyp = pos[..., 1] + step * np.sin(psi)
     if boundary == "reflect":
-        out_x = (nxp < 0.0) | (nxp > width)
-        out_y = (nyp < 0.0) | (nyp > height)
-        reflected = out_x | out_y
-        if reflected.any():
+        reflected = np.zeros(np.shape(psi), dtype=bool)
+        # twice: a UAV on one wall flying along it can be put a hair outside it by the
+        # rounding of the mirrored heading; it is then mirrored off that wall too
+        for _ in range(2):
+            out_x = (nxp < 0.0) | (nxp > width)
+            out_y = (nyp < 0.0) | (nyp > height)
+            if not (out_x | out_y).any():
+                break
+            reflected |= out_x | out_y
             psi = np.where(out_x, np.pi - psi, psi)
             psi = np.where(out_y, -psi, psi)
             nxp = pos[..., 0] + step * np.cos(psi)
