@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -10,8 +12,9 @@ import reference as ref
 from csc_env.config import load_config
 from csc_env.core import Simulation, prob_from_log_odds
 
-SETTINGS = settings(max_examples=25, deadline=None,
-                    suppress_health_check=[HealthCheck.too_slow])
+# CSC_HYPOTHESIS_EXAMPLES=500 for a longer local search; the default keeps the suite fast
+SETTINGS = settings(max_examples=int(os.environ.get("CSC_HYPOTHESIS_EXAMPLES", "25")),
+                    deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
 @st.composite
