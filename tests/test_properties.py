@@ -31,7 +31,8 @@ def configs(draw):
         "prior": {"n_bumps": draw(st.integers(1, 3)), "sigma_min_m": 50.0,
                   "sigma_max_m": 150.0, "n_targets": draw(st.integers(0, 6)),
                   "p_floor": 0.2, "p_peak": draw(st.sampled_from([0.6, 0.95]))},
-        "uav": {"altitude_m": draw(st.floats(40.0, 250.0)), "boundary": "reflect",
+        "uav": {"altitude_m": draw(st.floats(40.0, 250.0)),
+                "boundary": draw(st.sampled_from(["reflect", "reflect", "none"])),
                 "turn_rate_max_rad_s": draw(st.sampled_from([0.3, 1.0]))},
         "sensor": {"p_detect": draw(st.sampled_from([0.9, 0.7])),
                    "p_false_alarm": draw(st.sampled_from([0.1, 0.3]))},
@@ -83,9 +84,11 @@ def test_invariants_over_random_configs_and_actions(cfg, data):
         p = sim.team_probability()
         assert np.all((p > 0) & (p <= 1))
         assert np.all((sim.phi > 0) & (sim.phi <= 1))
-        # reflect keeps every UAV inside the region
-        assert np.all(sim.pos >= 0) and np.all(sim.pos[..., 0] <= g.width)
-        assert np.all(sim.pos[..., 1] <= g.height)
+        if cfg.uav.boundary == "reflect":  # keeps every UAV inside the region
+            assert np.all(sim.pos >= 0) and np.all(sim.pos[..., 0] <= g.width)
+            assert np.all(sim.pos[..., 1] <= g.height)
+        else:
+            assert not sim.reflections.any()
         assert np.all((sim.heading >= -np.pi) & (sim.heading < np.pi))
         mass, cen = sim.voronoi_moments()
         assert np.all(np.isfinite(mass)) and np.all(mass >= 0)
