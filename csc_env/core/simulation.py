@@ -284,8 +284,7 @@ class Simulation:
 
     def _step_per_agent(self, r2: float) -> None:
         g, lay = self.grid, self.layout
-        inc = self._increments
-        inc[:] = 0.0
+        inc = self._increments  # zero on entry: each team's slab is cleared after use below
         kernels.sense_per_agent(self.k, self.keys, self.pos, lay.team_of_agent, lay.rects,
                                 g.dx, g.dy, r2, self.target_id, self.p, self.q,
                                 self.inc_hit, self.inc_miss, inc, self.first_sight, self.looks)
@@ -293,7 +292,8 @@ class Simulation:
             idx = self.team_members[t][self.team_members[t] >= 0]
             n = len(idx)
             for b in range(self.batch):
-                v = inc[b, idx, iy0:iy1, ix0:ix1].reshape(n, -1)
+                v = inc[b, idx, iy0:iy1, ix0:ix1].reshape(n, -1)  # a copy (fancy index)
+                inc[b, idx, iy0:iy1, ix0:ix1] = 0.0  # looks land in own sub-areas only
                 qmap = self.log_odds[b, idx, iy0:iy1, ix0:ix1].reshape(n, -1)
                 if self.fusion == "none":
                     new = qmap + v
@@ -303,8 +303,10 @@ class Simulation:
                         new = qmap + adj.astype(np.float64) @ v
                     else:
                         new = consensus_weights(adj) @ (qmap + v)
-                self.log_odds[b, idx, iy0:iy1, ix0:ix1] = new.reshape(n, iy1 - iy0, ix1 - ix0)
-        self.phi[...] = uncertainty(self.log_odds, self.k_phi)  # in place: views stay valid
+                new = new.reshape(n, iy1 - iy0, ix1 - ix0)
+                self.log_odds[b, idx, iy0:iy1, ix0:ix1] = new
+                # maps change only on the team's own sub-area (elsewhere they stay the prior)
+                self.phi[b, idx, iy0:iy1, ix0:ix1] = uncertainty(new, self.k_phi)
         self.team_phi_sum[...] = self._team_sums(uncertainty(self.team_log_odds(), self.k_phi))
 
     # ------------------------------------------------------------------ views
