@@ -21,6 +21,7 @@ time (it includes the start-up steps and any preemption on a shared machine). Ru
 
     OMP_NUM_THREADS=1 python benchmarks/bench_core.py
     OMP_NUM_THREADS=1 python benchmarks/bench_core.py --repeats 7 --json results/bench_core.json
+    OMP_NUM_THREADS=1 python benchmarks/bench_core.py --repeats 1 --general   # + R_c = 3 km
 
 Target (issue 2): a paper-scale core step in at most 0.2 ms on one core, about 15x faster than
 the straightforward numpy step.
@@ -128,12 +129,12 @@ def _median_mean(xs):
     return float(np.median(xs)), float(np.mean(xs))
 
 
-def bench_config(name, segregated, repeats, batch=None):
+def bench_config(name, segregated, repeats, batch=None, overrides=None):
     from csc_env.config import load_config
     from csc_env.core import Simulation, kernels
     from csc_env.observation import ObservationBuilder
 
-    cfg = load_config(ROOT / "configs" / name)
+    cfg = load_config(ROOT / "configs" / name, overrides=overrides or {})
     B = 1 if batch is None else batch
     sim = Simulation(cfg, batch=B, segregated=segregated, record=False)
     builder = ObservationBuilder(sim, cfg.env, speed_max=cfg.bounds.speed_m_s[1])
@@ -182,7 +183,8 @@ def bench_config(name, segregated, repeats, batch=None):
     c = row["core_us"][0]
     row["core_steps_per_s"] = 1e6 / c
     row["agent_steps_per_s_core_obs"] = B * sim.n_agents * 1e6 / (c + row["obs_us"][0])
-    if batch is None:
+    row["overrides"] = overrides or {}
+    if batch is None and sim.shared:  # the baseline models the shared-map path
         base = NumpyStep(sim)
         times = []
         for r in range(max(2, repeats // 2)):
@@ -204,13 +206,19 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=5, help="missions timed per setting")
     ap.add_argument("--batch", type=int, default=32, help="copies in the batched small run")
     ap.add_argument("--json", type=Path, default=None, help="also write the rows here")
+    ap.add_argument("--general", action="store_true",
+                    help="also time the general per-agent-map path (paper.yaml, R_c = 3 km)")
     args = ap.parse_args(argv)
     from tqdm.auto import tqdm
 
-    jobs = [("paper.yaml", True, None), ("paper.yaml", False, None),
-            ("small.yaml", True, None), ("small.yaml", False, None),
-            ("small.yaml", True, args.batch)]
-    rows = [bench_config(n, s, args.repeats, b) for n, s, b in tqdm(jobs, desc="bench_core")]
+    jobs = [("paper.yaml", True, None, None), ("paper.yaml", False, None, None),
+            ("small.yaml", True, None, None), ("small.yaml", False, None, None),
+            ("small.yaml", True, args.batch, None)]
+    if args.general:
+        finite = {"fusion.comm_range_m": 3000.0}
+        jobs += [("paper.yaml", True, None, finite), ("paper.yaml", False, None, finite)]
+    rows = [bench_config(n, s, args.repeats, b, o)
+            for n, s, b, o in tqdm(jobs, desc="bench_core")]
     hdr = (f"{'config':<11} {'seg':>3} {'B':>3} {'N':>3} {'core us':>9} {'(mean)':>7} "
            f"{'step':>7} {'voronoi':>8} {'brute':>8} {'numpy us':>9} {'x':>6} {'obs us':>8} "
            f"{'core st/s':>9} {'agent st/s':>11}")
@@ -218,13 +226,16 @@ def main(argv=None):
     for r in rows:
         npu = f"{r['numpy_us'][0]:9.0f}" if "numpy_us" in r else f"{'-':>9}"
         sp = f"{r['speedup']:6.1f}" if "speedup" in r else f"{'-':>6}"
-        print(f"{r['config']:<11} {'yes' if r['segregated'] else 'no':>3} {r['batch']:>3} "
+        name = r["config"] + ("*" if r["overrides"] else "")
+        print(f"{name:<11} {'yes' if r['segregated'] else 'no':>3} {r['batch']:>3} "
               f"{r['agents']:>3} {r['core_us'][0]:9.1f} {r['core_us'][1]:7.1f} "
               f"{r['step_us'][0]:7.1f} {r['voronoi_us'][0]:8.1f} {r['voronoi_brute_us'][0]:8.1f} "
               f"{npu} {sp} {r['obs_us'][0]:8.1f} {r['core_steps_per_s']:9.0f} "
               f"{r['agent_steps_per_s_core_obs']:11.0f}")
     print("us per step (batch: per step of all copies), median over all steps, (mean) beside "
           "the core time; x = numpy / core; agent st/s = agents x copies / (core + obs)")
+    if args.general:
+        print("* general path: per-agent maps, consensus over a finite range R_c = 3 km")
     if args.json is not None:
         from csc_env.io import write_json
 
