@@ -1,7 +1,8 @@
 """csc-env: multi-agent cooperative search and coverage with UAV teams.
 
 ``csc_env.parallel_env(config=..., **overrides)`` returns the PettingZoo ``ParallelEnv``;
-``csc_env.env(...)`` the AEC version. The simulation core lives in :mod:`csc_env.core`.
+``csc_env.env(...)`` the AEC version (both defined in :mod:`csc_env.csc_v0`, the versioned env
+module, as PettingZoo names its envs). The simulation core lives in :mod:`csc_env.core`.
 """
 
 from .config import ConfigError, CSCConfig, load_config
@@ -13,11 +14,9 @@ __all__ = ["ConfigError", "CSCConfig", "load_config", "parallel_env", "env", "ra
 
 def __getattr__(name):  # lazy: importing the core must not import pettingzoo
     if name in ("parallel_env", "env", "raw_env", "CSCParallelEnv"):
-        # import_module, not `from . import env`: that would look up `env` here and recurse
-        import importlib
+        from . import csc_v0  # the versioned env module, PettingZoo style
 
-        _env_mod = importlib.import_module(".env", __name__)
-        value = getattr(_env_mod, name)
-        globals()[name] = value  # `csc_env.env` is the AEC constructor, not the submodule
+        value = getattr(csc_v0, name)
+        globals()[name] = value
         return value
     raise AttributeError(f"module 'csc_env' has no attribute {name!r}")

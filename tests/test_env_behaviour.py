@@ -476,12 +476,11 @@ def test_render_human_with_a_non_interactive_backend_falls_back(monkeypatch):
 def test_csc_env_env_is_the_aec_constructor_however_imported():
     import importlib
 
-    mod = importlib.import_module("csc_env.env")  # binds the submodule to csc_env.env
     from pettingzoo import AECEnv
 
+    mod = importlib.import_module("csc_env.csc_v0")  # importing the env module binds no `env` name
     assert isinstance(csc_env.env(SMALL), AECEnv)
-    assert isinstance(mod(SMALL), AECEnv)  # the module itself forwards to env()
-    assert isinstance(mod.env(SMALL), AECEnv)
+    assert mod.env is csc_env.env
 
 
 def test_state_blocks_when_the_grid_does_not_divide():

@@ -120,8 +120,6 @@ Version history:
 
 from __future__ import annotations
 
-import sys
-import types
 import warnings
 from typing import Any, Mapping, Optional
 
@@ -506,14 +504,3 @@ def env(config: "str | Mapping[str, Any] | CSCConfig | None" = None,
     """
     return wrappers.OrderEnforcingWrapper(
         raw_env(config, render_mode=render_mode, overrides=overrides, **kwargs))
-
-
-class _CallableModule(types.ModuleType):
-    """Importing ``csc_env.env`` binds the submodule to the name ``csc_env.env``, which is also
-    the AEC constructor; calling the module calls :func:`env`, so both spellings work."""
-
-    def __call__(self, *args: Any, **kwargs: Any):
-        return env(*args, **kwargs)
-
-
-sys.modules[__name__].__class__ = _CallableModule
