@@ -22,6 +22,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 __all__ = [
     "ConfigError",
+    "FrozenModel",
     "CSCConfig",
     "RegionConfig",
     "PriorConfig",
@@ -45,8 +46,13 @@ class ConfigError(ValueError):
     """A configuration value is missing, unknown, malformed or out of range."""
 
 
-class _Frozen(BaseModel):
+class FrozenModel(BaseModel):
+    """Base of every config section: immutable, unknown keys rejected, defaults validated."""
+
     model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+
+
+_Frozen = FrozenModel
 
 
 class RegionConfig(_Frozen):

@@ -12,16 +12,15 @@ from pathlib import Path
 from typing import Any, Dict, List, Mapping, Optional
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import Field, ValidationError, model_validator
 
-from csc_env.config import ConfigError, CSCConfig, _format_error, load_config
+from csc_env.config import ConfigError, CSCConfig, FrozenModel, _format_error, load_config
 from csc_env.core.simulation import STREAM_SEED_FLOOR
 
 __all__ = ["PPOHyper", "EvalSettings", "TrainConfig", "load_train_config"]
 
 
-class _Frozen(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+_Frozen = FrozenModel
 
 
 class PPOHyper(_Frozen):
