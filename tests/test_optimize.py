@@ -460,3 +460,34 @@ def test_resume_with_more_generations_extends_the_run(cfg, tmp_path):
     assert (tmp_path / "five" / "evaluations.csv").read_text() == (tmp_path / "ext" / "evaluations.csv").read_text()
     with pytest.raises(ConfigError, match="already done 5 generations"):
         optimize(None, tmp_path / "ext", resume=True, generations=4, **quiet)
+
+
+def test_learned_policy_is_an_inner_controller_through_the_pool(cfg):
+    """The shipped PPO checkpoint as NSGA-II's inner controller, evaluated in 2 worker processes:
+    the same objectives as the same policy flying the same worlds in this process (one torch
+    thread, as in the workers, so the forward passes round alike)."""
+    import torch
+
+    from baselines import make_policy
+    from csc_env.mission import run_missions
+    from csc_env.optimize.executors import ProcessExecutor
+
+    spec = f"ppo:{ROOT / 'train' / 'checkpoints' / 'ppo_small.zip'}"
+    X = np.array([[20, 14, 1, 3, 2, 2, 33.3, 22.2], [16, 24, 2, 2, 2, 2, 10.0, 28.0]])
+    with ProcessExecutor(cfg, spec, workers=2) as ex:
+        prob = SegregationProblem(cfg, executor=ex)
+        out = {}
+        prob._evaluate(X, out)
+    learned = make_policy(spec, cfg)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        for row, x in enumerate(X):
+            design = validate_design_vector(x, cfg)
+            res = run_missions(cfg, learned, design=design, world_seeds=search_seeds(cfg),
+                               record_paths=False)
+            want = [sum(design.team_sizes), -np.mean([m.f2 for m in res.metrics])]
+            np.testing.assert_allclose(out["F"][row], want, rtol=1e-12)
+    finally:
+        torch.set_num_threads(threads)
+    assert out["F"][0, 1] != out["F"][1, 1]
