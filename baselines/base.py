@@ -3,7 +3,9 @@
 A policy maps the state of a :class:`~csc_env.core.Simulation` (all copies of a batch) to turn
 rates. Scripted policies act on the core's state directly, so missions flown by them never
 pay for building RL observations; learned policies set ``uses_observations = True`` and get
-the env's observations ``(B, N, obs_dim)`` as well.
+the env's observations ``(B, N, obs_dim)`` as well. A policy with its own observation settings
+(a learned one trained with another ``env.obs_window``) also defines
+``observation_builder(sim)``, which the mission runner then uses instead of the config's.
 """
 
 from __future__ import annotations

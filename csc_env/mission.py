@@ -80,7 +80,11 @@ def run_missions(cfg: CSCConfig, policy, *, design: Optional[DesignConfig] = Non
     sim = Simulation(cfg, batch=len(world_seeds), design=design, segregated=segregated, record=True)
     sim.reset(world_seeds=world_seeds, sensor_seeds=sensor_seeds)
     policy.reset(sim, seed=world_seeds[0] if policy_seed is None else policy_seed)
-    builder = observation_builder_for(sim) if getattr(policy, "uses_observations", False) else None
+    builder = None
+    if getattr(policy, "uses_observations", False):
+        # a learned policy may bring its own observation settings (those it was trained with)
+        make = getattr(policy, "observation_builder", None)
+        builder = make(sim) if make is not None else observation_builder_for(sim)
     K = sim.n_steps
     paths = headings = None
     if record_paths:

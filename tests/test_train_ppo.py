@@ -108,6 +108,36 @@ def test_train_save_load_predict_resume_batched(tmp_path):
         train(Args(resume=str(tmp_path / "nope"), progress=False))
 
 
+def test_checkpoint_carries_its_observation_settings(tmp_path):
+    """A run trained with env.obs_window 11 records it in every checkpoint; the policy then flies
+    a config with another window (the default 21, on the small and the paper grid) on its own
+    11 x 11 observations, identical to flying a config that has obs_window 11 itself."""
+    from stable_baselines3 import PPO
+
+    from baselines import make_policy
+    from csc_env.mission import run_missions
+    from train.ppo import Args, train
+
+    over = {"mission.duration_s": 20.0, "env.obs_window": 11}
+    train(Args(config=_tiny(tmp_path, env_overrides=over), name="k11", runs_dir=str(tmp_path),
+               progress=False))
+    run = tmp_path / "k11"
+    for f in ("best.zip", "final.zip", "checkpoints/last.zip"):
+        assert PPO.load(run / f, device="cpu").csc_observation == {"obs_window": 11, "obs_coarse": 8}
+    default = load_config(SMALL, overrides={"mission.duration_s": 20.0})
+    assert default.env.obs_window == 21
+    pol = make_policy(f"ppo:{run / 'best.zip'}", default)
+    assert pol.obs_size == 4 * 11 * 11 + 8 * 8 + 6
+    got = run_missions(default, pol, world_seeds=[3, 4], record_paths=False)
+    k11 = default.replace(**{"env.obs_window": 11})
+    want = run_missions(k11, make_policy(f"ppo:{run / 'best.zip'}", k11), world_seeds=[3, 4],
+                        record_paths=False)
+    assert [m.f2 for m in got.metrics] == [m.f2 for m in want.metrics]
+    paper = load_config(ROOT / "configs" / "paper.yaml", overrides={"mission.duration_s": 5.0})
+    assert np.isfinite(run_missions(paper, make_policy(f"ppo:{run / 'best.zip'}", paper),
+                                    record_paths=False).metrics[0].f2)
+
+
 def test_same_seed_same_training_curve_and_weights(tmp_path):
     from stable_baselines3 import PPO
 

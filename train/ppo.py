@@ -42,6 +42,7 @@ from csc_env.config import ConfigError, config_to_dict
 from csc_env.io import atomic_write, write_json, write_text
 
 from .config import TrainConfig, load_train_config
+from .sb3_policy import OBSERVATION_KEYS
 
 __all__ = ["Args", "train", "evaluate_model", "make_vec_env", "set_torch_determinism"]
 
@@ -119,7 +120,7 @@ def evaluate_model(model, env_cfg, world_seeds) -> dict:
             "detections_sd": float(det.std(ddof=1)) if len(det) > 1 else 0.0}
 
 
-#: Not saved in checkpoints: the last rollout observation (256 x 1834 floats, 1.9 MB) and
+#: Not saved in checkpoints: the last rollout observation (n_envs x obs floats, 1.9 MB at K = 21) and
 #: friends. Loading resets the env anyway (SB3 ``load(force_reset=True)``).
 _CHECKPOINT_EXCLUDE = ("_last_obs", "_last_original_obs", "_last_episode_starts")
 
@@ -312,6 +313,8 @@ def train(args: Args):
             max_grad_norm=p.max_grad_norm, target_kl=p.target_kl,
             normalize_advantage=p.normalize_advantage, seed=tc.seed, device="cpu", verbose=0,
             policy_kwargs=policy_kwargs(p.net_arch, p.activation, p.log_std_init, p.shared_trunk))
+        # saved with every checkpoint: the policy later builds the observations it was trained on
+        model.csc_observation = {k: int(getattr(env_cfg.env, k)) for k in OBSERVATION_KEYS}
     csv_name = "progress.csv" if state["timesteps"] == 0 else f"progress_from_{state['timesteps']}.csv"
     # SB3's CSV writer truncates its file, so a resumed leg writes its own progress CSV
     model.set_logger(Logger(str(run), [make_output_format("tensorboard", str(run / "tb")),

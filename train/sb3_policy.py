@@ -20,7 +20,10 @@ from csc_env.core.simulation import Simulation
 
 from .vec_env import action_to_unit
 
-__all__ = ["SB3Policy"]
+__all__ = ["SB3Policy", "OBSERVATION_KEYS"]
+
+#: The env settings that fix a policy's observation (and so its network's input size).
+OBSERVATION_KEYS = ("obs_window", "obs_coarse")
 
 
 class SB3Policy(Policy):
@@ -28,6 +31,11 @@ class SB3Policy(Policy):
 
     The turn rate is ``u = a * psi_dot_max`` with ``a`` the network's mean action clipped to
     ``[-1, 1]`` (eq. 10), or the evenly spaced rate of a discrete action.
+
+    A checkpoint written by ``csc train`` records the observation settings it was trained with
+    (``model.csc_observation = {"obs_window": K, "obs_coarse": G}``); the policy then builds its
+    own observations with them (:meth:`observation_builder`), whatever ``env.obs_window`` the
+    flying config has. A checkpoint without them flies the config's own observation settings.
 
     Args:
         model: a loaded SB3 algorithm (``PPO``) or its ``policy``.
@@ -41,6 +49,19 @@ class SB3Policy(Policy):
         self.policy.set_training_mode(False)
         self.name = name
         self.obs_size = int(np.prod(self.policy.observation_space.shape))
+        spec = getattr(model, "csc_observation", None)
+        self.observation = None if spec is None else {k: int(spec[k]) for k in OBSERVATION_KEYS}
+
+    def env_settings(self, env_cfg):
+        """``env_cfg`` with this policy's observation settings (if its checkpoint has them)."""
+        return env_cfg if self.observation is None else env_cfg.model_copy(update=self.observation)
+
+    def observation_builder(self, sim: Simulation):
+        """The observation builder of ``sim`` with the settings the policy was trained with."""
+        from csc_env.observation import ObservationBuilder
+
+        return ObservationBuilder(sim, self.env_settings(sim.cfg.env),
+                                  speed_max=sim.cfg.bounds.speed_m_s[1])
 
     @classmethod
     def load(cls, path: "str | Path", cfg=None, name: Optional[str] = None) -> "SB3Policy":
@@ -49,7 +70,8 @@ class SB3Policy(Policy):
         Args:
             path: checkpoint written by ``model.save`` (``csc train`` writes
                 ``runs/<name>/best.zip``).
-            cfg: the config the policy will fly; its observation size is checked.
+            cfg: the config the policy will fly; the observation size it gives the policy (the
+                checkpoint's own settings, else ``cfg.env``'s) is checked.
             name: label (default ``ppo:<file stem>``).
 
         Raises:
@@ -66,7 +88,7 @@ class SB3Policy(Policy):
         if cfg is not None:
             from csc_env.observation import N_STATE, N_WINDOW_CHANNELS
 
-            e = cfg.env
+            e = pol.env_settings(cfg.env)
             size = N_WINDOW_CHANNELS * e.obs_window ** 2 + e.obs_coarse ** 2 + N_STATE
             if size != pol.obs_size:
                 raise ConfigError(
