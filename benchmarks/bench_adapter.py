@@ -13,7 +13,10 @@ included) and the policy forward alone. Results go to ``benchmarks/results/bench
 
 Usage::
 
-    python benchmarks/bench_adapter.py [--config configs/small.yaml] [--copies 16] [--rollouts 5]
+    python benchmarks/bench_adapter.py [--train-config configs/ppo_small.yaml] [--copies B] [--rollouts 5]
+
+By default the env, its overrides (``env.obs_window: 11``), the copies and the network are
+those of ``configs/ppo_small.yaml``, i.e. what ``csc train`` collects rollouts with.
 """
 
 from __future__ import annotations
@@ -31,14 +34,18 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 
+#: the training config whose network is timed (set from --train-config)
+TRAIN_CONFIG = ROOT / "configs/ppo_small.yaml"
+
+
 def _ppo(venv, n_steps: int):
-    """The network of configs/ppo_small.yaml (first hidden layer shared by actor and critic)."""
+    """The network of the training config (first hidden layer shared by actor and critic)."""
     from stable_baselines3 import PPO
 
     from train.config import load_train_config
     from train.policies import policy_kwargs
 
-    p = load_train_config(ROOT / "configs/ppo_small.yaml").ppo
+    p = load_train_config(TRAIN_CONFIG).ppo
     return PPO("MlpPolicy", venv, n_steps=n_steps, batch_size=venv.num_envs, seed=0,
                device="cpu",
                policy_kwargs=policy_kwargs(p.net_arch, p.activation, p.log_std_init, p.shared_trunk))
@@ -97,8 +104,12 @@ def breakdown(venv, steps: int) -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--config", default=str(ROOT / "configs/small.yaml"))
-    ap.add_argument("--copies", type=int, default=16, help="missions B stepped together")
+    ap.add_argument("--train-config", default=str(ROOT / "configs/ppo_small.yaml"),
+                    help="training config: env (with its overrides), copies and network")
+    ap.add_argument("--config", default=None,
+                    help="env config instead of the training config's (its env_config + env_overrides)")
+    ap.add_argument("--copies", type=int, default=None,
+                    help="missions B stepped together (default: the training config's n_copies)")
     ap.add_argument("--rollouts", type=int, default=5, help="timed rollouts of 60 steps each")
     ap.add_argument("--skip-supersuit", action="store_true")
     ap.add_argument("--out", default=str(ROOT / "benchmarks/results/bench_adapter.json"))
@@ -107,11 +118,17 @@ def main(argv=None) -> int:
 
     from csc_env.config import load_config
     from csc_env.io import write_json
+    from train.config import load_train_config
     from train.vec_env import CSCVecEnv
 
-    cfg = load_config(args.config)
+    global TRAIN_CONFIG
+    TRAIN_CONFIG = args.train_config
+    tc = load_train_config(args.train_config)
+    cfg = tc.load_env_config() if args.config is None else load_config(args.config)
+    if args.copies is None:
+        args.copies = tc.n_copies
     n_steps = cfg.mission.n_steps
-    res = {"config": args.config, "copies": args.copies, "agents_per_copy": cfg.n_agents,
+    res = {"config": args.config or args.train_config, "copies": args.copies, "agents_per_copy": cfg.n_agents,
            "obs_size": None, "torch_threads": 1, "python": platform.python_version(),
            "torch": torch.__version__, "rollout_steps": n_steps, "rollouts": args.rollouts}
     venv = CSCVecEnv(cfg, n_copies=args.copies, seed=0)

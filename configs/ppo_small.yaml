@@ -2,7 +2,10 @@
 # on its own observation. `csc train --config configs/ppo_small.yaml`; every key is validated
 # (train/config.py), unknown keys are rejected.
 env_config: small.yaml        # relative to this file
-env_overrides: {}             # dotted env overrides, e.g. {"env.reward.w_detection": 0.01}
+env_overrides:                # dotted env overrides of env_config
+  env.obs_window: 11          # 11 x 11 window (550 m): 554 inputs instead of 1834, so rollout
+                              # collection reaches 100k agent-steps/s (benchmarks/bench_adapter.py);
+                              # the checkpoint records it and builds these observations anywhere
 adapter: batched              # batched (train/vec_env.py, one core batch) | supersuit
 n_copies: 32                  # missions stepped together: 32 x 8 UAVs = 256 SB3 envs
 total_timesteps: 2457600      # agent-steps (160 rollouts)
