@@ -52,10 +52,7 @@ class FrozenModel(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
 
 
-_Frozen = FrozenModel
-
-
-class RegionConfig(_Frozen):
+class RegionConfig(FrozenModel):
     """Search region ``O`` and its grid (SPEC section 1)."""
 
     width_m: float = Field(10_000.0, gt=0, le=1e6, description="region width W (m)")
@@ -81,7 +78,7 @@ class RegionConfig(_Frozen):
         return int(round(self.height_m / self.cell_dy_m))
 
 
-class PriorConfig(_Frozen):
+class PriorConfig(FrozenModel):
     """Gaussian-mixture prior and hidden targets (SPEC section 2)."""
 
     n_bumps: int = Field(5, ge=1, le=1000, description="Gaussians in the mixture")
@@ -102,7 +99,7 @@ class PriorConfig(_Frozen):
         return self
 
 
-class UAVConfig(_Frozen):
+class UAVConfig(FrozenModel):
     """Kinematics and sensor geometry (SPEC sections 3-4)."""
 
     altitude_m: float = Field(700.0, gt=0, le=20_000, description="flight altitude h (m)")
@@ -116,7 +113,7 @@ class UAVConfig(_Frozen):
         return self.altitude_m * math.tan(self.fov_half_angle_rad)
 
 
-class SensorConfig(_Frozen):
+class SensorConfig(FrozenModel):
     """Detection and false-alarm probabilities (SPEC section 4); requires 0 < q < p < 1."""
 
     p_detect: float = Field(0.9, gt=0, lt=1, description="p = P(Z=1 | target)")
@@ -130,21 +127,21 @@ class SensorConfig(_Frozen):
         return self
 
 
-class FusionConfig(_Frozen):
+class FusionConfig(FrozenModel):
     """Map fusion over the communication graph (SPEC section 5)."""
 
     mode: Literal["consensus", "sum", "none"] = Field("consensus")
     comm_range_m: Optional[float] = Field(None, gt=0, description="R_c (m); null = unlimited")
 
 
-class UncertaintyConfig(_Frozen):
+class UncertaintyConfig(FrozenModel):
     """Uncertainty map and detection criteria (SPEC section 6)."""
 
     k_phi: float = Field(0.75, gt=0, le=100, description="gain of phi = exp(-k_phi |Q|)")
     p_detect_belief: float = Field(0.9, gt=0.5, lt=1, description="belief criterion threshold on P")
 
 
-class DesignConfig(_Frozen):
+class DesignConfig(FrozenModel):
     """One design vector x = (n_cX, n_cY, N_S1..N_S4, psi0, v) (SPEC section 8)."""
 
     n_cx: int = Field(160, ge=1, description="sub-area split column (cells)")
@@ -164,7 +161,7 @@ class DesignConfig(_Frozen):
         return (self.n_cx, self.n_cy, *self.team_sizes, self.psi0_deg, self.speed_m_s)
 
 
-class DesignBounds(_Frozen):
+class DesignBounds(FrozenModel):
     """Bounds of the design variables (Table 2)."""
 
     n_cx: Tuple[int, int] = (40, 160)
@@ -186,7 +183,7 @@ class DesignBounds(_Frozen):
         return self
 
 
-class MissionConfig(_Frozen):
+class MissionConfig(FrozenModel):
     """Mission timing and layout (SPEC sections 3 and 8)."""
 
     duration_s: float = Field(120.0, gt=0, le=1e5, description="t_f (s)")
@@ -201,7 +198,7 @@ class MissionConfig(_Frozen):
         return int(round(self.duration_s / self.dt_s))
 
 
-class ControllerConfig(_Frozen):
+class ControllerConfig(FrozenModel):
     """The paper's gradient controller (SPEC section 7)."""
 
     solver: Literal["exact", "gradient"] = Field("exact")
@@ -209,7 +206,7 @@ class ControllerConfig(_Frozen):
     gradient_step: float = Field(0.5, gt=0, lt=2, description="normalised step gamma (converges for 0 < gamma < 2)")
 
 
-class RewardConfig(_Frozen):
+class RewardConfig(FrozenModel):
     """Reward terms of the env (SPEC section 10)."""
 
     w_uncertainty: float = Field(1.0, ge=0, description="weight of the team's uncertainty drop")
@@ -218,7 +215,7 @@ class RewardConfig(_Frozen):
     team_credit: float = Field(1.0, ge=0, le=1, description="1 = team reward, 0 = individual credit")
 
 
-class EnvConfig(_Frozen):
+class EnvConfig(FrozenModel):
     """PettingZoo front end (SPEC section 10)."""
 
     obs_window: int = Field(21, ge=3, le=201, description="local window K (cells), odd")
@@ -237,7 +234,7 @@ class EnvConfig(_Frozen):
         return self
 
 
-class OptimizerConfig(_Frozen):
+class OptimizerConfig(FrozenModel):
     """NSGA-II outer loop (SPEC section 8)."""
 
     population: int = Field(50, ge=4, le=100_000)
@@ -250,7 +247,7 @@ class OptimizerConfig(_Frozen):
     policy: str = Field("gradient", description="inner controller: gradient | lawnmower | random | ppo:PATH")
 
 
-class CSCConfig(_Frozen):
+class CSCConfig(FrozenModel):
     """The whole configuration of one csc-env world and mission."""
 
     region: RegionConfig = Field(default_factory=RegionConfig)

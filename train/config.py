@@ -20,10 +20,7 @@ from csc_env.core.simulation import STREAM_SEED_FLOOR
 __all__ = ["PPOHyper", "EvalSettings", "TrainConfig", "load_train_config"]
 
 
-_Frozen = FrozenModel
-
-
-class PPOHyper(_Frozen):
+class PPOHyper(FrozenModel):
     """Hyperparameters passed to ``stable_baselines3.PPO`` (names as in SB3)."""
 
     learning_rate: float = Field(3e-4, gt=0, le=1)
@@ -57,7 +54,7 @@ class PPOHyper(_Frozen):
         return self
 
 
-class EvalSettings(_Frozen):
+class EvalSettings(FrozenModel):
     """Periodic evaluation during training on held-out worlds.
 
     World seeds ``first_world_seed .. first_world_seed + worlds - 1`` are explicit and below
@@ -78,7 +75,7 @@ class EvalSettings(_Frozen):
         return self
 
 
-class TrainConfig(_Frozen):
+class TrainConfig(FrozenModel):
     """One PPO training run (parameter sharing over all UAVs of all copies)."""
 
     env_config: str = Field("small.yaml", description="env config YAML, relative to this file")
