@@ -261,21 +261,23 @@ class CSCParallelEnv(ParallelEnv):
         self._renderer = None
 
     # ------------------------------------------------------------------ spaces
+    def _unknown_agent(self, agent: Any, where: str = "") -> ValueError:
+        return ValueError(f"unknown agent {agent!r}{where}; agents are uav_0 .. "
+                          f"uav_{len(self.possible_agents) - 1}")
+
     def observation_space(self, agent: str) -> spaces.Space:
         """The observation space of ``agent`` (the same object every call)."""
         try:
             return self._observation_spaces[agent]
         except KeyError:
-            raise ValueError(f"unknown agent {agent!r}; agents are uav_0 .. "
-                             f"uav_{len(self.possible_agents) - 1}") from None
+            raise self._unknown_agent(agent) from None
 
     def action_space(self, agent: str) -> spaces.Space:
         """The action space of ``agent`` (the same object every call)."""
         try:
             return self._action_spaces[agent]
         except KeyError:
-            raise ValueError(f"unknown agent {agent!r}; agents are uav_0 .. "
-                             f"uav_{len(self.possible_agents) - 1}") from None
+            raise self._unknown_agent(agent) from None
 
     # ------------------------------------------------------------------ reset
     def reset(self, seed: Optional[int] = None, options: Optional[dict] = None):
@@ -379,8 +381,7 @@ class CSCParallelEnv(ParallelEnv):
         if len(actions) != len(agents) or any(a not in actions for a in agents):
             for a in actions:
                 if a not in self._index:
-                    raise ValueError(f"unknown agent {a!r} in actions; agents are uav_0 .. "
-                                     f"uav_{len(self.possible_agents) - 1}")
+                    raise self._unknown_agent(a, " in actions")
             missing = [a for a in agents if a not in actions]
             if missing:
                 raise ValueError(f"missing action for agent {missing[0]!r}"
