@@ -1,45 +1,22 @@
-"""Controllers for csc-env: the paper's gradient controller, scripted baselines, learned policies.
+"""Scripted controllers for csc-env: the paper's gradient controller and simple baselines.
 
-``make_policy(spec, cfg)`` builds one from a name: ``gradient`` (the paper's controller, solver
-from ``cfg.controller``), ``gradient-exact``, ``gradient-iter``, ``lawnmower``, ``random``, or
-``ppo:PATH`` (a stable-baselines3 PPO checkpoint).
+They register themselves with :mod:`csc_env.policy` (module :mod:`baselines.registry`, found
+through the ``csc_env.policies`` entry point): ``gradient`` (the paper's controller, solver from
+``cfg.controller``), ``gradient-exact``, ``gradient-iter``, ``lawnmower``, ``random``. Learned
+policies (``ppo:PATH``) register from :mod:`train`. ``make_policy`` and ``POLICY_NAMES`` here are
+aliases of the registry's.
 """
 
 from __future__ import annotations
 
-from .base import Policy
+from csc_env.policy import Policy, make_policy, policy_names
+
 from .gradient import GradientPolicy
 
 __all__ = ["Policy", "GradientPolicy", "make_policy", "POLICY_NAMES"]
 
-POLICY_NAMES = ("gradient", "gradient-exact", "gradient-iter", "lawnmower", "random", "ppo:PATH")
 
-
-def make_policy(spec: str, cfg=None) -> Policy:
-    """A policy from its name (see the module docstring)."""
-    from csc_env.config import CSCConfig
-
-    cfg = CSCConfig() if cfg is None else cfg
-    name, _, arg = spec.partition(":")
-    if name == "gradient":
-        return GradientPolicy.from_config(cfg)
-    if name == "gradient-exact":
-        return GradientPolicy("exact")
-    if name == "gradient-iter":
-        c = cfg.controller
-        return GradientPolicy("gradient", c.gradient_iterations, c.gradient_step)
-    if name == "lawnmower":
-        from .lawnmower import LawnmowerPolicy
-
-        return LawnmowerPolicy()
-    if name == "random":
-        from .random_policy import RandomPolicy
-
-        return RandomPolicy()
-    if name == "ppo":
-        if not arg:
-            raise ValueError("policy 'ppo' needs a checkpoint path: ppo:runs/<name>/best.zip")
-        from train.sb3_policy import SB3Policy
-
-        return SB3Policy.load(arg, cfg)
-    raise ValueError(f"unknown policy {spec!r}; choose from {', '.join(POLICY_NAMES)}")
+def __getattr__(name):
+    if name == "POLICY_NAMES":  # every registered spec, scripted and learned
+        return tuple(policy_names())
+    raise AttributeError(f"module 'baselines' has no attribute {name!r}")

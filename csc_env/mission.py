@@ -16,7 +16,16 @@ import numpy as np
 from .config import CSCConfig, DesignConfig
 from .core.simulation import MissionMetrics, Simulation
 
-__all__ = ["MissionResult", "run_missions", "observation_builder_for"]
+__all__ = ["MissionResult", "run_missions", "observation_builder_for", "default_sensor_seeds",
+           "DEFAULT_POLICY_SEED"]
+
+#: The policy seed of every mission unless one is given (never derived from the batch).
+DEFAULT_POLICY_SEED = 0
+
+
+def default_sensor_seeds(cfg: CSCConfig, world_seeds: Sequence[int]) -> list:
+    """Sensor seed of each world when none is given: ``cfg.sensor_seed + world_seed``."""
+    return [int(cfg.sensor_seed) + int(w) for w in world_seeds]
 
 
 @dataclass
@@ -45,11 +54,16 @@ class MissionResult:
         return float(np.mean([getattr(m, name) for m in self.metrics]))
 
 
-def observation_builder_for(sim: Simulation):
-    """The env's observation builder for a simulation (lazy import keeps numba kernels cold)."""
-    from .observation import ObservationBuilder
+def observation_builder_for(sim: Simulation, settings=None):
+    """The observation builder for a simulation (lazy import keeps numba kernels cold).
 
-    return ObservationBuilder(sim, sim.cfg.env, speed_max=sim.cfg.bounds.speed_m_s[1])
+    ``settings``: an :class:`~csc_env.policy.ObservationSettings` (default: the config's own).
+    """
+    from .observation import ObservationBuilder
+    from .policy import ObservationSettings
+
+    settings = settings or ObservationSettings.of_config(sim.cfg)
+    return ObservationBuilder(sim, settings.env, speed_max=settings.speed_max)
 
 
 def run_missions(cfg: CSCConfig, policy, *, design: Optional[DesignConfig] = None,
@@ -63,28 +77,39 @@ def run_missions(cfg: CSCConfig, policy, *, design: Optional[DesignConfig] = Non
 
     Args:
         cfg: validated config.
-        policy: a :class:`baselines.base.Policy`.
+        policy: a :class:`csc_env.policy.Policy`; it sees a read-only
+            :class:`~csc_env.policy.SimView` of the simulation (no targets).
         design: design vector (default ``cfg.mission.design``).
         segregated: default ``cfg.mission.segregated``.
         world_seeds: default ``[cfg.world_seed]``.
         sensor_seeds: default ``cfg.sensor_seed + world_seed`` for each world.
-        policy_seed: seed passed to ``policy.reset`` (default the first world seed).
+        policy_seed: seed passed to ``policy.reset`` (default :data:`DEFAULT_POLICY_SEED`,
+            0); policies key their randomness per copy from it and the copy's seeds, so world
+            ``w``'s mission is the same alone, in any batch and in any worker.
         record_paths: keep the trajectories (for figures).
         progress: show a progress bar over the steps.
         on_step: called as ``on_step(sim)`` after every step (e.g. to keep map snapshots for
             an animation); it must not change the simulation.
     """
+    from .policy import ObservationSettings, SimView
+
     world_seeds = [int(cfg.world_seed)] if world_seeds is None else [int(s) for s in world_seeds]
-    if sensor_seeds is None:
-        sensor_seeds = [int(cfg.sensor_seed) + s for s in world_seeds]
+    # explicit per-world seeds: never the core's batch-position defaults
+    sensor_seeds = (default_sensor_seeds(cfg, world_seeds) if sensor_seeds is None
+                    else [int(s) for s in sensor_seeds])
+    if len(sensor_seeds) != len(world_seeds):
+        raise ValueError(f"sensor_seeds: {len(sensor_seeds)} seeds for {len(world_seeds)} worlds")
+    policy_seed = DEFAULT_POLICY_SEED if policy_seed is None else int(policy_seed)
     sim = Simulation(cfg, batch=len(world_seeds), design=design, segregated=segregated, record=True)
     sim.reset(world_seeds=world_seeds, sensor_seeds=sensor_seeds)
-    policy.reset(sim, seed=world_seeds[0] if policy_seed is None else policy_seed)
+    view = SimView(sim)  # what the policy sees: read-only, no targets
+    policy.reset(view, seed=policy_seed)
     builder = None
     if getattr(policy, "uses_observations", False):
         # a learned policy may bring its own observation settings (those it was trained with)
-        make = getattr(policy, "observation_builder", None)
-        builder = make(sim) if make is not None else observation_builder_for(sim)
+        get = getattr(policy, "observation_settings", None)
+        settings = get(cfg) if get is not None else ObservationSettings.of_config(cfg)
+        builder = observation_builder_for(sim, settings)
     K = sim.n_steps
     paths = headings = None
     if record_paths:
@@ -99,7 +124,7 @@ def run_missions(cfg: CSCConfig, policy, *, design: Optional[DesignConfig] = Non
     t0 = time.perf_counter()
     for k in steps:
         obs = builder.build() if builder is not None else None
-        sim.step(policy.act(sim, obs))
+        sim.step(policy.act(view, obs))
         if record_paths:
             paths[:, k + 1], headings[:, k + 1] = sim.pos, sim.heading
         if on_step is not None:
@@ -107,4 +132,5 @@ def run_missions(cfg: CSCConfig, policy, *, design: Optional[DesignConfig] = Non
     wall = time.perf_counter() - t0
     metrics = [sim.metrics(b) for b in range(sim.batch)]
     return MissionResult(metrics=metrics, world_seeds=world_seeds, sensor_seeds=list(sensor_seeds),
-                         paths=paths, headings=headings, sim=sim, wall_time_s=wall)
+                         paths=paths, headings=headings, sim=sim, wall_time_s=wall,
+                         extra={"policy_seed": policy_seed})

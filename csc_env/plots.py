@@ -21,7 +21,7 @@ import numpy as np
 from .io import atomic_write
 
 __all__ = ["write_mission_figures", "plot_paths", "plot_uncertainty_history", "save_figure",
-           "write_gif", "group_of_agent", "TEAM_COLOURS"]
+           "write_gif", "group_of_agent", "TEAM_COLOURS", "plot_summary", "plot_compare"]
 
 #: One colour per start group / team (S1..S4).
 TEAM_COLOURS = ("#1f9bff", "#ff7f0e", "#e633ff", "#ff2020")
@@ -287,62 +287,94 @@ def write_mission_figures(result, out_dir: "str | Path", prefix: str = "", title
     return written
 
 
-def plot_compare(rows: Sequence[dict], path: "str | Path", paper: Optional[dict] = None,
+def _short(spec: str) -> str:
+    """``ppo:runs/x/best.zip`` -> ``ppo:x/best`` for axis labels."""
+    name, _, arg = str(spec).partition(":")
+    if not arg:
+        return str(spec)
+    p = Path(arg)
+    return f"{name}:{p.parent.name + '/' if p.parent.name else ''}{p.stem}"
+
+
+def plot_summary(summary: Sequence[dict], rows: Sequence[dict], path: "str | Path", *,
+                 by: Optional[str] = "fusion", paper: Optional[dict] = None,
                  title: str = "") -> Path:
-    """Bar chart of ``f2`` (mean, sd error bars, min-max whiskers) per compare setting.
+    """The one bar-chart style of the experiment tables (``compare.png``, ``evaluate.png``).
+
+    Each bar is one setting: its mean, sd error bar, min / max markers (open diamonds) and the
+    per-world values (dots); the mean is written inside the bar at its foot, so no marker can
+    cover it. Segregated bars are blue, not segregated orange.
 
     Args:
-        rows: dicts with ``policy, fusion, segregated, f2_mean, f2_sd, f2_min, f2_max`` (fractions).
-        paper: ``{True: 0.5389, False: 0.1299}`` drawn as markers on the consensus bars.
+        summary: rows of :func:`csc_env.experiment.summarise`.
+        rows: the per-world rows they summarise (for the dots).
+        by: ``"fusion"``: one panel of f2 (%) per fusion mode (``csc compare``); ``None``: one
+            panel per metric, f2 and targets sighted (``csc evaluate``).
+        paper: ``{True: f2, False: f2}`` drawn as stars on the gradient / consensus bars.
     """
     plt = _plt()
-    policies = list(dict.fromkeys(r["policy"] for r in rows))
-    fusions = list(dict.fromkeys(r["fusion"] for r in rows))
-    fig, axes = plt.subplots(1, len(fusions), figsize=(4.2 * len(fusions) + 1, 4.6), sharey=True,
-                             squeeze=False)
-    width = 0.38
-    ymin = 0.0
-    for a, fu in enumerate(fusions):
+    policies = list(dict.fromkeys(s["policy"] for s in summary))
+    segs = list(dict.fromkeys(bool(s["segregated"]) for s in summary))
+    if by == "fusion":
+        panels = [(fu, "f2", 100.0, f"fusion: {fu}") for fu in dict.fromkeys(s["fusion"] for s in summary)]
+        ylabel = {"f2": "f2: uncertainty removed (%)"}
+    else:
+        panels = [(None, "f2", 1.0, "f2"), (None, "detected_sighting", 1.0, "targets sighted")]
+        ylabel = {"f2": "f2 (fraction of uncertainty removed)",
+                  "detected_sighting": "targets detected (sighting)"}
+    width = 0.8 / max(1, len(segs))
+    fig, axes = plt.subplots(1, len(panels), figsize=(max(4.2, 1.4 + 1.1 * len(policies) * len(segs))
+                                                      * len(panels), 4.6), squeeze=False)
+    for a, (fu, key, scale, ptitle) in enumerate(panels):
         ax = axes[0, a]
-        for s_i, seg in enumerate((True, False)):
-            xs, mean, sd, lo, hi = [], [], [], [], []
+        lo_all = [0.0]
+        for s_i, seg in enumerate(segs):
             for p_i, pol in enumerate(policies):
-                r = [r for r in rows if r["policy"] == pol and r["fusion"] == fu
-                     and bool(r["segregated"]) == seg]
-                if not r:
+                sel = [s for s in summary if s["policy"] == pol and bool(s["segregated"]) == seg
+                       and (fu is None or s["fusion"] == fu)]
+                if not sel:
                     continue
-                r = r[0]
-                xs.append(p_i + (s_i - 0.5) * width)
-                mean.append(100 * r["f2_mean"])
-                sd.append(100 * r["f2_sd"])
-                lo.append(100 * r["f2_min"])
-                hi.append(100 * r["f2_max"])
-            if not xs:
-                continue
-            ax.bar(xs, mean, width * 0.95, yerr=sd, capsize=4, alpha=0.85,
-                   color="#1f77b4" if seg else "#ff7f0e", error_kw=dict(lw=1.4),
-                   label="segregated (4 teams)" if seg else "not segregated (1 team)")
-            ax.scatter(xs + xs, lo + hi, marker="D", s=14, facecolor="none", edgecolor="black",
-                       lw=0.8, zorder=5, label="min / max over worlds" if s_i == 0 else None)
-            for x, mval, top in zip(xs, mean, hi):
-                ax.text(x, top + 2.0, f"{mval:.1f}", ha="center", va="bottom", fontsize=8)
-            ymin = min(ymin, min(lo))
-        if paper and fu == "consensus" and "gradient" in policies:
-            p_i = policies.index("gradient")  # the paper's controller
-            for s_i, seg in enumerate((True, False)):
-                if seg in paper:
-                    ax.scatter([p_i + (s_i - 0.5) * width], [100 * paper[seg]], marker="*", s=160,
-                               color="black", zorder=6, label=("paper" if s_i == 0 else None))
+                s = sel[0]
+                x = p_i + (s_i - (len(segs) - 1) / 2) * width
+                mean, sd = scale * s[f"{key}_mean"], scale * s[f"{key}_sd"]
+                lo, hi = scale * s[f"{key}_min"], scale * s[f"{key}_max"]
+                colour = "#1f77b4" if seg else "#ff7f0e"
+                ax.bar([x], [mean], width * 0.92, yerr=[sd], capsize=4, alpha=0.8, color=colour,
+                       error_kw=dict(lw=1.3),
+                       label=("segregated (4 teams)" if seg else "not segregated (1 team)")
+                       if p_i == 0 else None)
+                pts = [scale * r[key] for r in rows if r["policy"] == pol
+                       and bool(r["segregated"]) == seg and (fu is None or r["fusion"] == fu)]
+                ax.plot(x + np.linspace(-0.3, 0.3, len(pts)) * width, pts, ".", color="k", ms=3,
+                        alpha=0.6, zorder=4, label="per world" if (a, s_i, p_i) == (0, 0, 0) else None)
+                ax.scatter([x, x], [lo, hi], marker="D", s=16, facecolor="none", edgecolor="black",
+                           lw=0.8, zorder=5, label="min / max" if (a, s_i, p_i) == (0, 0, 0) else None)
+                ax.annotate(f"{mean:.3g}" if scale == 1.0 else f"{mean:.1f}", (x, 0),
+                            xytext=(0, 4), textcoords="offset points", ha="center", va="bottom",
+                            fontsize=8, color="white", fontweight="bold", zorder=7,
+                            bbox=dict(boxstyle="round,pad=0.15", fc="black", alpha=0.55, lw=0))
+                lo_all.append(lo)
+                if paper and fu == "consensus" and pol == "gradient" and seg in paper:
+                    ax.scatter([x], [scale * paper[seg]], marker="*", s=160, color="black", zorder=6,
+                               label="paper" if seg == segs[0] else None)
         ax.set_xticks(range(len(policies)))
-        ax.set_xticklabels(policies)
-        ax.set_title(f"fusion: {fu}")
+        ax.set_xticklabels([_short(p) for p in policies], rotation=15 if len(policies) > 3 else 0,
+                           ha="right" if len(policies) > 3 else "center", fontsize=8)
+        ax.set_title(ptitle)
         ax.grid(axis="y", alpha=0.3)
-        if a == 0:
-            ax.set_ylabel("f2: uncertainty removed (%)")
-    for ax in axes[0]:
-        ax.set_ylim(min(0.0, ymin - 5.0), 108)
         ax.axhline(0.0, color="black", lw=0.6)
-    axes[0, 0].legend(fontsize=8, loc="upper right")
+        ax.set_ylim(bottom=min(lo_all) - (5.0 if scale != 1.0 else 0.05 * max(1e-9, ax.get_ylim()[1]))
+                    if min(lo_all) < 0 else 0.0)
+        ax.margins(y=0.12)
+        if a == 0 or by is None:
+            ax.set_ylabel(ylabel.get(key, key))
+    axes[0, 0].legend(fontsize=7, loc="best")
     if title:
         fig.suptitle(title, fontsize=10)
     return save_figure(fig, path)
+
+
+def plot_compare(rows: Sequence[dict], path: "str | Path", paper: Optional[dict] = None,
+                 title: str = "") -> Path:
+    """``compare.png`` from summary rows alone (no per-world dots); see :func:`plot_summary`."""
+    return plot_summary(rows, [], path, by="fusion", paper=paper, title=title)

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from baselines import make_policy
-from baselines.cli import PAPER_F2, is_table4_point, summarise
+from csc_env.experiment import summarise
+from csc_env.paper import PAPER_F2, is_table4_point
 from csc_env.cli import main
 from csc_env.config import load_config
 from csc_env.mission import run_missions

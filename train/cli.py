@@ -1,78 +1,53 @@
-"""``csc train`` and ``csc evaluate``: PPO training runs and the learned-vs-scripted table.
+"""``csc train``: PPO training runs (``csc evaluate`` lives in :mod:`csc_env.commands`).
 
-Registered by :mod:`csc_env.cli`; heavy imports (torch, SB3) happen only when a command runs.
+The flags derive from :class:`train.ppo.Args` (declared once); torch and SB3 load only when the
+command runs, and a missing install is one line naming ``pip install "csc-env[rl]"``.
 """
 
 from __future__ import annotations
 
-import argparse
-from pathlib import Path
+import sys
+
+from csc_env.cli_args import (add_common, add_dataclass_arguments, check_out, check_range,
+                              parse_overrides)
 
 __all__ = ["register"]
 
 
 def _train(args) -> int:
+    from .registry import require_rl
+
+    require_rl("csc train")
+    from csc_env.cli_args import dataclass_from_args
+
     from .ppo import Args, train
 
-    a = Args(config=args.config, total_steps=args.total_steps, seed=args.seed, name=args.name,
-             resume=args.resume, runs_dir=args.runs_dir, progress=not args.no_progress,
-             adapter=args.adapter)
+    if args.total_steps is not None:
+        check_range("--total-steps", args.total_steps, 1)
+    if args.seed is not None:
+        check_range("--seed", args.seed, 0)
+    if args.out is not None:
+        check_out(args.out)
+    else:
+        check_out(args.runs_dir, "--runs-dir")
+    a = dataclass_from_args(Args, args, progress=not args.quiet,
+                            overrides=parse_overrides(args.set) or None,
+                            log=(lambda s: None) if args.quiet else
+                            (lambda s: print(s, file=sys.stderr)))
     model = train(a)
     print(f"csc train: {model.num_timesteps} agent-steps; run folder {model.csc_run_dir} "
           f"(best.zip, final.zip, evaluations.csv, tb/)")
     return 0
 
 
-def _evaluate(args) -> int:
-    from csc_env.config import load_config
-
-    from .evaluate import evaluate_policies, markdown_table, write_results
-
-    import torch
-
-    # one thread: matmul reduction order, hence every learned action, is then the same on every
-    # machine and run (with 2 threads f2 can differ in the 6th digit)
-    torch.set_num_threads(1)
-    cfg = load_config(args.config)
-    specs = [s for s in args.policies.split(",") if s.strip()]
-    res = evaluate_policies(cfg, specs, worlds=args.worlds, first_world_seed=args.first_world,
-                            progress=not args.no_progress)
-    out = Path(args.out) if args.out else Path("results") / f"evaluate_{Path(args.config).stem}"
-    title = (f"csc evaluate: {Path(args.config).name}, {cfg.n_agents} UAVs, "
-             f"{cfg.region.nx}x{cfg.region.ny} cells, {cfg.mission.n_steps} steps")
-    write_results(res, out, title)
-    print(markdown_table(res["summary"]), end="")
-    print(f"wrote {out}/summary.md, summary.csv, per_world.csv, summary.json, evaluate.png")
-    return 0
-
-
 def register(sub) -> None:
-    """Add the ``train`` and ``evaluate`` sub-commands to the ``csc`` parser."""
-    t = sub.add_parser("train", help="train parameter-sharing PPO (stable-baselines3)",
-                       description="Train a PPO policy shared by all UAVs; writes runs/<name>/.",
-                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    t.add_argument("--config", default="configs/ppo_small.yaml", help="training config YAML")
-    t.add_argument("--total-steps", type=int, default=None,
-                   help="total agent-steps (default: total_timesteps of the YAML)")
-    t.add_argument("--seed", type=int, default=None, help="seed (default: the YAML's)")
-    t.add_argument("--name", default=None, help="run folder name (default ppo_<config>_s<seed>)")
-    t.add_argument("--resume", default=None, metavar="RUN",
-                   help="continue run RUN (folder or name under --runs-dir) from its last checkpoint")
-    t.add_argument("--runs-dir", default="runs", help="parent folder of runs")
-    t.add_argument("--adapter", choices=("batched", "supersuit"), default=None,
-                   help="rollout adapter (default: the YAML's)")
-    t.add_argument("--no-progress", action="store_true", help="no progress bar")
-    t.set_defaults(func=_train)
+    """Add the ``train`` sub-command to the ``csc`` parser."""
+    from .config import Args
 
-    e = sub.add_parser("evaluate", help="every policy on the same held-out worlds; table + plot",
-                       description="Fly each policy on world seeds FIRST..FIRST+WORLDS-1 and "
-                                   "write mean/sd of f2, detections and constraints.",
-                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    e.add_argument("--config", default="configs/small.yaml", help="env config YAML")
-    e.add_argument("--policies", default="ppo:train/checkpoints/ppo_small.zip,gradient,lawnmower,random",
-                   help="comma-separated policies: ppo:PATH, gradient, lawnmower, random, ...")
-    e.add_argument("--worlds", type=int, default=30, help="number of world seeds")
-    e.add_argument("--first-world", type=int, default=0, help="first world seed (< 2**31)")
-    e.add_argument("--out", default=None, help="output folder (default results/evaluate_<config>)")
-    e.add_argument("--no-progress", action="store_true", help="no progress bar")
-    e.set_defaults(func=_evaluate)
+    t = sub.add_parser("train", help="train parameter-sharing PPO (stable-baselines3)",
+                       description="Train a PPO policy shared by all UAVs; writes runs/<name>/ "
+                                   "(or --out). Needs csc-env[rl].")
+    add_common(t, config="configs/ppo_small.yaml", out=None, config_help="training config YAML",
+               out_help="run folder (default: RUNS_DIR/NAME)")
+    add_dataclass_arguments(t, Args, skip=("config", "out", "progress", "overrides", "log"))
+    t.set_defaults(func=_train)

@@ -8,6 +8,7 @@ periodic evaluation on held-out worlds. Unknown keys and out-of-range values rai
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Dict, List, Mapping, Optional
 
@@ -17,7 +18,7 @@ from pydantic import Field, ValidationError, model_validator
 from csc_env.config import ConfigError, CSCConfig, FrozenModel, _format_error, load_config
 from csc_env.core.simulation import STREAM_SEED_FLOOR
 
-__all__ = ["PPOHyper", "EvalSettings", "TrainConfig", "load_train_config"]
+__all__ = ["PPOHyper", "EvalSettings", "TrainConfig", "load_train_config", "Args"]
 
 
 class PPOHyper(FrozenModel):
@@ -140,3 +141,31 @@ def load_train_config(source: "str | Path | Mapping[str, Any]",
         raise ConfigError(f"ppo.batch_size ({tc.ppo.batch_size}) exceeds one rollout of "
                           f"n_steps * n_copies * agents = {rollout} agent-steps")
     return tc
+
+
+@dataclass
+class Args:
+    """Arguments of ``csc train`` (the YAML holds everything else); the CLI flags derive from
+    these fields (:func:`csc_env.cli_args.add_dataclass_arguments`)."""
+
+    config: str = field(default="configs/ppo_small.yaml", metadata={"help": "training config YAML"})
+    total_steps: Optional[int] = field(default=None, metadata={
+        "help": "agent-steps to train in total (default: total_timesteps of the YAML); rounded "
+                "up to whole rollouts, with a note"})
+    seed: Optional[int] = field(default=None, metadata={
+        "help": "seed of torch, the action sampling and the training worlds (default: the YAML's)"})
+    name: Optional[str] = field(default=None, metadata={
+        "help": "run folder name under --runs-dir (default: ppo_<config stem>_s<seed>)"})
+    resume: Optional[str] = field(default=None, metadata={
+        "metavar": "RUN", "help": "run folder (or name under --runs-dir) to continue from its "
+                                  "last checkpoint"})
+    runs_dir: str = field(default="runs", metadata={"help": "parent folder of run folders"})
+    progress: bool = field(default=True, metadata={"help": "no progress bar or notes"})
+    adapter: Optional[str] = field(default=None, metadata={
+        "choices": ("batched", "supersuit"),
+        "help": "rollout adapter (default: the YAML's); supersuit cannot resume its world stream"})
+    out: Optional[str] = field(default=None, metadata={
+        "help": "run folder (default: RUNS_DIR/NAME); overrides --runs-dir/--name"})
+    overrides: Optional[dict] = field(default=None, metadata={
+        "help": "dotted overrides of the training config (--set)"})
+    log: Optional[object] = field(default=None, metadata={"help": "callable for notes (default: print)"})

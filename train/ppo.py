@@ -30,7 +30,6 @@ import io
 import json
 import os
 import time
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Optional
 
@@ -41,32 +40,10 @@ import yaml
 from csc_env.config import ConfigError, config_to_dict
 from csc_env.io import atomic_write, write_json, write_text
 
-from .config import TrainConfig, load_train_config
-from .sb3_policy import OBSERVATION_KEYS
+from .config import Args, TrainConfig, load_train_config
+from .sb3_policy import observation_record
 
 __all__ = ["Args", "train", "evaluate_model", "make_vec_env", "set_torch_determinism"]
-
-
-@dataclass
-class Args:
-    """Command-line arguments of ``csc train`` (the YAML holds everything else)."""
-
-    config: str = "configs/ppo_small.yaml"
-    """training config YAML"""
-    total_steps: Optional[int] = None
-    """agent-steps to train in total (overrides total_timesteps of the YAML)"""
-    seed: Optional[int] = None
-    """seed of torch, the action sampling and the training worlds (overrides the YAML)"""
-    name: Optional[str] = None
-    """run folder name under runs_dir (default ppo_<config stem>_s<seed>)"""
-    resume: Optional[str] = None
-    """run folder (or name under runs_dir) to continue from its last checkpoint"""
-    runs_dir: str = "runs"
-    """parent folder of run folders"""
-    progress: bool = True
-    """show a progress bar"""
-    adapter: Optional[str] = None
-    """batched | supersuit (overrides the YAML)"""
 
 
 def set_torch_determinism(threads: int, deterministic: bool) -> None:
@@ -112,7 +89,8 @@ def evaluate_model(model, env_cfg, world_seeds) -> dict:
 
     from .sb3_policy import SB3Policy
 
-    res = run_missions(env_cfg, SB3Policy(model), world_seeds=list(world_seeds), record_paths=False)
+    pol = SB3Policy(model, speed_max=float(env_cfg.bounds.speed_m_s[1]))
+    res = run_missions(env_cfg, pol, world_seeds=list(world_seeds), record_paths=False)
     f2 = np.array([m.f2 for m in res.metrics])
     det = np.array([m.detected_sighting for m in res.metrics])
     return {"f2_mean": float(f2.mean()), "f2_sd": float(f2.std(ddof=1)) if len(f2) > 1 else 0.0,
@@ -206,7 +184,8 @@ def _make_callback(run: Path, tc: TrainConfig, env_cfg, base_env, state: dict, t
 
         def _checkpoint(self, t: int) -> None:
             _save_model(self.model, run / "checkpoints" / "last.zip")
-            state.update(timesteps=t, next_episode=int(base_env._next_episode),
+            nxt = getattr(base_env, "_next_episode", None)
+            state.update(timesteps=t, next_episode=None if nxt is None else int(nxt),
                          stream_seed=int(base_env.stream_seed), next_eval=self._next_eval,
                          next_ckpt=self._next_ckpt)
             _write_state(run, state, self._elapsed())
@@ -249,6 +228,8 @@ def _resolve_run(args: Args) -> Path:
             raise ConfigError(f"--resume {args.resume}: no run with state.json and "
                               f"checkpoints/last.zip found at {p}")
         return p
+    if args.out is not None:
+        return Path(args.out)
     return Path(args.runs_dir) / args.name
 
 
@@ -262,10 +243,11 @@ def train(args: Args):
     from stable_baselines3 import PPO
     from stable_baselines3.common.logger import Logger, make_output_format
 
+    log = args.log or print
     if args.resume is not None:
-        if args.seed is not None or args.adapter is not None:
-            raise ConfigError("--resume continues a run with its own config; --seed and --adapter "
-                              "cannot change it (start a new run with --name instead)")
+        if args.seed is not None or args.adapter is not None or args.overrides:
+            raise ConfigError("--resume continues a run with its own config; --seed, --adapter "
+                              "and --set cannot change it (start a new run with --name instead)")
         run = _resolve_run(args)
         saved = yaml.safe_load((run / "config.yaml").read_text())
         tc = TrainConfig.model_validate(saved["train"])
@@ -273,7 +255,7 @@ def train(args: Args):
             tc = tc.model_copy(update={"total_timesteps": int(args.total_steps)})
         state = json.loads((run / "state.json").read_text())
     else:
-        over = {}
+        over = dict(args.overrides or {})
         if args.total_steps is not None:
             over["total_timesteps"] = int(args.total_steps)
         if args.seed is not None:
@@ -282,12 +264,23 @@ def train(args: Args):
             over["adapter"] = args.adapter
         tc = load_train_config(args.config, overrides=over)
         name = args.name or f"ppo_{Path(args.config).stem}_s{tc.seed}"
-        run = Path(args.runs_dir) / name
+        run = Path(args.out) if args.out is not None else Path(args.runs_dir) / name
         if (run / "state.json").exists():
-            raise ConfigError(f"run folder {run} already holds a run; use --resume {name} "
-                              "or another --name")
+            raise ConfigError(f"run folder {run} already holds a run; use --resume {run} "
+                              "or another --name / --out")
+        if tc.adapter == "supersuit":
+            log("note: the supersuit adapter cannot resume its world stream: a --resume of this "
+                "run replays the worlds from the start of the stream (use adapter: batched)")
         state = {"timesteps": 0, "wall_time_s": 0.0}
     env_cfg = tc.load_env_config()
+    rollout = tc.ppo.n_steps * tc.n_copies * env_cfg.n_agents
+    whole = -(-tc.total_timesteps // rollout) * rollout
+    if whole != tc.total_timesteps:
+        # SB3 collects whole rollouts: say so, and make the total (and the bar) what is trained
+        log(f"note: {tc.total_timesteps} agent-steps rounded up to {whole}, a whole number of "
+            f"rollouts of {rollout} (ppo.n_steps {tc.ppo.n_steps} x n_copies {tc.n_copies} x "
+            f"{env_cfg.n_agents} agents)")
+        tc = tc.model_copy(update={"total_timesteps": whole})
     run.mkdir(parents=True, exist_ok=True)
     tc_dict = tc.model_dump(mode="json")
     tc_dict["source_dir"] = str(Path(tc.source_dir).resolve())
@@ -301,7 +294,11 @@ def train(args: Args):
         model = PPO.load(str(run / "checkpoints" / "last.zip"), env=venv, device="cpu")
         # continue the training stream where the checkpoint left it (a partial episode is lost)
         base.seed(state["stream_seed"])
-        base._next_episode = int(state["next_episode"])
+        if getattr(base, "resumes_stream", True) and state.get("next_episode") is not None:
+            base._next_episode = int(state["next_episode"])
+        else:
+            log("note: the supersuit adapter cannot resume its world stream: this leg replays the "
+                "worlds from the start of the run's stream")
     else:
         from .policies import policy_kwargs
 
@@ -314,7 +311,7 @@ def train(args: Args):
             normalize_advantage=p.normalize_advantage, seed=tc.seed, device="cpu", verbose=0,
             policy_kwargs=policy_kwargs(p.net_arch, p.activation, p.log_std_init, p.shared_trunk))
         # saved with every checkpoint: the policy later builds the observations it was trained on
-        model.csc_observation = {k: int(getattr(env_cfg.env, k)) for k in OBSERVATION_KEYS}
+        model.csc_observation, model.csc_normalisation = observation_record(env_cfg)
     csv_name = "progress.csv" if state["timesteps"] == 0 else f"progress_from_{state['timesteps']}.csv"
     # SB3's CSV writer truncates its file, so a resumed leg writes its own progress CSV
     model.set_logger(Logger(str(run), [make_output_format("tensorboard", str(run / "tb")),

@@ -1,4 +1,4 @@
-"""A trained stable-baselines3 policy as a csc-env :class:`~baselines.base.Policy`.
+"""A trained stable-baselines3 policy as a csc-env :class:`~csc_env.policy.Policy`.
 
 ``make_policy("ppo:PATH", cfg)`` returns :meth:`SB3Policy.load(PATH, cfg) <SB3Policy.load>`,
 so a learned policy flies in :func:`csc_env.mission.run_missions`, ``csc simulate`` /
@@ -13,17 +13,44 @@ from typing import Optional
 
 import numpy as np
 import torch
+import yaml
 
-from baselines.base import Policy
 from csc_env.config import ConfigError
-from csc_env.core.simulation import Simulation
+from csc_env.policy import ObservationSettings, Policy, SimView
 
 from .vec_env import action_to_unit
 
-__all__ = ["SB3Policy", "OBSERVATION_KEYS"]
+__all__ = ["SB3Policy", "OBSERVATION_KEYS", "NORMALISATION_KEYS", "LEGACY_SPEED_MAX",
+           "observation_record"]
 
 #: The env settings that fix a policy's observation (and so its network's input size).
 OBSERVATION_KEYS = ("obs_window", "obs_coarse")
+#: The normalisation constants of the observation (besides the grid's own size and horizon).
+NORMALISATION_KEYS = ("speed_max",)
+#: ``speed_max`` of checkpoints that do not record it and have no run ``config.yaml`` beside them:
+#: every such checkpoint shipped or written so far was trained on ``configs/small.yaml``, whose
+#: ``bounds.speed_m_s`` upper bound (30 m/s) normalised its speeds.
+LEGACY_SPEED_MAX = 30.0
+
+
+def observation_record(env_cfg) -> tuple[dict, dict]:
+    """What ``csc train`` stores in a checkpoint for ``env_cfg``: ``(model.csc_observation,
+    model.csc_normalisation)``, the window sizes and the normalisation constants."""
+    return ({k: int(getattr(env_cfg.env, k)) for k in OBSERVATION_KEYS},
+            {"speed_max": float(env_cfg.bounds.speed_m_s[1])})
+
+
+def _run_folder_speed_max(path: Path) -> Optional[float]:
+    """``bounds.speed_m_s[1]`` of the run that wrote ``path`` (``runs/<name>/{best,...}.zip``)."""
+    for folder in (path.parent, path.parent.parent):
+        cfg = folder / "config.yaml"
+        if cfg.is_file():
+            try:
+                doc = yaml.safe_load(cfg.read_text()) or {}
+                return float(doc["env"]["bounds"]["speed_m_s"][1])
+            except (KeyError, TypeError, IndexError, ValueError, yaml.YAMLError):
+                return None
+    return None
 
 
 class SB3Policy(Policy):
@@ -32,36 +59,41 @@ class SB3Policy(Policy):
     The turn rate is ``u = a * psi_dot_max`` with ``a`` the network's mean action clipped to
     ``[-1, 1]`` (eq. 10), or the evenly spaced rate of a discrete action.
 
-    A checkpoint written by ``csc train`` records the observation settings it was trained with
-    (``model.csc_observation = {"obs_window": K, "obs_coarse": G}``); the policy then builds its
-    own observations with them (:meth:`observation_builder`), whatever ``env.obs_window`` the
-    flying config has. A checkpoint without them flies the config's own observation settings.
+    A checkpoint written by ``csc train`` records every observation setting it was trained with
+    (``model.csc_observation = {"obs_window": K, "obs_coarse": G}`` and
+    ``model.csc_normalisation = {"speed_max": v}``); the policy
+    then builds its observations with them (:meth:`observation_settings`), whatever
+    ``env.obs_window`` or ``bounds.speed_m_s`` the flying config has. A checkpoint without the
+    window sizes flies the config's own; one without ``speed_max`` takes it from the run's
+    ``config.yaml`` beside it, else :data:`LEGACY_SPEED_MAX` (what such checkpoints were trained
+    with), never the flying config's optimiser bound.
 
     Args:
         model: a loaded SB3 algorithm (``PPO``) or its ``policy``.
         name: label used in tables.
+        speed_max: normalising speed when the model does not record one (see above).
     """
 
     uses_observations = True
 
-    def __init__(self, model, name: str = "ppo"):
+    def __init__(self, model, name: str = "ppo", speed_max: Optional[float] = None):
         self.policy = getattr(model, "policy", model)
         self.policy.set_training_mode(False)
         self.name = name
         self.obs_size = int(np.prod(self.policy.observation_space.shape))
         spec = getattr(model, "csc_observation", None)
         self.observation = None if spec is None else {k: int(spec[k]) for k in OBSERVATION_KEYS}
+        norm = getattr(model, "csc_normalisation", None) or {}
+        self.speed_max = float(norm.get("speed_max", speed_max if speed_max is not None
+                                        else LEGACY_SPEED_MAX))
 
     def env_settings(self, env_cfg):
         """``env_cfg`` with this policy's observation settings (if its checkpoint has them)."""
         return env_cfg if self.observation is None else env_cfg.model_copy(update=self.observation)
 
-    def observation_builder(self, sim: Simulation):
-        """The observation builder of ``sim`` with the settings the policy was trained with."""
-        from csc_env.observation import ObservationBuilder
-
-        return ObservationBuilder(sim, self.env_settings(sim.cfg.env),
-                                  speed_max=sim.cfg.bounds.speed_m_s[1])
+    def observation_settings(self, cfg) -> ObservationSettings:
+        """The observations the policy was trained on, for missions of ``cfg``."""
+        return ObservationSettings(env=self.env_settings(cfg.env), speed_max=self.speed_max)
 
     @classmethod
     def load(cls, path: "str | Path", cfg=None, name: Optional[str] = None) -> "SB3Policy":
@@ -83,8 +115,11 @@ class SB3Policy(Policy):
         path = Path(path)
         if not path.is_file():
             raise ConfigError(f"policy checkpoint not found: {path}")
+        # one thread: matmul reduction order, hence every learned action, is then the same on
+        # every machine and run (with 2 threads f2 can differ in the 6th digit)
+        torch.set_num_threads(1)
         model = PPO.load(str(path), device="cpu")
-        pol = cls(model, name=name or f"ppo:{path.stem}")
+        pol = cls(model, name=name or f"ppo:{path.stem}", speed_max=_run_folder_speed_max(path))
         if cfg is not None:
             from csc_env.observation import N_STATE, N_WINDOW_CHANNELS
 
@@ -97,7 +132,7 @@ class SB3Policy(Policy):
                     "use the env settings the policy was trained with")
         return pol
 
-    def act(self, sim: Simulation, obs: Optional[np.ndarray] = None) -> np.ndarray:
+    def act(self, sim: SimView, obs: Optional[np.ndarray] = None) -> np.ndarray:
         """Turn rates ``(B, N)`` (rad/s) from observations ``(B, N, D)``."""
         if obs is None:
             raise ValueError(f"{self.name} needs observations (uses_observations = True)")

@@ -11,6 +11,10 @@ released SuperSuit (``../shared/ECOSYSTEM.md``) are worked around by :class:`Sup
    wrapper always resets with a seed, so clone ``i`` of a wrapper seeded ``s`` runs the env's
    stream ``s * B + i`` (distinct clones, and distinct between runs of different seeds).
 
+Resume: unlike :class:`train.vec_env.CSCVecEnv`, this path cannot continue the world stream
+of a resumed run (the clones' episode counters are out of reach); ``csc train`` prints a note
+when such a run starts or resumes, and a resumed leg replays the stream from its start.
+
 The env sets ``TimeLimit.truncated`` on its fixed horizon (SuperSuit passes infos through), and
 the wrapper adds ``infos[e]["episode"]`` (return, length, ``f2``, detections) like
 :class:`train.vec_env.CSCVecEnv`, so ``train.ppo`` logs the same scalars through either path.
@@ -47,13 +51,13 @@ class SuperSuitSeeding(VecEnvWrapper):
     def stream_seed(self) -> int:
         return self._stream_seed
 
-    @property
-    def _next_episode(self) -> int:  # for run bookkeeping in train.ppo (streams live in the clones)
-        return 0
+    #: A resumed run cannot continue the world stream: the episode counters live inside the
+    #: cloudpickled clones, and SuperSuit offers no way to set them. ``csc train`` says so.
+    resumes_stream = False
 
-    @_next_episode.setter
-    def _next_episode(self, value: int) -> None:
-        pass
+    @property
+    def _next_episode(self) -> None:  # train.ppo records None: no resumable position
+        return None
 
     def seed(self, seed: Optional[int] = None) -> list:
         """Seed clone ``i`` with env stream ``seed * B + i`` at the next reset."""

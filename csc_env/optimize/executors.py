@@ -25,7 +25,74 @@ import numpy as np
 
 from ..config import ConfigError, CSCConfig, config_to_dict, load_config
 
-__all__ = ["SerialExecutor", "ProcessExecutor", "RayExecutor", "make_executor"]
+__all__ = ["SerialExecutor", "ProcessExecutor", "RayExecutor", "make_executor", "TaskPool",
+           "pin_threads", "THREAD_VARS", "cap_workers"]
+
+#: Thread-count variables set to 1 in every worker, so ``workers`` processes use ``workers`` cores.
+THREAD_VARS = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUMBA_NUM_THREADS")
+
+
+def pin_threads() -> None:
+    """One numba/BLAS thread per process (inherited by spawned workers)."""
+    for var in THREAD_VARS:
+        os.environ.setdefault(var, "1")
+
+
+def cap_workers(workers: int, tasks: int, log=None) -> int:
+    """``workers`` capped at the number of tasks and of CPUs; ``log`` gets a note when capped."""
+    if workers < 1:
+        raise ConfigError(f"--workers must be >= 1, got {workers}")
+    cpus = os.cpu_count() or 1
+    n = max(1, min(int(workers), int(tasks), cpus))
+    if n < workers and log is not None:
+        why = "tasks" if n == tasks and tasks < cpus else "CPUs"
+        log(f"note: --workers {workers} capped at {n} ({min(tasks, cpus)} {why})")
+    return n
+
+
+class TaskPool:
+    """The project's one process pool: ``spawn`` context, one thread per worker, results in order.
+
+    ``TaskPool(workers).imap(fn, tasks)`` yields ``fn(task)`` for every task in order (in this
+    process when ``workers == 1``); ``fn`` must be a module-level function (picklable).
+    """
+
+    def __init__(self, workers: int = 1, initializer=None, initargs=()):
+        if workers < 1:
+            raise ValueError(f"workers must be >= 1, got {workers}")
+        self.workers = int(workers)
+        self._init = (initializer, tuple(initargs))
+        self._pool: Optional[ProcessPoolExecutor] = None
+        if self.workers == 1 and initializer is not None:
+            initializer(*initargs)
+
+    def _ensure(self) -> ProcessPoolExecutor:
+        if self._pool is None:
+            pin_threads()
+            init, args = self._init
+            self._pool = ProcessPoolExecutor(max_workers=self.workers,
+                                             mp_context=mp.get_context("spawn"),
+                                             initializer=init, initargs=args)
+        return self._pool
+
+    def imap(self, fn, tasks):
+        tasks = list(tasks)
+        if self.workers == 1:
+            for t in tasks:
+                yield fn(t)
+            return
+        yield from self._ensure().map(fn, tasks, chunksize=1)
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
 
 # per-process cache: (config json, policy spec) -> (cfg, policy)
 _WORKER_CACHE: dict[tuple[str, str], tuple[CSCConfig, Any]] = {}
@@ -37,7 +104,7 @@ def _worker_setup(cfg_dict: dict, policy_spec: str):
     key = (json.dumps(cfg_dict, sort_keys=True), policy_spec)
     hit = _WORKER_CACHE.get(key)
     if hit is None:
-        from baselines import make_policy
+        from ..policy import make_policy
 
         cfg = load_config(cfg_dict)
         hit = _WORKER_CACHE[key] = (cfg, make_policy(policy_spec, cfg))
@@ -100,27 +167,21 @@ class ProcessExecutor(SerialExecutor):
         if workers < 1:
             raise ValueError(f"workers must be >= 1, got {workers}")
         self.workers = int(workers)
-        self._pool: Optional[ProcessPoolExecutor] = None
-
-    def _ensure_pool(self) -> ProcessPoolExecutor:
-        if self._pool is None:
-            for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUMBA_NUM_THREADS"):
-                os.environ.setdefault(var, "1")  # inherited by the spawned workers
-            self._pool = ProcessPoolExecutor(
-                max_workers=self.workers, mp_context=mp.get_context("spawn"),
-                initializer=_pool_init, initargs=(self.cfg_dict, self.policy_spec))
-        return self._pool
+        self._pool: Optional[TaskPool] = None
 
     def evaluate(self, X: np.ndarray, world_seeds: Sequence[int]) -> list[dict]:
         X = np.asarray(X, float)
         if self.workers == 1:
             return super().evaluate(X, world_seeds)
+        if self._pool is None:
+            self._pool = TaskPool(self.workers, initializer=_pool_init,
+                                  initargs=(self.cfg_dict, self.policy_spec))
         seeds = [int(s) for s in world_seeds]
-        return list(self._ensure_pool().map(_pool_task, [(x.tolist(), seeds) for x in X], chunksize=1))
+        return list(self._pool.imap(_pool_task, [(x.tolist(), seeds) for x in X]))
 
     def close(self) -> None:
         if self._pool is not None:
-            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool.close()
             self._pool = None
 
 
@@ -154,8 +215,7 @@ class RayExecutor(SerialExecutor):
         self.address = address
         self._started = False
         if not ray.is_initialized():
-            env = {"env_vars": {v: "1" for v in ("OMP_NUM_THREADS", "MKL_NUM_THREADS",
-                                                  "OPENBLAS_NUM_THREADS", "NUMBA_NUM_THREADS")}}
+            env = {"env_vars": {v: "1" for v in THREAD_VARS}}
             if address:
                 ray.init(address=address, runtime_env=env, log_to_driver=False)
             else:

@@ -17,7 +17,8 @@ Constraints (Table 3), feasible where ``G <= 0``::
 Each individual flies ``k = cfg.optimizer.seeds_per_individual`` missions, one per world seed of
 :func:`search_seeds` (the same seeds for every individual and generation: common random numbers),
 and its ``f2``, ``g1`` and ``g2`` are the means over those seeds. Missions are flown by
-:func:`csc_env.mission.run_missions`, the project's one mission runner.
+:func:`csc_env.experiment.fly` (rows of :func:`csc_env.mission.run_missions`), the same
+runner as ``csc compare`` / ``evaluate``.
 
 Integers are kept integer by :class:`IntegerRepair`, which rounds only the six integer columns
 after pymoo's real-coded operators (``FloatRandomSampling``, ``SBX``, ``PM``); an integer column is
@@ -38,6 +39,7 @@ from pymoo.core.repair import Repair
 
 from ..config import ConfigError, CSCConfig, DesignConfig
 from ..core.layout import design_from_vector
+from ..paper import TABLE4_DESIGN  # noqa: F401  (re-exported)
 
 __all__ = [
     "VARIABLE_NAMES", "INTEGER_COLUMNS", "TABLE4_DESIGN", "design_bounds", "validate_design_vector",
@@ -50,8 +52,6 @@ VARIABLE_NAMES = ("n_cX", "n_cY", "N_S1", "N_S2", "N_S3", "N_S4", "psi0_deg", "v
 INTEGER_COLUMNS = (0, 1, 2, 3, 4, 5)
 #: Half-width (less a hair) added to each side of an integer column's bounds in the search space.
 INTEGER_MARGIN = 0.5 - 1e-6
-#: The paper's optimum (Table 4): 54 agents, 53.89 % of the uncertainty removed segregated.
-TABLE4_DESIGN = (160, 112, 16, 14, 15, 9, 60.2014, 72.6563)
 
 
 def design_bounds(cfg: CSCConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -120,23 +120,21 @@ def evaluate_design(cfg: CSCConfig, policy, x: Sequence[float], world_seeds: Seq
     ``feasible_share`` (fraction of seeds whose mission is feasible), ``detected_fraction``
     (mean targets sighted / N_T) and the per-seed ``f2_per_seed``.
     """
-    from ..mission import run_missions
+    from ..experiment import fly
 
     design = validate_design_vector(x, cfg, check_bounds=False)
-    res = run_missions(cfg, policy, design=design, segregated=segregated,
-                       world_seeds=list(world_seeds), record_paths=False)
-    m = res.metrics
-    f2 = np.array([mm.f2 for mm in m])
-    g1 = np.array([mm.g1 for mm in m])
-    g2 = np.array([mm.g2 for mm in m])
-    det = np.array([mm.detected_sighting / mm.n_targets if mm.n_targets else 1.0 for mm in m])
+    m = fly(cfg, policy, world_seeds, design=design, segregated=segregated)
+    f2 = np.array([r["f2"] for r in m])
+    g1 = np.array([r["g1"] for r in m])
+    g2 = np.array([r["g2"] for r in m])
+    det = np.array([r["detected_sighting"] / r["n_targets"] if r["n_targets"] else 1.0 for r in m])
     sd = (lambda a: float(a.std(ddof=1)) if a.size > 1 else 0.0)
     return {
         "f1": int(sum(design.team_sizes)),
         "f2": float(f2.mean()), "g1": float(g1.mean()), "g2": float(g2.mean()),
         "f2_sd": sd(f2), "g1_sd": sd(g1), "g2_sd": sd(g2),
         "feasible": bool(g1.mean() <= 0 and g2.mean() <= 0),
-        "feasible_share": float(np.mean([mm.feasible for mm in m])),
+        "feasible_share": float(np.mean([r["feasible"] for r in m])),
         "detected_fraction": float(det.mean()),
         "f2_per_seed": [float(v) for v in f2],
         "missions": len(m),

@@ -21,7 +21,7 @@ from ..config import ConfigError, load_config
 from ..io import write_json, write_text
 from .problem import VARIABLE_NAMES, evaluate_design, reeval_seeds, search_seeds, validate_design_vector
 
-__all__ = ["pick_point", "report"]
+__all__ = ["pick_point", "report", "default_out"]
 
 
 def pick_point(points: list[dict], agents: Optional[int] = None) -> dict:
@@ -47,27 +47,35 @@ def _fmt(v: Any) -> str:
     return f"{v:.4f}" if isinstance(v, float) else str(v)
 
 
+def default_out(run_dir: "str | Path", agents: Optional[int] = None) -> Path:
+    """``RUN_DIR/report_<N>agents`` for an agent budget ``N`` (the budget asked for, not the
+    picked design's count), ``RUN_DIR/report_best`` without one."""
+    return Path(run_dir) / (f"report_{agents}agents" if agents is not None else "report_best")
+
+
 def report(run_dir: "str | Path", agents: Optional[int] = None, out_dir: "str | Path | None" = None,
-           gif: bool = False) -> dict[str, Any]:
+           gif: bool = False, cfg=None) -> dict[str, Any]:
     """Re-fly a front point of the run in ``run_dir`` segregated and not; write figures and metrics.
 
-    Returns:
-        The metrics dict also written to ``report.json``.
-    """
-    from baselines import make_policy
+    Args:
+        cfg: config to fly (default the run's ``config.yaml``).
 
+    Returns:
+        The metrics dict also written to ``report.json`` (``result["out"]``: the folder).
+    """
     from ..mission import run_missions
+    from ..policy import make_policy
 
     run = Path(run_dir)
     pj = run / "pareto.json"
     if not pj.is_file():
         raise ConfigError(f"{run}: no pareto.json (not a finished csc optimize run)")
-    cfg = load_config(run / "config.yaml")
+    cfg = load_config(run / "config.yaml") if cfg is None else cfg
     points = json.loads(pj.read_text())["points"]
     point = pick_point(points, agents)
     x = [point[n] for n in VARIABLE_NAMES]
     design = validate_design_vector(x, cfg, check_bounds=False)
-    out = Path(out_dir) if out_dir is not None else run / (f"report_{point['f1']}agents")
+    out = Path(out_dir) if out_dir is not None else default_out(run, agents)
     out.mkdir(parents=True, exist_ok=True)
     policy = make_policy(cfg.optimizer.policy, cfg)
     fig_seed = search_seeds(cfg)[0]
@@ -96,6 +104,7 @@ def report(run_dir: "str | Path", agents: Optional[int] = None, out_dir: "str | 
         result[tag] = {"figure_world": res.metrics[0].as_dict(), "over_reeval_seeds": many}
     seg_m, non_m = result["segregated"]["over_reeval_seeds"], result["not_segregated"]["over_reeval_seeds"]
     result["figures"] = figures
+    result["out"] = str(out)
     write_json(out / "report.json", _jsonable(result))
     rows = [("f2 (fraction of uncertainty removed), mean", seg_m["f2"], non_m["f2"]),
             ("f2 sd", seg_m["f2_sd"], non_m["f2_sd"]),

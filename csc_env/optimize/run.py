@@ -31,6 +31,7 @@ import yaml
 
 from ..config import ConfigError, CSCConfig, config_to_dict, load_config
 from ..io import atomic_write, write_json, write_text
+from ..paper import PAPER_F1, PAPER_F2
 from .problem import (INTEGER_COLUMNS, TABLE4_DESIGN, VARIABLE_NAMES, IntegerRepair,
                       SegregationProblem, reeval_seeds, search_seeds, validate_design_vector)
 
@@ -202,8 +203,7 @@ def optimize(cfg: Optional[CSCConfig], out_dir: "str | Path", *, executor: str =
     Raises:
         ConfigError: bad config, policy, reference design or output folder, before any mission runs.
     """
-    from baselines import make_policy
-
+    from ..policy import make_policy
     from .executors import make_executor
 
     _quiet_pymoo()
@@ -246,7 +246,7 @@ def optimize(cfg: Optional[CSCConfig], out_dir: "str | Path", *, executor: str =
     # everything that can be wrong is checked before the first mission
     try:
         make_policy(o.policy, cfg)
-    except (ValueError, FileNotFoundError) as exc:
+    except ConfigError as exc:
         raise ConfigError(f"optimizer.policy: {exc}") from None
     ref_x = np.array(cfg.mission.design.as_vector(), float)
     validate_design_vector(ref_x, cfg, check_bounds=False)
@@ -358,7 +358,7 @@ def _finish(cfg: CSCConfig, out: Path, state: dict, ex, log) -> dict[str, Any]:
         "search": ref_search, "reeval": ref_reeval,
         "front_reaches": bool(reaching), "front_dominates": bool(dominating),
         "dominated_by": dominating, "dominated_by_on_reeval": dominating_re,
-        "paper": {"f1": 54, "f2_segregated": 0.5389, "f2_not_segregated": 0.1299}
+        "paper": {"f1": PAPER_F1, "f2_segregated": PAPER_F2[True], "f2_not_segregated": PAPER_F2[False]}
         if np.allclose(ref_x, TABLE4_DESIGN) else None,
     }
     n_eval = len(problem.records)

@@ -1,0 +1,51 @@
+"""The scripted policies, registered with :mod:`csc_env.policy` (entry point ``csc_env.policies``).
+
+One line per spec; the factory gets ``(arg, cfg)``.
+"""
+
+from __future__ import annotations
+
+from csc_env.policy import register_policy
+
+
+def _gradient(arg, cfg):
+    from .gradient import GradientPolicy
+
+    return GradientPolicy.from_config(cfg)
+
+
+def _gradient_exact(arg, cfg):
+    from .gradient import GradientPolicy
+
+    return GradientPolicy("exact")
+
+
+def _gradient_iter(arg, cfg):
+    from .gradient import GradientPolicy
+
+    c = cfg.controller
+    return GradientPolicy("gradient", c.gradient_iterations, c.gradient_step)
+
+
+def _lawnmower(arg, cfg):
+    from .lawnmower import LawnmowerPolicy
+
+    return LawnmowerPolicy()
+
+
+def _random(arg, cfg):
+    from .random_policy import RandomPolicy
+
+    return RandomPolicy()
+
+
+register_policy("gradient", _gradient,
+                help="the paper's Voronoi gradient controller, solver from cfg.controller")
+register_policy("gradient-exact", _gradient_exact,
+                help="the gradient controller with the closed-form (exact) minimiser, "
+                     "whatever cfg.controller.solver says")
+register_policy("gradient-iter", _gradient_iter,
+                help="the gradient controller by first-order iterations "
+                     "(cfg.controller.gradient_iterations / gradient_step)")
+register_policy("lawnmower", _lawnmower, help="boustrophedon sweep of each agent's strip")
+register_policy("random", _random, help="i.i.d. uniform turn rates, keyed per copy")

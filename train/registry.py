@@ -1,0 +1,32 @@
+"""The learned policies, registered with :mod:`csc_env.policy` (entry point ``csc_env.policies``).
+
+Nothing heavy is imported here: torch and stable-baselines3 load only when such a policy is
+built, and a missing install gives one line naming the extra to install.
+"""
+
+from __future__ import annotations
+
+from csc_env.config import ConfigError
+from csc_env.policy import register_policy
+
+#: The one line printed when a learned policy needs the RL extra.
+RL_EXTRA_HINT = 'pip install "csc-env[rl]"'
+
+
+def require_rl(what: str) -> None:
+    """Raise :class:`ConfigError` naming the extra when torch or stable-baselines3 is missing."""
+    import importlib.util
+
+    for mod in ("torch", "stable_baselines3"):
+        if importlib.util.find_spec(mod) is None:
+            raise ConfigError(f"{what} needs {mod}, which is not installed: {RL_EXTRA_HINT}")
+
+
+def _ppo(arg, cfg):
+    require_rl(f"policy 'ppo:{arg}'")
+    from .sb3_policy import SB3Policy
+
+    return SB3Policy.load(arg, cfg)
+
+
+register_policy("ppo", _ppo, arg="PATH", help="a stable-baselines3 PPO checkpoint (csc train)")
