@@ -45,8 +45,7 @@ def cap_workers(workers: int, tasks: int, log=None) -> int:
     cpus = os.cpu_count() or 1
     n = max(1, min(int(workers), int(tasks), cpus))
     if n < workers and log is not None:
-        why = "tasks" if n == tasks and tasks < cpus else "CPUs"
-        log(f"note: --workers {workers} capped at {n} ({min(tasks, cpus)} {why})")
+        log(f"note: --workers {workers} capped at {n} ({tasks} tasks, {cpus} CPUs)")
     return n
 
 
