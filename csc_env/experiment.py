@@ -97,7 +97,7 @@ def mission_row(m) -> dict:
 
 
 def _design_text(design: Sequence[float]) -> str:
-    return "(" + ", ".join(f"{v:g}" for v in design) + ")"
+    return "(" + ", ".join(f"{v:.10g}" for v in design) + ")"
 
 
 def fly(cfg: CSCConfig, policy, world_seeds: Sequence[int], *, design=None,
@@ -189,20 +189,14 @@ def run_experiment(cfg: CSCConfig, settings: Sequence[Setting], world_seeds: Seq
 
     bar = tqdm(total=len(settings) * len(seeds), desc="missions", unit="mission",
                disable=not progress)
-    rows: list = []
-    with TaskPool(workers) as pool:
-        for r in pool.imap(_task, tasks):
-            rows.extend(r)
+    keyed: list = []
+    with TaskPool(workers) as pool:  # results come back in task order
+        for i, r in enumerate(pool.imap(_task, tasks)):
+            keyed.extend((i // len(chunks), row["world_seed"], row) for row in r)
             bar.update(len(r))
     bar.close()
-    order = {s.key(): i for i, s in enumerate(resolved)}
-    rows.sort(key=lambda r: (order[(r["policy"], r["fusion"], r["segregated"],
-                                    _design_key(r["design"]))], r["world_seed"]))
-    return rows
-
-
-def _design_key(text: str) -> tuple:
-    return tuple(float(v) for v in text.strip("()").split(","))
+    keyed.sort(key=lambda t: (t[0], t[1]))
+    return [row for _, _, row in keyed]
 
 
 # ----------------------------------------------------------------------------- summaries
@@ -267,14 +261,28 @@ def paired_ratios(rows: Sequence[dict]) -> list[dict]:
 
 
 # ----------------------------------------------------------------------------- writers
-def csv_text(rows: Sequence[dict], columns: Optional[Sequence[str]] = None) -> str:
-    """Rows as CSV text (columns: the union of the rows' keys in first-seen order; None -> "")."""
+def csv_text(rows: Sequence[dict], columns: Optional[Sequence[str]] = None,
+             float_format: Optional[str] = None) -> str:
+    """Rows as CSV text: the project's one CSV writer.
+
+    Args:
+        columns: default the union of the rows' keys in first-seen order (extra keys ignored).
+        float_format: e.g. ``".10g"`` (default ``repr``, exact).
+    """
     cols = list(columns) if columns else list(dict.fromkeys(k for r in rows for k in r))
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=cols, extrasaction="ignore", lineterminator="\n")
     w.writeheader()
+
+    def cell(v):
+        if v is None:
+            return ""
+        if float_format and isinstance(v, float):
+            return format(v, float_format)
+        return v
+
     for r in rows:
-        w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in cols})
+        w.writerow({k: cell(r.get(k)) for k in cols})
     return buf.getvalue()
 
 

@@ -25,8 +25,6 @@ Example::
 
 from __future__ import annotations
 
-import csv
-import io
 import json
 import os
 import time
@@ -38,6 +36,7 @@ import torch
 import yaml
 
 from csc_env.config import ConfigError, config_to_dict
+from csc_env.experiment import csv_text
 from csc_env.io import atomic_write, write_json, write_text
 
 from .config import Args, TrainConfig, load_train_config
@@ -167,11 +166,7 @@ def _make_callback(run: Path, tc: TrainConfig, env_cfg, base_env, state: dict, t
             self.logger.record("eval/detections_mean", ev["detections_mean"])
             rows = state.setdefault("evaluations", [])
             rows.append({"timesteps": t, **ev, "wall_time_s": round(state["wall_time_s"] + self._elapsed(), 2)})
-            buf = io.StringIO()
-            w = csv.DictWriter(buf, fieldnames=list(rows[0]))
-            w.writeheader()
-            w.writerows(rows)
-            write_text(run / "evaluations.csv", buf.getvalue())
+            write_text(run / "evaluations.csv", csv_text(rows))
             if ev["f2_mean"] > state.get("best_f2", -np.inf):
                 state["best_f2"] = ev["f2_mean"]
                 state["best_timesteps"] = t

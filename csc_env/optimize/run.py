@@ -19,8 +19,6 @@ the same final front as an uninterrupted run.
 
 from __future__ import annotations
 
-import csv
-import io
 import sys
 import time
 from pathlib import Path
@@ -106,13 +104,9 @@ def best_by_agents(records: list[dict]) -> dict[int, float]:
 
 
 def _csv_text(rows: list[dict], columns: Optional[list[str]] = None) -> str:
-    buf = io.StringIO()
-    columns = columns or (list(rows[0].keys()) if rows else [])
-    w = csv.DictWriter(buf, fieldnames=columns, extrasaction="ignore", lineterminator="\n")
-    w.writeheader()
-    for r in rows:
-        w.writerow({k: (f"{v:.10g}" if isinstance(v, float) else v) for k, v in r.items()})
-    return buf.getvalue()
+    from ..experiment import csv_text
+
+    return csv_text(rows, columns or (list(rows[0].keys()) if rows else []), float_format=".10g")
 
 
 EVAL_COLUMNS = ["eval_id", "generation", *VARIABLE_NAMES, "f1", "f2", "g1", "g2", "feasible",
