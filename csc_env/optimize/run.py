@@ -246,6 +246,10 @@ def optimize(cfg: Optional[CSCConfig], out_dir: "str | Path", *, executor: str =
     validate_design_vector(ref_x, cfg, check_bounds=False)
     if workers < 1:
         raise ConfigError(f"--workers must be >= 1, got {workers}")
+    if executor == "process":  # a generation evaluates `population` designs at most at once
+        from .executors import cap_workers
+
+        workers = cap_workers(workers, o.population, log=log if progress else None)
 
     ex = make_executor(executor, cfg, o.policy, workers=workers, address=address)
     try:
