@@ -39,7 +39,11 @@ def make_policy(spec: str, cfg=None) -> Policy:
     if name == "ppo":
         if not arg:
             raise ValueError("policy 'ppo' needs a checkpoint path: ppo:runs/<name>/best.zip")
+        from csc_env.extras import require
+        from csc_env.presets import resolve_checkpoint  # a path, or a shipped one: ppo:ppo_small
+
+        require("rl", "torch", "stable_baselines3")
         from train.sb3_policy import SB3Policy
 
-        return SB3Policy.load(arg, cfg)
+        return SB3Policy.load(resolve_checkpoint(arg), cfg)
     raise ValueError(f"unknown policy {spec!r}; choose from {', '.join(POLICY_NAMES)}")

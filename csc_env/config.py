@@ -387,9 +387,9 @@ def load_config(
 
         tree = copy.deepcopy(dict(source))
     else:
-        path = Path(source)
-        if not path.is_file():
-            raise ConfigError(f"config file not found: {path}")
+        from .presets import resolve_config  # a path, or a shipped preset's name ("paper")
+
+        path = resolve_config(source)
         try:
             loaded = yaml.safe_load(path.read_text())
         except yaml.YAMLError as exc:

@@ -8,10 +8,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from csc_env.extras import require
+
 __all__ = ["register"]
 
 
 def _train(args) -> int:
+    require("rl", "torch", "stable_baselines3", "tensorboard")
     from .ppo import Args, train
 
     a = Args(config=args.config, total_steps=args.total_steps, seed=args.seed, name=args.name,
@@ -24,6 +27,7 @@ def _train(args) -> int:
 
 
 def _evaluate(args) -> int:
+    require("rl", "torch", "stable_baselines3")
     from csc_env.config import load_config
 
     from .evaluate import evaluate_policies, markdown_table, write_results

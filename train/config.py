@@ -113,9 +113,9 @@ def load_train_config(source: "str | Path | Mapping[str, Any]",
         tree = dict(source)
         tree.setdefault("source_dir", ".")
     else:
-        path = Path(source)
-        if not path.is_file():
-            raise ConfigError(f"training config not found: {path}")
+        from csc_env.presets import resolve_config  # a path, or a shipped preset ("ppo_small")
+
+        path = resolve_config(source)
         try:
             tree = yaml.safe_load(path.read_text()) or {}
         except yaml.YAMLError as exc:

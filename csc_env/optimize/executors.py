@@ -145,10 +145,10 @@ class RayExecutor(SerialExecutor):
 
     def __init__(self, cfg: CSCConfig, policy_spec: str, workers: int = 2, address: Optional[str] = None):
         super().__init__(cfg, policy_spec)
-        try:
-            import ray
-        except ImportError:
-            raise ConfigError("--executor ray needs ray: pip install 'csc-env[ray]'") from None
+        from ..extras import require
+
+        require("ray", "ray")
+        import ray
         self._ray = ray
         self.workers = int(workers)
         self.address = address

@@ -1,0 +1,53 @@
+"""Optional dependencies by use: one clear line when a command needs an extra that is missing.
+
+The base install (``pip install csc-env``) runs the core, the env, the scripted policies and
+``csc simulate / compare / optimize / report``. Learned policies need ``[rl]`` (torch,
+stable-baselines3, SuperSuit, TensorBoard), the Ray executor ``[ray]``. Entry points that import
+those lazily call :func:`require` first::
+
+    from csc_env.extras import require
+    require("rl", "torch", "stable_baselines3")
+
+which raises :class:`MissingExtraError` (a :class:`~csc_env.config.ConfigError`, so the ``csc``
+command prints it on one line and exits with status 2).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+
+from .config import ConfigError
+
+__all__ = ["MissingExtraError", "require", "EXTRAS", "install_hint"]
+
+# what each extra is for, and a hint printed after the pip command
+EXTRAS = {
+    "rl": ("learned policies (csc train, csc evaluate, ppo:PATH)",
+           "for CPU-only torch first: pip install torch --index-url https://download.pytorch.org/whl/cpu"),
+    "ray": ("the Ray executor (csc optimize --executor ray)", ""),
+}
+
+
+class MissingExtraError(ConfigError):
+    """A command needs an optional extra that is not installed."""
+
+
+def install_hint(extra: str) -> str:
+    """The one-line message of a missing ``extra``."""
+    what, hint = EXTRAS.get(extra, (f"the [{extra}] extra", ""))
+    msg = f'{what} need the [{extra}] extra: pip install "csc-env[{extra}]"'
+    return f"{msg} ({hint})" if hint else msg
+
+
+def require(extra: str, *modules: str) -> None:
+    """Raise :class:`MissingExtraError` unless every module in ``modules`` can be imported.
+
+    Only looks the modules up (``importlib.util.find_spec``); imports nothing.
+
+    Args:
+        extra: the extra that provides them (``"rl"``, ``"ray"``, ...).
+        modules: top-level module names, e.g. ``"torch"``, ``"stable_baselines3"``.
+    """
+    missing = [m for m in modules if importlib.util.find_spec(m) is None]
+    if missing:
+        raise MissingExtraError(f"{install_hint(extra)}; missing: {', '.join(missing)}")
