@@ -22,9 +22,9 @@ __all__ = ["MissingExtraError", "require", "EXTRAS", "install_hint"]
 
 # what each extra is for, and a hint printed after the pip command
 EXTRAS = {
-    "rl": ("learned policies (csc train, csc evaluate, ppo:PATH)",
-           "for CPU-only torch first: pip install torch --index-url https://download.pytorch.org/whl/cpu"),
-    "ray": ("the Ray executor (csc optimize --executor ray)", ""),
+    "rl": ("learned policies: csc train, csc evaluate, ppo:PATH",
+           "CPU-only torch: first pip install torch --index-url https://download.pytorch.org/whl/cpu"),
+    "ray": ("csc optimize --executor ray", ""),
 }
 
 
@@ -34,8 +34,9 @@ class MissingExtraError(ConfigError):
 
 def install_hint(extra: str) -> str:
     """The one-line message of a missing ``extra``."""
-    what, hint = EXTRAS.get(extra, (f"the [{extra}] extra", ""))
-    msg = f'{what} need the [{extra}] extra: pip install "csc-env[{extra}]"'
+    what, hint = EXTRAS.get(extra, ("", ""))
+    msg = f'this needs the [{extra}] extra ({what}): pip install "csc-env[{extra}]"' if what else \
+        f'this needs the [{extra}] extra: pip install "csc-env[{extra}]"'
     return f"{msg} ({hint})" if hint else msg
 
 
@@ -50,4 +51,4 @@ def require(extra: str, *modules: str) -> None:
     """
     missing = [m for m in modules if importlib.util.find_spec(m) is None]
     if missing:
-        raise MissingExtraError(f"{install_hint(extra)}; missing: {', '.join(missing)}")
+        raise MissingExtraError(f"{install_hint(extra)}; not installed: {', '.join(missing)}")

@@ -220,6 +220,7 @@ def write_gif(result, path: "str | Path", b: int = 0, title: str = "", fps: int 
     missed_sc = ax.scatter([], [], marker="x", s=22, color="#ff2d55", lw=1.2, zorder=5,
                            label="target not yet found")
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=2, fontsize=7)
+    fig.subplots_adjust(bottom=0.17)  # room for the legend below the axes (saved without "tight")
     bg = "" if maps else " (final map)"
     ttl = ax.set_title("", fontsize=9)
 
@@ -244,6 +245,7 @@ def write_gif(result, path: "str | Path", b: int = 0, title: str = "", fps: int 
     os.close(fd)
     try:
         anim.save(tmp, writer=PillowWriter(fps=fps), dpi=80)
+        os.chmod(tmp, 0o644)  # mkstemp makes 0600; like every other result file (csc_env/io.py)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
