@@ -1,0 +1,220 @@
+"""Install like a user: dependencies by use, presets and checkpoints by name, the missing-extra
+message, and (packaging) a wheel and an sdist that work outside the checkout."""
+
+from __future__ import annotations
+
+import os
+import shlex
+import subprocess
+import sys
+import tarfile
+import venv
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from csc_env import presets
+from csc_env.cli import main
+from csc_env.config import ConfigError, config_to_dict, load_config
+from csc_env.extras import MissingExtraError, require
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIGS = ROOT / "configs"
+CPU_INDEX = "https://download.pytorch.org/whl/cpu"
+
+
+# --- dependencies by use -------------------------------------------------------------------
+
+def _pyproject() -> dict:
+    tomllib = pytest.importorskip("tomllib")
+    return tomllib.loads((ROOT / "pyproject.toml").read_text())
+
+
+def _names(reqs) -> set:
+    import re
+
+    return {re.split(r"[\s<>=!\[;~]", r, maxsplit=1)[0].lower() for r in reqs}
+
+
+def test_base_install_has_no_torch_sb3_supersuit_tensorboard_or_ray():
+    proj = _pyproject()["project"]
+    base = _names(proj["dependencies"])
+    assert not base & {"torch", "stable-baselines3", "supersuit", "tensorboard", "ray"}
+    extras = proj["optional-dependencies"]
+    assert _names(extras["rl"]) >= {"torch", "stable-baselines3", "supersuit", "tensorboard"}
+    assert _names(extras["ray"]) == {"ray"}
+    assert "csc-env[rl,ray]" in extras["dev"]
+    assert _names(extras["dev"]) >= {"pytest", "pytest-timeout", "hypothesis", "build"}
+
+
+def test_require_passes_for_installed_modules():
+    require("rl", "numpy", "yaml")  # raises nothing
+
+
+def test_require_names_the_extra_and_the_pip_command_on_one_line():
+    with pytest.raises(MissingExtraError) as err:
+        require("rl", "numpy", "csc_no_such_module")
+    msg = str(err.value)
+    assert isinstance(err.value, ConfigError)
+    assert "\n" not in msg
+    assert 'pip install "csc-env[rl]"' in msg and CPU_INDEX in msg
+    assert msg.endswith("not installed: csc_no_such_module")
+    with pytest.raises(MissingExtraError, match=r'pip install "csc-env\[ray\]"; not installed: ray_x'):
+        require("ray", "ray_x")
+
+
+@pytest.mark.parametrize("argv", [["train"], ["evaluate"],
+                                  ["simulate", "--config", "small", "--policy", "ppo:ppo_small"]])
+def test_rl_commands_without_torch_print_the_extra_and_exit_2(argv, monkeypatch, capsys, tmp_path):
+    """With torch and SB3 absent (``sys.modules[name] = None`` hides an installed module)."""
+    for mod in ("torch", "stable_baselines3"):
+        monkeypatch.setitem(sys.modules, mod, None)
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0
+    assert err.startswith(f"csc {argv[0]}: ")
+    assert 'the [rl] extra' in err and 'pip install "csc-env[rl]"' in err
+    assert not list(tmp_path.iterdir())  # nothing written
+
+
+def test_ray_executor_without_ray_names_the_extra(monkeypatch, capsys, tmp_path):
+    monkeypatch.setitem(sys.modules, "ray", None)
+    monkeypatch.chdir(tmp_path)
+    assert main(["optimize", "--config", "tiny_nsga2", "--executor", "ray", "--out", "o"]) == 2
+    assert 'pip install "csc-env[ray]"' in capsys.readouterr().err
+
+
+# --- configs and checkpoints by name ---------------------------------------------------------
+
+def test_one_source_of_truth_for_the_presets():
+    """``csc_env/configs`` is the repository's ``configs/`` itself (a symlink), not a copy."""
+    link = ROOT / "csc_env" / "configs"
+    assert link.is_symlink() and os.readlink(link) == "../configs"
+    assert presets.presets_dir().resolve() == CONFIGS.resolve()
+    assert presets.preset_names() == sorted(p.stem for p in CONFIGS.glob("*.yaml"))
+    assert {"paper", "small", "paper_nsga2", "tiny_nsga2", "ppo_small"} <= set(presets.preset_names())
+
+
+@pytest.mark.parametrize("spelling", ["{}", "{}.yaml", "configs/{}.yaml"])
+@pytest.mark.parametrize("name", ["paper", "small", "paper_nsga2", "tiny_nsga2"])
+def test_presets_by_name_from_any_folder(name, spelling, tmp_path, monkeypatch):
+    want = config_to_dict(load_config(CONFIGS / f"{name}.yaml"))
+    monkeypatch.chdir(tmp_path)  # no configs/ here
+    assert presets.resolve_config(spelling.format(name)).samefile(CONFIGS / f"{name}.yaml")
+    assert config_to_dict(load_config(spelling.format(name))) == want
+
+
+def test_small_inherits_from_paper_by_name(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    cfg = load_config("small")
+    assert cfg.region.width_m == 2000.0        # small.yaml
+    assert cfg.uav.fov_half_angle_rad == 0.4   # from paper.yaml through base:
+
+
+def test_a_file_wins_over_a_preset_of_the_same_name(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "paper.yaml").write_text("mission:\n  duration_s: 30.0\n")
+    assert load_config("paper.yaml").mission.duration_s == 30.0   # the local file
+    assert load_config("paper").mission.duration_s == 120.0       # no file "paper": the preset
+    (tmp_path / "small.yaml").write_text("base: paper.yaml\nuav:\n  altitude_m: 500.0\n")
+    (tmp_path / "mine.yaml").write_text("base: small.yaml\n")
+    cfg = load_config(tmp_path / "mine.yaml")   # base: small.yaml is the file beside it
+    assert (cfg.uav.altitude_m, cfg.mission.duration_s, cfg.region.width_m) == (500.0, 30.0, 10000.0)
+
+
+def test_unknown_config_lists_the_presets(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    for bad in ("papr", "configs/papr.yaml", "elsewhere/paper.yaml"):
+        with pytest.raises(ConfigError, match=r"config file not found: .*presets: paper, paper_nsga2"):
+            load_config(bad)
+
+
+def test_training_config_by_name(tmp_path, monkeypatch):
+    from train.config import load_train_config
+
+    monkeypatch.chdir(tmp_path)
+    tc = load_train_config("ppo_small")
+    assert tc.env_overrides == {"env.obs_window": 11}
+    assert tc.load_env_config().region.width_m == 2000.0  # env_config: small.yaml beside it
+
+
+def test_shipped_checkpoint_by_name(tmp_path, monkeypatch):
+    ckpt = ROOT / "train" / "checkpoints" / "ppo_small.zip"
+    assert presets.shipped_checkpoint("ppo_small").samefile(ckpt)
+    assert presets.shipped_checkpoint("ppo_small.zip").samefile(ckpt)
+    assert "ppo_small" in presets.checkpoint_names()
+    with pytest.raises(ConfigError, match="no shipped checkpoint 'nope'; shipped: .*ppo_small"):
+        presets.shipped_checkpoint("nope")
+    monkeypatch.chdir(tmp_path)
+    for spelling in ("ppo_small", "ppo_small.zip", "train/checkpoints/ppo_small.zip"):
+        assert presets.resolve_checkpoint(spelling).samefile(ckpt)
+    assert presets.resolve_checkpoint("runs/x/best.zip") == Path("runs/x/best.zip")  # left to the loader
+
+
+# --- packaging: wheel and sdist, installed outside the checkout --------------------------------
+
+def _main_command() -> str:
+    """The README's main command (the part after ``&&`` of its first set-up line)."""
+    lines = (ROOT / "README.md").read_text().splitlines()
+    i = next(k for k, ln in enumerate(lines) if ln.startswith("# install and run the main job"))
+    install, cmd = lines[i + 1].split(" && ", 1)
+    assert install.startswith("pip install ")
+    return cmd
+
+
+def test_wheel_and_sdist_install_and_run_outside_the_checkout(tmp_path):
+    """Build both (offline: ``--no-isolation``), check their contents, install the wheel into a
+    fresh venv that cannot see the checkout, and run the README's main command from elsewhere.
+
+    The fresh venv reuses the heavy dependencies of this interpreter through a ``.pth`` file
+    listing its site-packages folders (a ``.pth`` entry adds a folder without running the
+    ``.pth`` files in it, so no editable install of the checkout comes along)."""
+    pytest.importorskip("build")
+    dist = tmp_path / "dist"
+    subprocess.run([sys.executable, "-m", "build", "--no-isolation", "--outdir", str(dist), str(ROOT)],
+                   check=True, capture_output=True, text=True)
+    (whl,) = dist.glob("*.whl")
+    (sdist,) = dist.glob("*.tar.gz")
+
+    names = set(zipfile.ZipFile(whl).namelist())
+    presets_in = {n for n in names if n.startswith("csc_env/configs/") and n.endswith(".yaml")}
+    assert presets_in == {f"csc_env/configs/{p.name}" for p in CONFIGS.glob("*.yaml")}
+    assert "train/checkpoints/ppo_small.zip" in names
+    with tarfile.open(sdist) as tf:
+        members = {m.name.split("/", 1)[1]: m for m in tf.getmembers() if "/" in m.name}
+    for p in CONFIGS.glob("*.yaml"):
+        assert members[f"configs/{p.name}"].isfile() and members[f"csc_env/configs/{p.name}"].isfile()
+    for rel in ("docs/model.md", "train/checkpoints/ppo_small.zip", "README.md", "pyproject.toml"):
+        assert members[rel].isfile(), rel
+
+    env_dir = tmp_path / "venv"
+    venv.EnvBuilder(with_pip=False).create(env_dir)
+    py = env_dir / "bin" / "python"
+    site_dir = Path(subprocess.run([str(py), "-c", "import sysconfig; print(sysconfig.get_path('purelib'))"],
+                                   check=True, capture_output=True, text=True).stdout.strip())
+    deps = [p for p in sys.path if p.endswith(("site-packages", "dist-packages"))
+            and Path(p).is_dir() and not Path(p).resolve().is_relative_to(ROOT)]
+    (site_dir / "_csc_test_deps.pth").write_text("\n".join(deps) + "\n")
+    subprocess.run([sys.executable, "-m", "pip", "--python", str(py), "install", "--no-deps",
+                    "--no-index", "-q", str(whl)], check=True, capture_output=True, text=True)
+
+    work = tmp_path / "elsewhere"
+    work.mkdir()
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
+    env["PATH"] = f"{env_dir / 'bin'}{os.pathsep}{env.get('PATH', '')}"
+    where = subprocess.run([str(py), "-c", "import csc_env, baselines, train, csc_env.presets as p; "
+                            "print(csc_env.__file__); print(baselines.__file__); print(train.__file__); "
+                            "print(p.resolve_config('paper')); print(p.shipped_checkpoint('ppo_small'))"],
+                           cwd=work, env=env, check=True, capture_output=True, text=True).stdout.split()
+    for f in where:
+        assert Path(f).resolve().is_relative_to(site_dir.resolve()), f
+
+    cmd = shlex.split(_main_command())
+    assert cmd[0] == "csc"
+    run = subprocess.run([str(env_dir / "bin" / "csc"), *cmd[1:]], cwd=work, env=env,
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr[-2000:]
+    out = work / cmd[cmd.index("--out") + 1]
+    assert (out / "compare.csv").is_file() and (out / "compare.png").is_file()
