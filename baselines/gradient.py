@@ -1,4 +1,4 @@
-"""The paper's distributed gradient (Voronoi-coverage) controller (SPEC section 7).
+"""The paper's distributed gradient (Voronoi-coverage) controller (docs/model.md §7).
 
 Zhang et al. (2017), as used by Ebrahimi et al. (2024), eqs. 7-10. Per team and step, each agent
 takes the Voronoi cell of its team's sub-area nearest to it (computed from its team's positions

@@ -3,7 +3,7 @@
 A *core step* is what the paper's controller needs per ``dt``: move (eq. 10 clip, unicycle),
 sense (eq. 1, 4), fuse (eq. 5), update the uncertainty (eq. 6) and the Voronoi masses and
 centroids of every agent of every team (eqs. 8-9). The benchmark flies whole missions with a
-turn-to-centroid controller (the closed-form ``exact`` solver of SPEC 7; its own time is not
+turn-to-centroid controller (the closed-form ``exact`` solver of docs/model.md §7; its own time is not
 counted) and reports, for ``configs/paper.yaml`` and ``configs/small.yaml``, segregated and not:
 
 * ``core_us``: the csc_env core step (``Simulation.step`` + ``Simulation.voronoi_moments``);
@@ -44,7 +44,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def turn_to_centroid(pos, heading, centroid, dt, umax):
-    """The exact solver of SPEC 7: ``u = clip(wrap(atan2(C - mu) - psi) / dt)``, 0 if no C."""
+    """The exact solver of docs/model.md §7: ``u = clip(wrap(atan2(C - mu) - psi) / dt)``, 0 if no C."""
     d = centroid - pos
     err = (np.arctan2(d[..., 1], d[..., 0]) - heading + np.pi) % (2 * np.pi) - np.pi
     u = np.clip(err / dt, -umax, umax)

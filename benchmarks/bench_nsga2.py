@@ -1,4 +1,4 @@
-"""Benchmark: NSGA-II mission segregation at the paper's budget (SPEC section 8).
+"""Benchmark: NSGA-II mission segregation at the paper's budget (docs/model.md §8).
 
 Population 50, 30 generations, one world seed per individual (configs/paper_nsga2.yaml), the
 gradient controller, on a process pool (default 2 workers). Reports the wall time of the whole

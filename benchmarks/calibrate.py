@@ -1,4 +1,4 @@
-"""Calibrate what the paper leaves out (SPEC section 9) against its two headline numbers.
+"""Calibrate what the paper leaves out (docs/model.md §9) against its two headline numbers.
 
 The paper gives f2 = 53.89 % with segregation and 12.99 % without at the Table 4 point, but not
 the altitude ``h`` (footprint ``R_s = h tan 0.4``), the uncertainty gain ``k_phi``, the step
@@ -7,7 +7,7 @@ boundary mode. This script flies the Table 4 point with the gradient controller 
 fusion over several worlds per setting and reports, per setting, mean and sd of f2 segregated
 and not, their distance to the paper's pair and the ratio; per parameter, the sensitivity
 (central-difference slope of f2 at the default); and a grid over ``h x k_phi``, with the
-collapse onto ``L = k_phi (h / 100 m)^2 / dt`` that SPEC section 9 mentions.
+collapse onto ``L = k_phi (h / 100 m)^2 / dt`` that docs/model.md §9 mentions.
 
 Calibration worlds are seeds ``1000 ..`` (``--first-world``), disjoint from the evaluation worlds
 0..29 of ``csc compare``, so the compare table is not fitted to its own worlds.

@@ -1,5 +1,5 @@
 # The paper's setting (Ebrahimi, Roshanian, Bataleblu, JAST 2024) with the calibrated values
-# of SPEC.md section 9 for what the paper does not state. Every key is optional: a missing key
+# of docs/model.md §9 for what the paper does not state. Every key is optional: a missing key
 # takes the default in csc_env/config.py, which equals the value here.
 region:
   width_m: 10000.0        # 10 x 10 km^2 surveillance area (paper, sec. 4)
@@ -7,7 +7,7 @@ region:
   cell_dx_m: 50.0         # 50 x 50 m^2 cells -> 200 x 200 grid (paper, sec. 4)
   cell_dy_m: 50.0
 prior:
-  n_bumps: 5              # calibrated (SPEC 9): Gaussian mixture of 5 equal-weight bumps
+  n_bumps: 5              # calibrated (docs/model.md §9): Gaussian mixture of 5 equal-weight bumps
   sigma_min_m: 2000.0     # calibrated: bump sigma ~ U(2000, 3000) m
   sigma_max_m: 3000.0
   p_floor: 0.3            # calibrated: P0 = p_floor + (p_peak - p_floor) g / max g
@@ -19,7 +19,7 @@ uav:
   altitude_m: 700.0       # calibrated (not in the paper): R_s = 700 tan(0.4) = 296 m
   fov_half_angle_rad: 0.4 # paper: half-angle of FOV 0.4 rad
   turn_rate_max_rad_s: 0.3  # paper: maximum turn rate 0.3 rad/s (eq. 10)
-  boundary: reflect       # SPEC 3: mirror the heading at the region's edge ("none": fly on)
+  boundary: reflect       # docs/model.md §3: mirror the heading at the region's edge ("none": fly on)
 sensor:
   p_detect: 0.9           # paper: p = 0.9
   p_false_alarm: 0.1      # paper: q = 0.1
@@ -48,7 +48,7 @@ bounds:                   # Table 2
   psi0_deg: [0.0, 90.0]
   speed_m_s: [40.0, 75.0]
 controller:
-  solver: exact           # closed-form minimiser of J_i (SPEC 7); "gradient" for eq. 10 iterations
+  solver: exact           # closed-form minimiser of J_i (docs/model.md §7); "gradient" for eq. 10 iterations
   gradient_iterations: 50
   gradient_step: 0.5
 env:

@@ -1,6 +1,6 @@
 """Typed, validated configuration for csc-env.
 
-Every number of the model (``SPEC.md``) is a field here with a default; YAML files in
+Every number of the model (``docs/model.md``) is a field here with a default; YAML files in
 ``configs/`` override them. Configs are validated at load time: an unknown key, a value out of
 range or of the wrong type raises :class:`ConfigError` naming the field (dotted path) and what
 it accepts, before any simulation runs.
@@ -53,7 +53,7 @@ class FrozenModel(BaseModel):
 
 
 class RegionConfig(FrozenModel):
-    """Search region ``O`` and its grid (SPEC section 1)."""
+    """Search region ``O`` and its grid (docs/model.md §1)."""
 
     width_m: float = Field(10_000.0, gt=0, le=1e6, description="region width W (m)")
     height_m: float = Field(10_000.0, gt=0, le=1e6, description="region height H (m)")
@@ -79,7 +79,7 @@ class RegionConfig(FrozenModel):
 
 
 class PriorConfig(FrozenModel):
-    """Gaussian-mixture prior and hidden targets (SPEC section 2)."""
+    """Gaussian-mixture prior and hidden targets (docs/model.md §2)."""
 
     n_bumps: int = Field(5, ge=1, le=1000, description="Gaussians in the mixture")
     sigma_min_m: float = Field(2000.0, gt=0, description="smallest bump sigma (m)")
@@ -100,7 +100,7 @@ class PriorConfig(FrozenModel):
 
 
 class UAVConfig(FrozenModel):
-    """Kinematics and sensor geometry (SPEC sections 3-4)."""
+    """Kinematics and sensor geometry (docs/model.md §3-4)."""
 
     altitude_m: float = Field(700.0, gt=0, le=20_000, description="flight altitude h (m)")
     fov_half_angle_rad: float = Field(0.4, gt=0, lt=math.pi / 2, description="sensor half-angle (rad)")
@@ -114,7 +114,7 @@ class UAVConfig(FrozenModel):
 
 
 class SensorConfig(FrozenModel):
-    """Detection and false-alarm probabilities (SPEC section 4); requires 0 < q < p < 1."""
+    """Detection and false-alarm probabilities (docs/model.md §4); requires 0 < q < p < 1."""
 
     p_detect: float = Field(0.9, gt=0, lt=1, description="p = P(Z=1 | target)")
     p_false_alarm: float = Field(0.1, gt=0, lt=1, description="q = P(Z=1 | no target)")
@@ -128,21 +128,21 @@ class SensorConfig(FrozenModel):
 
 
 class FusionConfig(FrozenModel):
-    """Map fusion over the communication graph (SPEC section 5)."""
+    """Map fusion over the communication graph (docs/model.md §5)."""
 
     mode: Literal["consensus", "sum", "none"] = Field("consensus")
     comm_range_m: Optional[float] = Field(None, gt=0, description="R_c (m); null = unlimited")
 
 
 class UncertaintyConfig(FrozenModel):
-    """Uncertainty map and detection criteria (SPEC section 6)."""
+    """Uncertainty map and detection criteria (docs/model.md §6)."""
 
     k_phi: float = Field(0.75, gt=0, le=100, description="gain of phi = exp(-k_phi |Q|)")
     p_detect_belief: float = Field(0.9, gt=0.5, lt=1, description="belief criterion threshold on P")
 
 
 class DesignConfig(FrozenModel):
-    """One design vector x = (n_cX, n_cY, N_S1..N_S4, psi0, v) (SPEC section 8)."""
+    """One design vector x = (n_cX, n_cY, N_S1..N_S4, psi0, v) (docs/model.md §8)."""
 
     n_cx: int = Field(160, ge=1, description="sub-area split column (cells)")
     n_cy: int = Field(112, ge=1, description="sub-area split row (cells)")
@@ -184,7 +184,7 @@ class DesignBounds(FrozenModel):
 
 
 class MissionConfig(FrozenModel):
-    """Mission timing and layout (SPEC sections 3 and 8)."""
+    """Mission timing and layout (docs/model.md §3 and §8)."""
 
     duration_s: float = Field(120.0, gt=0, le=1e5, description="t_f (s)")
     dt_s: float = Field(1.0, gt=0, le=100, description="time step (s)")
@@ -199,7 +199,7 @@ class MissionConfig(FrozenModel):
 
 
 class ControllerConfig(FrozenModel):
-    """The paper's gradient controller (SPEC section 7)."""
+    """The paper's gradient controller (docs/model.md §7)."""
 
     solver: Literal["exact", "gradient"] = Field("exact")
     gradient_iterations: int = Field(50, ge=1, le=10_000)
@@ -207,7 +207,7 @@ class ControllerConfig(FrozenModel):
 
 
 class RewardConfig(FrozenModel):
-    """Reward terms of the env (SPEC section 10)."""
+    """Reward terms of the env (docs/model.md §10)."""
 
     w_uncertainty: float = Field(1.0, ge=0, description="weight of the team's uncertainty drop")
     w_detection: float = Field(0.0, ge=0, description="bonus per newly detected target")
@@ -216,7 +216,7 @@ class RewardConfig(FrozenModel):
 
 
 class EnvConfig(FrozenModel):
-    """PettingZoo front end (SPEC section 10)."""
+    """PettingZoo front end (docs/model.md §10)."""
 
     obs_window: int = Field(21, ge=3, le=201, description="local window K (cells), odd")
     obs_coarse: int = Field(8, ge=1, le=64, description="coarse summary G x G")
@@ -235,7 +235,7 @@ class EnvConfig(FrozenModel):
 
 
 class OptimizerConfig(FrozenModel):
-    """NSGA-II outer loop (SPEC section 8)."""
+    """NSGA-II outer loop (docs/model.md §8)."""
 
     population: int = Field(50, ge=4, le=100_000)
     generations: int = Field(30, ge=1, le=100_000)

@@ -1,4 +1,4 @@
-"""Local probability-map observations of every UAV (SPEC section 10), batched.
+"""Local probability-map observations of every UAV (docs/model.md §10), batched.
 
 Agent ``i``'s observation is built from agent ``i``'s own fused map only:
 

@@ -1,4 +1,4 @@
-"""The search-and-coverage task on top of the core: per-agent rewards (SPEC section 10).
+"""The search-and-coverage task on top of the core: per-agent rewards (docs/model.md §10).
 
 Shared by the PettingZoo env and the batched RL adapter, so both give the same rewards.
 

@@ -1,6 +1,6 @@
 """Plain, slow reference twins of the core's fast kernels (VMAS-style).
 
-Written from SPEC.md, independently of ``csc_env/core/kernels.py``: loops over every cell and
+Written from docs/model.md, independently of ``csc_env/core/kernels.py``: loops over every cell and
 every agent, Python integers for the hash, the Bayes update in probability form. Tests hold the
 fast code equal to these.
 """
@@ -268,7 +268,7 @@ def unicycle_step(pos, heading, speed, turn_rate, dt, umax, width, height, refle
 
 # ----------------------------------------------------------------------------- observations
 def observation(sim, b, i, K, G, speed_max):
-    """Agent ``i``'s flat observation of copy ``b``, one sample at a time (SPEC section 10).
+    """Agent ``i``'s flat observation of copy ``b``, one sample at a time (docs/model.md §10).
 
     Window row ``r``, column ``c`` samples the point ``f = (half - r) dx`` ahead and
     ``s = (c - half) dx`` to the right of the UAV: ``(x + f cos psi + s sin psi,

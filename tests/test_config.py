@@ -49,7 +49,7 @@ def test_every_shipped_config_loads(path):
 def test_paper_yaml_equals_the_defaults():
     assert load_config(PAPER) == load_config(None) == CSCConfig()
     cfg = load_config(None)
-    # the paper's numbers (SPEC sections 1-8)
+    # the paper's numbers (docs/model.md §1-8)
     assert (cfg.region.nx, cfg.region.ny) == (200, 200)
     assert cfg.n_agents == 54 and cfg.mission.n_steps == 120
     assert cfg.mission.design.team_sizes == (16, 14, 15, 9)

@@ -1,4 +1,4 @@
-"""Numbers of the core worked out by hand (SPEC sections 3-8)."""
+"""Numbers of the core worked out by hand (docs/model.md §3-8)."""
 
 from __future__ import annotations
 

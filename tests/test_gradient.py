@@ -1,4 +1,4 @@
-"""The paper's gradient controller (SPEC section 7) against numbers worked out by hand.
+"""The paper's gradient controller (docs/model.md §7) against numbers worked out by hand.
 
 Hand-built cases use configs/small.yaml: a 2 x 2 km region of 50 m cells split at
 (n_cX, n_cY) = (24, 20), so S1 = [0, 1200] x [0, 1000] m, S2 = [1200, 2000] x [0, 1000],

@@ -44,7 +44,7 @@ def make_spaces(cfg: CSCConfig) -> tuple[spaces.Box, spaces.Space]:
     """Observation and action space of one UAV: those of the PettingZoo env for ``cfg``.
 
     Taken from :func:`csc_env.parallel_env` itself, so a model trained through this adapter and
-    one trained through SuperSuit over the env have identical spaces (SPEC section 10): a flat
+    one trained through SuperSuit over the env have identical spaces (docs/model.md §10): a flat
     ``Box`` of ``4 K^2 + G^2 + 6`` values, and ``Box(-1, 1, (1,))`` or ``Discrete(n)`` actions.
     """
     import csc_env

@@ -1,4 +1,4 @@
-"""Mission segregation: sub-areas, teams and their starts (SPEC section 8).
+"""Mission segregation: sub-areas, teams and their starts (docs/model.md §8).
 
 A :class:`Layout` is everything the design vector ``x = (n_cX, n_cY, N_S1..N_S4, psi0, v)``
 fixes: which team each agent is in, each team's sub-area (a cell rectangle), the initial
@@ -17,7 +17,7 @@ from .world import Grid
 
 __all__ = ["Layout", "make_layout", "design_from_vector", "sub_area_rects"]
 
-# Start edge and base heading (deg) of team i (SPEC section 8): bottom, right, top, left.
+# Start edge and base heading (deg) of team i (docs/model.md §8): bottom, right, top, left.
 _BASE_HEADING_DEG = (45.0, 135.0, 225.0, -45.0)
 
 
@@ -80,7 +80,7 @@ class Layout:
 def sub_area_rects(grid: Grid, n_cx: int, n_cy: int) -> np.ndarray:
     """The four sub-areas split at the cross ``(n_cX, n_cY)`` (cells), as ``[ix0, ix1, iy0, iy1]``.
 
-    S1 bottom-left, S2 bottom-right, S3 top-left, S4 top-right (SPEC section 8).
+    S1 bottom-left, S2 bottom-right, S3 top-left, S4 top-right (docs/model.md §8).
     """
     if not (1 <= n_cx <= grid.nx - 1 and 1 <= n_cy <= grid.ny - 1):
         raise ConfigError(f"design: split (n_cx, n_cy) = ({n_cx}, {n_cy}) must lie inside the "

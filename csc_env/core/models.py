@@ -1,4 +1,4 @@
-"""Small pure functions of the model, each stating its equation (SPEC sections 3-6)."""
+"""Small pure functions of the model, each stating its equation (docs/model.md §3-6)."""
 
 from __future__ import annotations
 

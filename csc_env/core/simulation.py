@@ -3,7 +3,7 @@
 Every front end (the PettingZoo env, the scripted mission runner, the NSGA-II problem, the RL
 vector adapter) drives :class:`Simulation`; none re-implements a step.
 
-Step order (SPEC section 3), every ``dt``: the caller computes controls from the current maps;
+Step order (docs/model.md §3), every ``dt``: the caller computes controls from the current maps;
 ``psi += u dt`` (clipped, eq. 10); move with the new heading; sense (eq. 1, 4); fuse (eq. 5);
 update the uncertainty (eq. 6). There is no observation at ``t = 0``.
 
@@ -55,7 +55,7 @@ def episode_seeds(stream_seed: int, episode: int, copy: int = 0) -> tuple[int, i
 
 @dataclass
 class MissionMetrics:
-    """The paper's metrics of one mission (Tables 1 and 3, SPEC sections 6 and 8).
+    """The paper's metrics of one mission (Tables 1 and 3, docs/model.md §6 and §8).
 
     Attributes:
         f1: number of agents ``sum N_Si``.

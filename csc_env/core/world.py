@@ -1,4 +1,4 @@
-"""Region, grid, prior map and hidden targets (SPEC sections 1-2).
+"""Region, grid, prior map and hidden targets (docs/model.md §1-2).
 
 Arrays are shaped ``(ny, nx)`` and indexed ``[iy, ix]``, origin bottom-left, y up; the centre of
 cell ``(iy, ix)`` is ``((ix + 0.5) dx, (iy + 0.5) dy)``.
@@ -79,7 +79,7 @@ def gaussian_mixture(grid: Grid, centres: np.ndarray, sigmas: np.ndarray) -> np.
 
 
 def prior_from_mixture(g: np.ndarray, p_floor: float, p_peak: float) -> np.ndarray:
-    """``P0 = p_floor + (p_peak - p_floor) * g / max(g)`` (SPEC section 2)."""
+    """``P0 = p_floor + (p_peak - p_floor) * g / max(g)`` (docs/model.md §2)."""
     return p_floor + (p_peak - p_floor) * g / g.max()
 
 

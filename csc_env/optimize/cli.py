@@ -69,7 +69,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
 def register(sub) -> None:
     """Add the ``optimize`` and ``report`` sub-commands to the ``csc`` parser."""
     p = sub.add_parser("optimize", help="NSGA-II mission segregation (the paper's outer loop)",
-                       description="NSGA-II over the eight design variables (SPEC section 8), with a "
+                       description="NSGA-II over the eight design variables (docs/model.md §8), with a "
                                    "checkpoint every generation and a results folder.")
     p.add_argument("--config", help="YAML config, e.g. configs/paper_nsga2.yaml")
     p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),

@@ -1,4 +1,4 @@
-"""The mission-segregation problem for pymoo (SPEC section 8, Tables 1 to 3).
+"""The mission-segregation problem for pymoo (docs/model.md §8, Tables 1 to 3).
 
 Design vector (Table 2), in this column order::
 

@@ -49,7 +49,7 @@ PARETO_PNG = "pareto_front.png"
 
 
 def build_algorithm(cfg: CSCConfig):
-    """pymoo NSGA-II with the paper's settings (SPEC section 8).
+    """pymoo NSGA-II with the paper's settings (docs/model.md §8).
 
     ``SBX(prob=crossover_prob)`` (probability that a pair of parents is crossed) and
     ``PM(prob=1, prob_var=mutation_prob)`` (each variable of each child mutated with probability
