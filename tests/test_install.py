@@ -164,6 +164,16 @@ def _main_command() -> str:
     return cmd
 
 
+def test_ci_runs_exactly_the_readme_test_command():
+    lines = (ROOT / "README.md").read_text().splitlines()
+    i = next(k for k, ln in enumerate(lines) if ln.startswith("# install and run the tests"))
+    test_cmd = lines[i + 1]
+    assert "download.pytorch.org/whl/cpu" in test_cmd and test_cmd.endswith('python -m pytest -q -m "not slow"')
+    ci = [ln for ln in (ROOT / ".ci" / "run").read_text().splitlines() if ln and not ln.startswith(("#", "set ", "cd "))]
+    assert ci == [test_cmd]
+    assert _main_command().startswith("csc compare --config paper ")
+
+
 def test_wheel_and_sdist_install_and_run_outside_the_checkout(tmp_path):
     """Build both (offline: ``--no-isolation``), check their contents, install the wheel into a
     fresh venv that cannot see the checkout, and run the README's main command from elsewhere.
