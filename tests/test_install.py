@@ -86,6 +86,12 @@ def test_ray_executor_without_ray_names_the_extra(monkeypatch, capsys, tmp_path)
     assert 'pip install "csc-env[ray]"' in capsys.readouterr().err
 
 
+def test_ray_sessions_go_to_pytests_temp_dir(tmp_path_factory):
+    """tests/conftest.py points Ray (``RAY_TMPDIR``) under pytest's basetemp, not ``/tmp/ray``."""
+    ray_tmp = Path(os.environ["RAY_TMPDIR"])
+    assert ray_tmp.is_dir() and ray_tmp.is_relative_to(tmp_path_factory.getbasetemp())
+
+
 # --- configs and checkpoints by name ---------------------------------------------------------
 
 def test_one_source_of_truth_for_the_presets():
@@ -216,7 +222,9 @@ def test_wheel_and_sdist_install_and_run_outside_the_checkout(tmp_path):
     env["PATH"] = f"{env_dir / 'bin'}{os.pathsep}{env.get('PATH', '')}"
     where = subprocess.run([str(py), "-c", "import csc_env, baselines, train, csc_env.presets as p; "
                             "print(csc_env.__file__); print(baselines.__file__); print(train.__file__); "
-                            "print(p.resolve_config('paper')); print(p.shipped_checkpoint('ppo_small'))"],
+                            "print(p.resolve_config('paper')); print(p.shipped_checkpoint('ppo_small')); "
+                            "c = csc_env.load_config('small'); "  # base: paper.yaml, inside the wheel
+                            "assert (c.region.width_m, c.uav.fov_half_angle_rad) == (2000.0, 0.4), c"],
                            cwd=work, env=env, check=True, capture_output=True, text=True).stdout.split()
     for f in where:
         assert Path(f).resolve().is_relative_to(site_dir.resolve()), f
