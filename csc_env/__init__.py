@@ -20,7 +20,7 @@ ENV_ID = "csc/csc-v0"
 __all__ = ["ENV_ID", "ConfigError", "CSCConfig", "load_config", "parallel_env", "env", "raw_env", "__version__"]
 
 
-def __getattr__(name):  # lazy: importing the core must not import pettingzoo
+def __getattr__(name):  # lazy: the env module loads on first use (the registry holds strings)
     if name in ("parallel_env", "env", "raw_env", "CSCParallelEnv"):
         from . import csc_v0  # the versioned env module, PettingZoo style
 
