@@ -180,6 +180,7 @@ def test_ci_runs_exactly_the_readme_test_command():
     assert _main_command().startswith("csc compare --config paper ")
 
 
+@pytest.mark.packaging
 def test_wheel_and_sdist_install_and_run_outside_the_checkout(tmp_path):
     """Build both (offline: ``--no-isolation``), check their contents, install the wheel into a
     fresh venv that cannot see the checkout, and run the README's main command from elsewhere.
