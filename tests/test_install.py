@@ -97,8 +97,12 @@ def test_ray_sessions_go_to_pytests_temp_dir(tmp_path_factory):
 def test_one_source_of_truth_for_the_presets():
     """``csc_env/configs`` is the repository's ``configs/`` itself (a symlink), not a copy."""
     link = ROOT / "csc_env" / "configs"
-    assert link.is_symlink() and os.readlink(link) == "../configs"
-    assert presets.presets_dir().resolve() == CONFIGS.resolve()
+    if (ROOT / ".git").exists():  # a checkout: the link itself
+        assert link.is_symlink() and os.readlink(link) == "../configs"
+        assert presets.presets_dir().resolve() == CONFIGS.resolve()
+    else:  # an unpacked sdist: the build's copies, identical to configs/
+        for p in CONFIGS.glob("*.yaml"):
+            assert (link / p.name).read_bytes() == p.read_bytes()
     assert presets.preset_names() == sorted(p.stem for p in CONFIGS.glob("*.yaml"))
     assert {"paper", "small", "paper_nsga2", "tiny_nsga2", "ppo_small"} <= set(presets.preset_names())
 
