@@ -14,19 +14,23 @@ RL_EXTRA_HINT = 'pip install "csc-env[rl]"'
 
 
 def require_rl(what: str) -> None:
-    """Raise :class:`ConfigError` naming the extra when torch or stable-baselines3 is missing."""
-    import importlib.util
+    """Raise :class:`~csc_env.extras.MissingExtraError` (one line naming the extra) when torch or
+    stable-baselines3 is missing."""
+    from csc_env.extras import MissingExtraError, require
 
-    for mod in ("torch", "stable_baselines3"):
-        if importlib.util.find_spec(mod) is None:
-            raise ConfigError(f"{what} needs {mod}, which is not installed: {RL_EXTRA_HINT}")
+    try:
+        require("rl", "torch", "stable_baselines3")
+    except MissingExtraError as exc:
+        raise MissingExtraError(f"{what}: {exc}") from None
 
 
 def _ppo(arg, cfg):
     require_rl(f"policy 'ppo:{arg}'")
+    from csc_env.presets import resolve_checkpoint  # a path, or a shipped one: ppo:ppo_small
+
     from .sb3_policy import SB3Policy
 
-    return SB3Policy.load(arg, cfg)
+    return SB3Policy.load(resolve_checkpoint(arg), cfg)
 
 
 register_policy("ppo", _ppo, arg="PATH", help="a stable-baselines3 PPO checkpoint (csc train)")

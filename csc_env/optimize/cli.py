@@ -74,7 +74,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
 def register(sub) -> None:
     """Add the ``optimize`` and ``report`` sub-commands to the ``csc`` parser."""
     p = sub.add_parser("optimize", help="NSGA-II mission segregation (the paper's outer loop)",
-                       description="NSGA-II over the eight design variables (docs/optimize.md), with "
+                       description="NSGA-II over the eight design variables (docs/model.md §8, docs/optimize.md), with "
                                    "a checkpoint every generation and a results folder.")
     add_common(p, config=None, out=None, config_help="YAML config, e.g. configs/paper_nsga2.yaml",
                out_help="output folder (default: runs/optimize/<config>-seed<S>-<time>)")
