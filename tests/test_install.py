@@ -178,7 +178,10 @@ def test_ci_runs_exactly_the_readme_test_command():
     lines = (ROOT / "README.md").read_text().splitlines()
     i = next(k for k, ln in enumerate(lines) if ln.startswith("# install and run the tests"))
     test_cmd = lines[i + 1]
-    assert "download.pytorch.org/whl/cpu" in test_cmd and test_cmd.endswith('python -m pytest -q -m "not slow"')
+    # CI reaches the package registries only: the test command itself needs no other index, and
+    # the README tells users elsewhere how to get CPU-only torch first
+    assert test_cmd == 'pip install -e ".[dev]" && python -m pytest -q -m "not slow"'
+    assert "pip install torch --index-url https://download.pytorch.org/whl/cpu" in (ROOT / "README.md").read_text()
     ci = [ln for ln in (ROOT / ".ci" / "run").read_text().splitlines() if ln and not ln.startswith(("#", "set ", "cd "))]
     assert ci == [test_cmd]
     assert _main_command().startswith("csc compare --config paper ")
