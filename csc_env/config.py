@@ -14,15 +14,21 @@ Example::
 from __future__ import annotations
 
 import math
+import numbers
 from pathlib import Path
 from typing import Any, Literal, Mapping, Optional, Tuple
 
+import numpy as np
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, model_validator
+from typing_extensions import Annotated
 
 __all__ = [
     "ConfigError",
     "FrozenModel",
+    "Int",
+    "Float",
+    "Bool",
     "CSCConfig",
     "RegionConfig",
     "PriorConfig",
@@ -46,19 +52,61 @@ class ConfigError(ValueError):
     """A configuration value is missing, unknown, malformed or out of range."""
 
 
-class FrozenModel(BaseModel):
-    """Base of every config section: immutable, unknown keys rejected, defaults validated."""
+def _strict_int(v: Any) -> Any:
+    # integer fields take integers only: no ``true -> 1``, no ``2.7 -> error later``, no "3"
+    if isinstance(v, (bool, np.bool_)):
+        raise ValueError("must be an integer, not a boolean")
+    if isinstance(v, numbers.Integral):
+        return int(v)
+    if isinstance(v, str):
+        raise ValueError("must be an integer, not a string")
+    if isinstance(v, numbers.Real):
+        raise ValueError("must be an integer (no decimal point)")
+    return v  # pydantic reports any other type
 
-    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+
+def _finite_float(v: Any) -> Any:
+    # float fields take real numbers (a YAML integer is fine) and never NaN or infinity
+    if isinstance(v, (bool, np.bool_)):
+        raise ValueError("must be a number, not a boolean")
+    if isinstance(v, str):
+        raise ValueError("must be a number, not a string")
+    if isinstance(v, numbers.Real):
+        if not math.isfinite(float(v)):
+            raise ValueError("must be a finite number (NaN and infinity are not allowed)")
+        return float(v)
+    return v
+
+
+def _strict_bool(v: Any) -> Any:
+    if isinstance(v, (bool, np.bool_)):
+        return bool(v)
+    raise ValueError("must be true or false")
+
+
+#: field types of every config section: strict integers and booleans, finite floats
+Int = Annotated[int, BeforeValidator(_strict_int)]
+Float = Annotated[float, BeforeValidator(_finite_float)]
+Bool = Annotated[bool, BeforeValidator(_strict_bool)]
+
+
+class FrozenModel(BaseModel):
+    """Base of every config section: immutable, unknown keys rejected, defaults validated.
+
+    Declare fields as :data:`Int`, :data:`Float` and :data:`Bool`: integers and booleans are
+    strict (``true`` is not ``1``), floats are finite.
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True, allow_inf_nan=False)
 
 
 class RegionConfig(FrozenModel):
     """Search region ``O`` and its grid (SPEC section 1)."""
 
-    width_m: float = Field(10_000.0, gt=0, le=1e6, description="region width W (m)")
-    height_m: float = Field(10_000.0, gt=0, le=1e6, description="region height H (m)")
-    cell_dx_m: float = Field(50.0, gt=0, description="cell width dx (m)")
-    cell_dy_m: float = Field(50.0, gt=0, description="cell height dy (m)")
+    width_m: Float = Field(10_000.0, gt=0, le=1e6, description="region width W (m)")
+    height_m: Float = Field(10_000.0, gt=0, le=1e6, description="region height H (m)")
+    cell_dx_m: Float = Field(50.0, gt=0, description="cell width dx (m)")
+    cell_dy_m: Float = Field(50.0, gt=0, description="cell height dy (m)")
 
     @model_validator(mode="after")
     def _whole_cells(self) -> "RegionConfig":
@@ -81,12 +129,12 @@ class RegionConfig(FrozenModel):
 class PriorConfig(FrozenModel):
     """Gaussian-mixture prior and hidden targets (SPEC section 2)."""
 
-    n_bumps: int = Field(5, ge=1, le=1000, description="Gaussians in the mixture")
-    sigma_min_m: float = Field(2000.0, gt=0, description="smallest bump sigma (m)")
-    sigma_max_m: float = Field(3000.0, gt=0, description="largest bump sigma (m)")
-    p_floor: float = Field(0.3, gt=0, lt=1, description="prior probability far from every bump")
-    p_peak: float = Field(0.8, gt=0, lt=1, description="prior probability at the mixture's maximum")
-    n_targets: int = Field(80, ge=0, description="hidden targets (at most one per cell)")
+    n_bumps: Int = Field(5, ge=1, le=1000, description="Gaussians in the mixture")
+    sigma_min_m: Float = Field(2000.0, gt=0, description="smallest bump sigma (m)")
+    sigma_max_m: Float = Field(3000.0, gt=0, description="largest bump sigma (m)")
+    p_floor: Float = Field(0.3, gt=0, lt=1, description="prior probability far from every bump")
+    p_peak: Float = Field(0.8, gt=0, lt=1, description="prior probability at the mixture's maximum")
+    n_targets: Int = Field(80, ge=0, description="hidden targets (at most one per cell)")
     prior_path: Optional[str] = Field(None, description="user prior map (.npy, shape (ny, nx), values in (0,1))")
     targets_path: Optional[str] = Field(None, description="user target cells (.npy): bool (ny, nx) mask or (n, 2) [iy, ix]")
 
@@ -102,9 +150,9 @@ class PriorConfig(FrozenModel):
 class UAVConfig(FrozenModel):
     """Kinematics and sensor geometry (SPEC sections 3-4)."""
 
-    altitude_m: float = Field(700.0, gt=0, le=20_000, description="flight altitude h (m)")
-    fov_half_angle_rad: float = Field(0.4, gt=0, lt=math.pi / 2, description="sensor half-angle (rad)")
-    turn_rate_max_rad_s: float = Field(0.3, gt=0, le=10, description="psi_dot_max (rad/s), eq. 10")
+    altitude_m: Float = Field(700.0, gt=0, le=20_000, description="flight altitude h (m)")
+    fov_half_angle_rad: Float = Field(0.4, gt=0, lt=math.pi / 2, description="sensor half-angle (rad)")
+    turn_rate_max_rad_s: Float = Field(0.3, gt=0, le=10, description="psi_dot_max (rad/s), eq. 10")
     boundary: Literal["reflect", "none"] = Field("reflect", description="what happens at the region's edge")
 
     @property
@@ -116,8 +164,8 @@ class UAVConfig(FrozenModel):
 class SensorConfig(FrozenModel):
     """Detection and false-alarm probabilities (SPEC section 4); requires 0 < q < p < 1."""
 
-    p_detect: float = Field(0.9, gt=0, lt=1, description="p = P(Z=1 | target)")
-    p_false_alarm: float = Field(0.1, gt=0, lt=1, description="q = P(Z=1 | no target)")
+    p_detect: Float = Field(0.9, gt=0, lt=1, description="p = P(Z=1 | target)")
+    p_false_alarm: Float = Field(0.1, gt=0, lt=1, description="q = P(Z=1 | no target)")
 
     @model_validator(mode="after")
     def _q_below_p(self) -> "SensorConfig":
@@ -131,24 +179,24 @@ class FusionConfig(FrozenModel):
     """Map fusion over the communication graph (SPEC section 5)."""
 
     mode: Literal["consensus", "sum", "none"] = Field("consensus")
-    comm_range_m: Optional[float] = Field(None, gt=0, description="R_c (m); null = unlimited")
+    comm_range_m: Optional[Float] = Field(None, gt=0, description="R_c (m); null = unlimited")
 
 
 class UncertaintyConfig(FrozenModel):
     """Uncertainty map and detection criteria (SPEC section 6)."""
 
-    k_phi: float = Field(0.75, gt=0, le=100, description="gain of phi = exp(-k_phi |Q|)")
-    p_detect_belief: float = Field(0.9, gt=0.5, lt=1, description="belief criterion threshold on P")
+    k_phi: Float = Field(0.75, gt=0, le=100, description="gain of phi = exp(-k_phi |Q|)")
+    p_detect_belief: Float = Field(0.9, gt=0.5, lt=1, description="belief criterion threshold on P")
 
 
 class DesignConfig(FrozenModel):
     """One design vector x = (n_cX, n_cY, N_S1..N_S4, psi0, v) (SPEC section 8)."""
 
-    n_cx: int = Field(160, ge=1, description="sub-area split column (cells)")
-    n_cy: int = Field(112, ge=1, description="sub-area split row (cells)")
-    team_sizes: Tuple[int, int, int, int] = Field((16, 14, 15, 9), description="N_S1..N_S4")
-    psi0_deg: float = Field(60.2014, ge=-360, le=360, description="heading offset (deg)")
-    speed_m_s: float = Field(72.6563, gt=0, le=1000, description="speed v (m/s)")
+    n_cx: Int = Field(160, ge=1, description="sub-area split column (cells)")
+    n_cy: Int = Field(112, ge=1, description="sub-area split row (cells)")
+    team_sizes: Tuple[Int, Int, Int, Int] = Field((16, 14, 15, 9), description="N_S1..N_S4")
+    psi0_deg: Float = Field(60.2014, ge=-360, le=360, description="heading offset (deg)")
+    speed_m_s: Float = Field(72.6563, gt=0, le=1000, description="speed v (m/s)")
 
     @model_validator(mode="after")
     def _teams(self) -> "DesignConfig":
@@ -164,11 +212,11 @@ class DesignConfig(FrozenModel):
 class DesignBounds(FrozenModel):
     """Bounds of the design variables (Table 2)."""
 
-    n_cx: Tuple[int, int] = (40, 160)
-    n_cy: Tuple[int, int] = (40, 160)
-    team_size: Tuple[int, int] = (3, 20)
-    psi0_deg: Tuple[float, float] = (0.0, 90.0)
-    speed_m_s: Tuple[float, float] = (40.0, 75.0)
+    n_cx: Tuple[Int, Int] = (40, 160)
+    n_cy: Tuple[Int, Int] = (40, 160)
+    team_size: Tuple[Int, Int] = (3, 20)
+    psi0_deg: Tuple[Float, Float] = (0.0, 90.0)
+    speed_m_s: Tuple[Float, Float] = (40.0, 75.0)
 
     @model_validator(mode="after")
     def _ordered(self) -> "DesignBounds":
@@ -186,12 +234,12 @@ class DesignBounds(FrozenModel):
 class MissionConfig(FrozenModel):
     """Mission timing and layout (SPEC sections 3 and 8)."""
 
-    duration_s: float = Field(120.0, gt=0, le=1e5, description="t_f (s)")
-    dt_s: float = Field(1.0, gt=0, le=100, description="time step (s)")
-    segregated: bool = Field(True, description="four sub-areas with own teams, or one team everywhere")
+    duration_s: Float = Field(120.0, gt=0, le=1e5, description="t_f (s)")
+    dt_s: Float = Field(1.0, gt=0, le=100, description="time step (s)")
+    segregated: Bool = Field(True, description="four sub-areas with own teams, or one team everywhere")
     design: DesignConfig = Field(default_factory=DesignConfig)
-    g1_limit: float = Field(0.5, description="g1 = mean ratio - g1_limit <= 0 (Table 3)")
-    g2_detected_fraction: float = Field(0.6, ge=0, le=1, description="g2 = this - detected/N_T <= 0")
+    g1_limit: Float = Field(0.5, description="g1 = mean ratio - g1_limit <= 0 (Table 3)")
+    g2_detected_fraction: Float = Field(0.6, ge=0, le=1, description="g2 = this - detected/N_T <= 0")
 
     @property
     def n_steps(self) -> int:
@@ -202,27 +250,27 @@ class ControllerConfig(FrozenModel):
     """The paper's gradient controller (SPEC section 7)."""
 
     solver: Literal["exact", "gradient"] = Field("exact")
-    gradient_iterations: int = Field(50, ge=1, le=10_000)
-    gradient_step: float = Field(0.5, gt=0, lt=2, description="normalised step gamma (converges for 0 < gamma < 2)")
+    gradient_iterations: Int = Field(50, ge=1, le=10_000)
+    gradient_step: Float = Field(0.5, gt=0, lt=2, description="normalised step gamma (converges for 0 < gamma < 2)")
 
 
 class RewardConfig(FrozenModel):
     """Reward terms of the env (SPEC section 10)."""
 
-    w_uncertainty: float = Field(1.0, ge=0, description="weight of the team's uncertainty drop")
-    w_detection: float = Field(0.0, ge=0, description="bonus per newly detected target")
-    w_outside: float = Field(0.0, ge=0, description="penalty per step outside own sub-area")
-    team_credit: float = Field(1.0, ge=0, le=1, description="1 = team reward, 0 = individual credit")
+    w_uncertainty: Float = Field(1.0, ge=0, description="weight of the team's uncertainty drop")
+    w_detection: Float = Field(0.0, ge=0, description="bonus per newly detected target")
+    w_outside: Float = Field(0.0, ge=0, description="penalty per step outside own sub-area")
+    team_credit: Float = Field(1.0, ge=0, le=1, description="1 = team reward, 0 = individual credit")
 
 
 class EnvConfig(FrozenModel):
     """PettingZoo front end (SPEC section 10)."""
 
-    obs_window: int = Field(21, ge=3, le=201, description="local window K (cells), odd")
-    obs_coarse: int = Field(8, ge=1, le=64, description="coarse summary G x G")
+    obs_window: Int = Field(21, ge=3, le=201, description="local window K (cells), odd")
+    obs_coarse: Int = Field(8, ge=1, le=64, description="coarse summary G x G")
     obs_mode: Literal["flat", "dict"] = Field("flat")
     action_mode: Literal["continuous", "discrete"] = Field("continuous")
-    n_discrete_actions: int = Field(5, ge=3, le=101, description="odd number of turn rates")
+    n_discrete_actions: Int = Field(5, ge=3, le=101, description="odd number of turn rates")
     reward: RewardConfig = Field(default_factory=RewardConfig)
 
     @model_validator(mode="after")
@@ -237,13 +285,13 @@ class EnvConfig(FrozenModel):
 class OptimizerConfig(FrozenModel):
     """NSGA-II outer loop (SPEC section 8)."""
 
-    population: int = Field(50, ge=4, le=100_000)
-    generations: int = Field(30, ge=1, le=100_000)
-    crossover_prob: float = Field(0.8, ge=0, le=1)
-    mutation_prob: float = Field(0.2, ge=0, le=1)
-    seeds_per_individual: int = Field(1, ge=1, le=1000)
-    reeval_seeds: int = Field(10, ge=1, le=10_000)
-    seed: int = Field(1, ge=0)
+    population: Int = Field(50, ge=4, le=100_000)
+    generations: Int = Field(30, ge=1, le=100_000)
+    crossover_prob: Float = Field(0.8, ge=0, le=1)
+    mutation_prob: Float = Field(0.2, ge=0, le=1)
+    seeds_per_individual: Int = Field(1, ge=1, le=1000)
+    reeval_seeds: Int = Field(10, ge=1, le=10_000)
+    seed: Int = Field(1, ge=0)
     policy: str = Field("gradient", description="inner controller: gradient | lawnmower | random | ppo:PATH")
 
 
@@ -261,8 +309,8 @@ class CSCConfig(FrozenModel):
     controller: ControllerConfig = Field(default_factory=ControllerConfig)
     env: EnvConfig = Field(default_factory=EnvConfig)
     optimizer: OptimizerConfig = Field(default_factory=OptimizerConfig)
-    world_seed: int = Field(0, ge=0, description="seed of the prior map and the targets")
-    sensor_seed: int = Field(0, ge=0, description="seed of the sensor observations")
+    world_seed: Int = Field(0, ge=0, description="seed of the prior map and the targets")
+    sensor_seed: Int = Field(0, ge=0, description="seed of the sensor observations")
 
     @model_validator(mode="after")
     def _consistent(self) -> "CSCConfig":
@@ -320,6 +368,8 @@ def _format_error(err: ValidationError) -> str:
     for e in err.errors():
         loc = ".".join(str(p) for p in e["loc"]) or "<root>"
         msg = e["msg"]
+        if msg.startswith("Value error, "):
+            msg = msg[len("Value error, "):]
         if e["type"] == "extra_forbidden":
             msg = "unknown key"
         ctx = e.get("ctx") or {}
@@ -376,7 +426,9 @@ def load_config(
         overrides: dotted-path values applied on top, e.g. ``{"fusion.mode": "sum"}``.
 
     Raises:
-        ConfigError: unknown key, value out of range, malformed YAML, or missing file.
+        ConfigError: unknown key, value out of range or of the wrong type (integers and booleans
+            are strict, floats finite), malformed YAML, a missing file, or a user prior/target
+            ``.npy`` that is unreadable or malformed.
     """
     if source is None:
         tree: dict = {}
@@ -408,6 +460,21 @@ def load_config(
     for key, value in (overrides or {}).items():
         _set_dotted(tree, key, value)
     try:
-        return CSCConfig.model_validate(tree)
+        cfg = CSCConfig.model_validate(tree)
     except ValidationError as err:
         raise ConfigError(_format_error(err)) from None
+    _check_user_arrays(cfg)
+    return cfg
+
+
+def _check_user_arrays(cfg: CSCConfig) -> None:
+    """Load and check a user prior / target file now, so a bad one fails before any work."""
+    if cfg.prior.prior_path is None and cfg.prior.targets_path is None:
+        return
+    from .core.world import Grid, load_prior, load_targets
+
+    grid = Grid.from_config(cfg)
+    if cfg.prior.prior_path is not None:
+        load_prior(cfg.prior.prior_path, grid, "prior.prior_path")
+    if cfg.prior.targets_path is not None:
+        load_targets(cfg.prior.targets_path, grid, "prior.targets_path")

@@ -264,3 +264,154 @@ def test_rejected_reset_does_not_advance_the_episode():
     from csc_env.core import episode_seeds
     e.reset()
     assert (e.world_seed, e.sensor_seed) == episode_seeds(3, 2)
+
+
+# ----------------------------------------------------------------------- non-finite and strict types
+# every float field, including the ones without a range and the entries of tuple fields
+NON_FINITE_FIELDS = ["region.width_m", "prior.sigma_min_m", "uav.altitude_m", "sensor.p_detect",
+                     "fusion.comm_range_m", "uncertainty.k_phi", "mission.duration_s",
+                     "mission.g1_limit", "mission.g2_detected_fraction", "mission.design.psi0_deg",
+                     "mission.design.speed_m_s", "controller.gradient_step", "env.reward.w_outside",
+                     "optimizer.mutation_prob"]
+
+
+@pytest.mark.parametrize("bad", [float("nan"), float("inf"), float("-inf")], ids=["nan", "inf", "-inf"])
+@pytest.mark.parametrize("field", NON_FINITE_FIELDS)
+def test_non_finite_float_is_rejected_naming_the_field(field, bad):
+    with pytest.raises(ConfigError) as err:
+        load_config(SMALL, overrides={field: bad})
+    msg = str(err.value)
+    assert f"{field}: " in msg and ("must be a finite number" in msg or "allowed range" in msg)
+
+
+@pytest.mark.parametrize("field,value,entry", [("bounds.speed_m_s", [40, float("nan")], "bounds.speed_m_s.1"),
+                                               ("bounds.psi0_deg", [float("-inf"), 90], "bounds.psi0_deg.0")])
+def test_non_finite_tuple_entry_is_rejected(field, value, entry):
+    with pytest.raises(ConfigError, match=rf"{entry}: must be a finite number.*got (nan|-inf)"):
+        load_config(SMALL, overrides={field: value})
+
+
+def test_g1_limit_nan_in_yaml_is_rejected(tmp_path):
+    p = tmp_path / "nan.yaml"
+    p.write_text(f"base: {SMALL}\nmission:\n  g1_limit: .nan\nbounds:\n  speed_m_s: [40, .inf]\n")
+    with pytest.raises(ConfigError) as err:
+        load_config(p)
+    assert "mission.g1_limit: must be a finite number" in str(err.value)
+    assert "bounds.speed_m_s.1: must be a finite number" in str(err.value)
+
+
+# integer and boolean fields are strict: `--set mission.design.n_cx=true` used to fly n_cx = 1
+STRICT = [("mission.design.n_cx", True, "must be an integer, not a boolean"),
+          ("mission.design.n_cx", 20.0, "must be an integer"),
+          ("mission.design.team_sizes", [2, True, 2, 2], "mission.design.team_sizes.1: must be an integer"),
+          ("prior.n_bumps", "3", "must be an integer, not a string"),
+          ("optimizer.population", False, "must be an integer, not a boolean"),
+          ("world_seed", 1.5, "must be an integer"),
+          ("bounds.team_size", [1, 2.5], "bounds.team_size.1: must be an integer"),
+          ("mission.segregated", 1, "must be true or false"),
+          ("mission.segregated", "yes", "must be true or false"),
+          ("sensor.p_detect", True, "must be a number, not a boolean"),
+          ("mission.g1_limit", "0.5", "must be a number, not a string")]
+
+
+@pytest.mark.parametrize("field,value,needle", STRICT, ids=[f"{f}={v!r}" for f, v, _ in STRICT])
+def test_integer_and_boolean_fields_are_strict(field, value, needle):
+    with pytest.raises(ConfigError) as err:
+        load_config(SMALL, overrides={field: value})
+    assert field in str(err.value) and needle in str(err.value)
+
+
+def test_yaml_integer_for_a_float_field_is_fine_and_numpy_scalars_pass():
+    cfg = load_config(SMALL, overrides={"mission.g1_limit": 1, "bounds.speed_m_s": [40, 70],
+                                        "mission.design.n_cx": np.int64(10), "sensor.p_detect": np.float32(0.875)})
+    assert cfg.mission.g1_limit == 1.0 and isinstance(cfg.mission.g1_limit, float)
+    assert cfg.bounds.speed_m_s == (40.0, 70.0)
+    assert cfg.mission.design.n_cx == 10 and type(cfg.mission.design.n_cx) is int
+    assert cfg.sensor.p_detect == 0.875
+
+
+def test_set_true_for_an_integer_through_the_cli(tmp_path):
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "csc_env.cli", "simulate", "--config", SMALL, "--set",
+                        "mission.design.n_cx=true", "--out", str(tmp_path / "o"), "--no-figures"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2, r.stderr
+    assert "Traceback" not in r.stderr and "mission.design.n_cx: must be an integer, not a boolean" in r.stderr
+    assert not (tmp_path / "o" / "metrics.json").exists()
+
+
+# ----------------------------------------------------------------------- user prior files
+def _prior_cases():
+    ok = np.full((40, 40), 0.5)  # configs/small.yaml: 40 x 40 cells
+    diag = np.eye(40, dtype=bool)
+    return {
+        "nan": (np.where(diag, np.nan, ok), "NaN or infinite"),
+        "inf": (np.where(diag, np.inf, ok), "NaN or infinite"),
+        "3d": (ok[None], "got 3-D shape (1, 40, 40)"),
+        "1d": (ok.ravel(), "got 1-D shape (1600,)"),
+        "0d": (np.array(0.5), "got 0-D shape ()"),
+        "empty": (np.zeros((0, 40)), "shape (0, 40) does not match the grid"),
+        "strings": (np.full((40, 40), "a"), "expected a numeric array, got dtype <U1"),
+        "complex": (ok.astype(complex), "complex values"),
+        "wrong_shape": (np.full((30, 40), 0.5), "shape (30, 40) does not match the grid (ny, nx) = (40, 40)"),
+        "out_of_range": (np.full((40, 40), 1.0), "strictly inside (0, 1)"),
+        "bool": (ok > 0, "expected a numeric array, got dtype bool"),
+    }
+
+
+@pytest.mark.parametrize("case", list(_prior_cases()))
+def test_bad_prior_file_fails_at_load_naming_the_file(tmp_path, case, monkeypatch):
+    arr, needle = _prior_cases()[case]
+    path = tmp_path / f"{case}.npy"
+    np.save(path, arr)
+    import csc_env.core.world as world
+
+    drawn = []
+    monkeypatch.setattr(world, "_draw_cells", lambda *a: drawn.append(a))
+    with pytest.raises(ConfigError) as err:
+        load_config(SMALL, overrides={"prior.prior_path": str(path)})
+    msg = str(err.value)
+    assert "\n" not in msg and "prior.prior_path" in msg and str(path) in msg and needle in msg
+    assert not drawn  # nothing was drawn from the bad prior
+
+
+def test_bad_prior_passed_to_make_world_fails_before_targets_are_drawn(tmp_path, monkeypatch):
+    import csc_env.core.world as world
+
+    path = tmp_path / "p.npy"
+    np.save(path, np.full((40, 40), 0.5))
+    cfg = load_config(SMALL, overrides={"prior.prior_path": str(path)})
+    np.save(path, np.full((40, 40), np.nan))  # damaged after the config was loaded
+    drawn = []
+    monkeypatch.setattr(world, "_draw_cells", lambda *a: drawn.append(a))
+    with pytest.raises(ConfigError, match="prior.prior_path .*NaN or infinite"):
+        world.make_world(cfg)
+    assert not drawn
+
+
+def test_unreadable_prior_and_good_prior(tmp_path):
+    junk = tmp_path / "junk.npy"
+    junk.write_bytes(b"\x93NUMPY garbage")
+    with pytest.raises(ConfigError, match=r"prior.prior_path: cannot read .*junk.npy as a numeric .npy array"):
+        load_config(SMALL, overrides={"prior.prior_path": str(junk)})
+    obj = tmp_path / "obj.npy"
+    np.save(obj, np.array([{"a": 1}], dtype=object), allow_pickle=True)
+    with pytest.raises(ConfigError, match="pickled object array, not loaded"):
+        load_config(SMALL, overrides={"prior.prior_path": str(obj)})
+    good = tmp_path / "good.npy"
+    p = np.full((40, 40), 0.25)
+    p[3, 7] = 0.75
+    np.save(good, p)
+    from csc_env.core.world import make_world
+
+    w = make_world(load_config(SMALL, overrides={"prior.prior_path": str(good)}))
+    np.testing.assert_array_equal(w.prior, p)
+
+
+def test_bad_targets_file_fails_at_load_naming_the_file(tmp_path):
+    path = tmp_path / "t.npy"
+    np.save(path, np.array([[0, 0], [0, 99]]))
+    with pytest.raises(ConfigError, match=r"prior.targets_path \(.*t.npy\): targets: a cell index lies outside"):
+        load_config(SMALL, overrides={"prior.targets_path": str(path)})

@@ -14,7 +14,8 @@ import numpy as np
 
 from ..config import ConfigError, CSCConfig
 
-__all__ = ["Grid", "World", "gaussian_mixture", "make_world", "prior_from_mixture"]
+__all__ = ["Grid", "World", "gaussian_mixture", "load_prior", "load_targets", "make_world",
+           "prior_from_mixture"]
 
 ArrayOrPath = Union[np.ndarray, str, Path]
 
@@ -118,13 +119,51 @@ class World:
 
         ``targets`` is either a bool ``(ny, nx)`` mask or an ``(n, 2)`` int array of ``[iy, ix]``.
         """
-        p = _load_array(prior, "prior")
-        if p.shape != (grid.ny, grid.nx):
-            raise ConfigError(f"prior map: shape {p.shape} does not match the grid (ny, nx) = {(grid.ny, grid.nx)}")
-        if not np.all(np.isfinite(p)) or p.min() <= 0 or p.max() >= 1:
-            raise ConfigError("prior map: values must be finite and strictly inside (0, 1)")
-        t = _targets_to_cells(_load_array(targets, "targets"), grid)
-        return cls(grid=grid, prior=np.ascontiguousarray(p, dtype=np.float64), targets=t, seed=seed)
+        p = load_prior(prior, grid, "prior")
+        t = load_targets(targets, grid, "targets")
+        return cls(grid=grid, prior=p, targets=t, seed=seed)
+
+
+def load_prior(a: ArrayOrPath, grid: Grid, what: str = "prior") -> np.ndarray:
+    """A user prior map, checked: a real ``(ny, nx)`` float array with finite values in (0, 1).
+
+    Raises:
+        ConfigError: one line naming ``what`` (and the file): unreadable, not numeric (strings,
+            objects, booleans), complex, not 2-D, empty, of the wrong shape, or a value that is
+            NaN, infinite or outside (0, 1).
+    """
+    name = f"{what} ({a})" if isinstance(a, (str, Path)) else what
+    p = _load_array(a, what)
+    if p.dtype.kind == "c":
+        raise ConfigError(f"{name}: complex values (dtype {p.dtype}); a prior map is real")
+    if p.dtype.kind not in "iuf":
+        raise ConfigError(f"{name}: expected a numeric array, got dtype {p.dtype}")
+    if p.ndim != 2:
+        raise ConfigError(f"{name}: expected a 2-D (ny, nx) = {(grid.ny, grid.nx)} array, got {p.ndim}-D shape {p.shape}")
+    if p.shape != (grid.ny, grid.nx):
+        raise ConfigError(f"{name}: shape {p.shape} does not match the grid (ny, nx) = {(grid.ny, grid.nx)}")
+    p = np.ascontiguousarray(p, dtype=np.float64)
+    bad = ~np.isfinite(p)
+    if bad.any():
+        iy, ix = np.argwhere(bad)[0]
+        raise ConfigError(f"{name}: {int(bad.sum())} value(s) NaN or infinite, first at [iy, ix] = [{iy}, {ix}]")
+    if p.min() <= 0 or p.max() >= 1:
+        raise ConfigError(f"{name}: values must lie strictly inside (0, 1), got min {p.min():g}, max {p.max():g}")
+    return p
+
+
+def load_targets(a: ArrayOrPath, grid: Grid, what: str = "targets") -> np.ndarray:
+    """User target cells (bool ``(ny, nx)`` mask or ``(n, 2)`` int ``[iy, ix]``) as ``(n, 2)`` int64.
+
+    Raises:
+        ConfigError: one line naming ``what`` (and the file).
+    """
+    try:
+        return _targets_to_cells(_load_array(a, what), grid)
+    except ConfigError as exc:
+        if isinstance(a, (str, Path)) and str(a) not in str(exc):
+            raise ConfigError(f"{what} ({a}): {exc}") from None
+        raise
 
 
 def _load_array(a: ArrayOrPath, what: str) -> np.ndarray:
@@ -135,7 +174,8 @@ def _load_array(a: ArrayOrPath, what: str) -> np.ndarray:
         try:
             return np.load(path, allow_pickle=False)
         except Exception as exc:  # noqa: BLE001 - report any unreadable file the same way
-            raise ConfigError(f"{what}: cannot read {path} as .npy: {exc}") from None
+            why = "a pickled object array, not loaded" if "pickle" in str(exc) else str(exc).splitlines()[0]
+            raise ConfigError(f"{what}: cannot read {path} as a numeric .npy array ({why})") from None
     return np.asarray(a)
 
 
@@ -177,8 +217,8 @@ def make_world(cfg: CSCConfig, seed: Optional[int] = None) -> World:
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x5EA2C4]))
     pc = cfg.prior
     if pc.prior_path is not None:
-        prior = _load_array(pc.prior_path, "prior.prior_path")
-        weights = np.asarray(prior, dtype=np.float64)
+        prior = load_prior(pc.prior_path, grid, "prior.prior_path")  # checked before targets are drawn
+        weights = prior
     else:
         n = pc.n_bumps
         centres = rng.uniform([0.0, 0.0], [grid.width, grid.height], size=(n, 2))
