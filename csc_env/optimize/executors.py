@@ -45,6 +45,7 @@ def _worker_setup(cfg_dict: dict, policy_spec: str):
 
 
 _CURRENT: Optional[tuple[dict, str]] = None
+RAY_CONNECT_TIMEOUT_S = 30.0
 
 
 def _pool_init(cfg_dict: dict, policy_spec: str) -> None:
@@ -106,9 +107,13 @@ class ProcessExecutor(SerialExecutor):
         if self._pool is None:
             for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUMBA_NUM_THREADS"):
                 os.environ.setdefault(var, "1")  # inherited by the spawned workers
+            from ..procs import pool_initializer
+
+            # workers die with this process, whatever kills it (csc_env.procs)
             self._pool = ProcessPoolExecutor(
                 max_workers=self.workers, mp_context=mp.get_context("spawn"),
-                initializer=_pool_init, initargs=(self.cfg_dict, self.policy_spec))
+                initializer=pool_initializer,
+                initargs=(os.getpid(), _pool_init, (self.cfg_dict, self.policy_spec)))
         return self._pool
 
     def evaluate(self, X: np.ndarray, world_seeds: Sequence[int]) -> list[dict]:
@@ -156,8 +161,10 @@ class RayExecutor(SerialExecutor):
         if not ray.is_initialized():
             env = {"env_vars": {v: "1" for v in ("OMP_NUM_THREADS", "MKL_NUM_THREADS",
                                                   "OPENBLAS_NUM_THREADS", "NUMBA_NUM_THREADS")}}
-            if address:
-                ray.init(address=address, runtime_env=env, log_to_driver=False)
+            from ..procs import connect_ray
+
+            if address:  # a probe and a timeout: an unreachable cluster is a one-line error
+                connect_ray(address, timeout_s=RAY_CONNECT_TIMEOUT_S, runtime_env=env, log_to_driver=False)
             else:
                 for var, val in env["env_vars"].items():
                     os.environ.setdefault(var, val)  # a local instance inherits this environment

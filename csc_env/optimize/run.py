@@ -30,7 +30,7 @@ import numpy as np
 import yaml
 
 from ..config import ConfigError, CSCConfig, config_to_dict, load_config
-from ..io import atomic_write, write_json, write_text
+from ..io import write_json, write_text
 from .problem import (INTEGER_COLUMNS, TABLE4_DESIGN, VARIABLE_NAMES, IntegerRepair,
                       SegregationProblem, reeval_seeds, search_seeds, validate_design_vector)
 
@@ -46,6 +46,10 @@ PARETO_CSV = "pareto.csv"
 PARETO_JSON = "pareto.json"
 SUMMARY_JSON = "summary.json"
 PARETO_PNG = "pareto_front.png"
+FINAL_FILES = (PARETO_CSV, PARETO_JSON, SUMMARY_JSON, PARETO_PNG)
+# what a run writes into its folder (a reused folder loses all of them first)
+RUN_FILES = (CONFIG_FILE, "checkpoint*.pkl", "checkpoint*.json", EVALUATIONS_CSV, GENERATIONS_CSV,
+             *FINAL_FILES)
 
 
 def build_algorithm(cfg: CSCConfig):
@@ -120,33 +124,27 @@ EVAL_COLUMNS = ["eval_id", "generation", *VARIABLE_NAMES, "f1", "f2", "g1", "g2"
 
 # ---------------------------------------------------------------------------- checkpoints
 def _save_checkpoint(out: Path, state: dict) -> None:
-    import dill
+    from ..checkpoint import save_checkpoint
 
-    with atomic_write(out / CHECKPOINT, "wb") as fh:
-        dill.dump(state, fh)
-    write_json(out / CHECKPOINT_INFO, {"generation": state["generations_done"],
-                                       "evaluations": len(state["algorithm"].problem.records)})
+    # checkpoint.pkl + checkpoint.json (sha256), the previous pair kept as checkpoint.prev.*
+    save_checkpoint(out, state, info={"generation": state["generations_done"],
+                                      "evaluations": len(state["algorithm"].problem.records)})
+
+
+def _check_state(state) -> None:
+    if not isinstance(state, dict) or not {"algorithm", "generations_done", "history"} <= set(state):
+        raise ValueError("not a csc optimize checkpoint")
 
 
 def load_checkpoint(out_dir: "str | Path") -> dict:
-    """The state saved by the last completed generation of a run in ``out_dir``."""
-    import dill
+    """The state saved by the last completed generation of a run in ``out_dir``.
 
-    path = Path(out_dir) / CHECKPOINT
-    if not path.is_file():
-        raise ConfigError(f"--resume {out_dir}: no {CHECKPOINT} there (not a csc optimize run, or "
-                          f"killed before its first generation finished)")
-    with open(path, "rb") as fh:
-        return dill.load(fh)
+    The sha256 in ``checkpoint.json`` is verified before unpickling; a damaged latest checkpoint
+    falls back to the previous generation's with a warning (:mod:`csc_env.checkpoint`).
+    """
+    from ..checkpoint import load_checkpoint as load_verified
 
-
-def _clean_stale_temporaries(out: Path) -> None:
-    # atomic_write's temporaries of a killed run: hidden ".<name>.<random>.tmp" files
-    for p in out.glob(".*.tmp"):
-        try:
-            p.unlink()
-        except FileNotFoundError:
-            pass
+    return load_verified(out_dir, validate=_check_state)[0]
 
 
 # ---------------------------------------------------------------------------- progress display
@@ -182,7 +180,7 @@ class _Progress:
 def optimize(cfg: Optional[CSCConfig], out_dir: "str | Path", *, executor: str = "process",
              workers: int = 1, address: Optional[str] = None, resume: bool = False,
              generations: Optional[int] = None, progress: bool = True, log: Callable[[str], None] = lambda s: print(s, file=sys.stderr),
-             ) -> dict[str, Any]:
+             reuse: bool = False) -> dict[str, Any]:
     """Run (or resume) NSGA-II mission segregation and write the results to ``out_dir``.
 
     Args:
@@ -195,6 +193,11 @@ def optimize(cfg: Optional[CSCConfig], out_dir: "str | Path", *, executor: str =
         generations: with ``resume``, a new total number of generations (at least the ones done),
             to extend a run; the saved ``config.yaml`` is updated.
         progress: show the per-generation progress display.
+        reuse: a fresh run may take over a folder holding an old run's files (they are deleted).
+
+    The folder is owned for the run's whole life (:class:`csc_env.runs.RunFolder`): a second run
+    into it fails at once naming the holder; ``status.json`` says running / finished / failed /
+    interrupted; the finals are sealed by ``manifest.json``; a resume removes them before any work.
 
     Returns:
         The summary written to ``summary.json``.
@@ -202,12 +205,42 @@ def optimize(cfg: Optional[CSCConfig], out_dir: "str | Path", *, executor: str =
     Raises:
         ConfigError: bad config, policy, reference design or output folder, before any mission runs.
     """
-    from baselines import make_policy
-
-    from .executors import make_executor
+    from ..procs import sigterm_raises
 
     _quiet_pymoo()
     out = Path(out_dir)
+    with sigterm_raises():
+        run = _owned_folder(out, cfg, resume=resume, generations=generations, reuse=reuse)
+        with run:
+            return _optimize(cfg, out, run, executor=executor, workers=workers, address=address,
+                             resume=resume, generations=generations, progress=progress, log=log,
+                             reuse=reuse)
+
+
+def _owned_folder(out: Path, cfg: Optional[CSCConfig], *, resume: bool, generations, reuse: bool):
+    """Lock ``out`` (a second run fails at once) after the checks that need no lock."""
+    from ..runs import RunFolder
+
+    if not resume:
+        if generations is not None:
+            raise ConfigError("optimize: generations= is for extending a resumed run; set "
+                              "optimizer.generations in the config of a fresh run")
+        if cfg is None:
+            raise ConfigError("optimize: a config is needed for a fresh run")
+    elif not (out / CONFIG_FILE).is_file():
+        raise ConfigError(f"--resume {out}: no {CONFIG_FILE} there")
+    run = RunFolder(out, kind="optimize", outputs=RUN_FILES)
+    run.acquire()  # checks --out, takes the lock, removes a killed run's temporaries
+    return run
+
+
+def _optimize(cfg, out: Path, run, *, executor, workers, address, resume, generations, progress, log,
+              reuse):
+    from baselines import make_policy
+
+    from ..procs import cap_workers
+    from .executors import make_executor
+
     if resume:
         saved = out / CONFIG_FILE
         if not saved.is_file():
@@ -218,7 +251,6 @@ def optimize(cfg: Optional[CSCConfig], out_dir: "str | Path", *, executor: str =
                               f"{CONFIG_FILE}; a resumed run keeps its own settings")
         cfg = saved_cfg
         state = load_checkpoint(out)
-        _clean_stale_temporaries(out)
         if generations is not None and generations != cfg.optimizer.generations:
             if generations < state["generations_done"]:
                 raise ConfigError(f"--generations {generations}: the run in {out} has already done "
@@ -231,14 +263,8 @@ def optimize(cfg: Optional[CSCConfig], out_dir: "str | Path", *, executor: str =
                 term.terminate()
                 term.update(state["algorithm"])
             state["algorithm"].problem.cfg = cfg
-            write_text(out / CONFIG_FILE, yaml.safe_dump(config_to_dict(cfg), sort_keys=False))
-    elif generations is not None:
-        raise ConfigError("optimize: generations= is for extending a resumed run; set "
-                          "optimizer.generations in the config of a fresh run")
     else:
-        if cfg is None:
-            raise ConfigError("optimize: a config is needed for a fresh run")
-        if (out / CHECKPOINT).exists():
+        if (out / CHECKPOINT).exists() and not reuse:
             raise ConfigError(f"--out {out} already holds a run ({CHECKPOINT}); use --resume {out} "
                               f"or another --out")
         state = None
@@ -252,13 +278,21 @@ def optimize(cfg: Optional[CSCConfig], out_dir: "str | Path", *, executor: str =
     validate_design_vector(ref_x, cfg, check_bounds=False)
     if workers < 1:
         raise ConfigError(f"--workers must be >= 1, got {workers}")
+    if executor == "process" or (executor == "ray" and not address):
+        workers = cap_workers(workers, n_tasks=o.population, note=log)
 
     ex = make_executor(executor, cfg, o.policy, workers=workers, address=address)
     try:
+        # the previous finals go now (a resume/extension), or the old run's files (a reused folder)
+        if state is not None:
+            run.begin_resume(extra_finals=FINAL_FILES, keep=(CONFIG_FILE, EVALUATIONS_CSV, GENERATIONS_CSV))
+            if generations is not None and generations != saved_cfg.optimizer.generations:
+                write_text(out / CONFIG_FILE, yaml.safe_dump(config_to_dict(cfg), sort_keys=False))
+        else:
+            run.open_fresh(reuse=reuse)
         if state is None:
             from pymoo.termination.max_gen import MaximumGenerationTermination
 
-            out.mkdir(parents=True, exist_ok=True)
             write_text(out / CONFIG_FILE, yaml.safe_dump(config_to_dict(cfg), sort_keys=False))
             problem = SegregationProblem(cfg)
             algorithm = build_algorithm(cfg)
@@ -300,7 +334,10 @@ def optimize(cfg: Optional[CSCConfig], out_dir: "str | Path", *, executor: str =
                 bar.update(row, best, front)
         finally:
             bar.close()
-        return _finish(cfg, out, state, ex, log)
+        summary = _finish(cfg, out, state, ex, log)
+        run.finish([CONFIG_FILE, EVALUATIONS_CSV, GENERATIONS_CSV, *FINAL_FILES],
+                   generations=state["generations_done"])
+        return summary
     finally:
         ex.close()
 
