@@ -41,8 +41,8 @@ PR_SET_PDEATHSIG = 1
 WATCHDOG_PERIOD_S = 0.5
 
 
-class Terminated(BaseException):
-    """SIGTERM arrived (raised by :func:`sigterm_raises`); like KeyboardInterrupt, not an Exception."""
+class Terminated(KeyboardInterrupt):
+    """SIGTERM arrived (raised by :func:`sigterm_raises`); handled wherever Ctrl-C is."""
 
 
 def _set_pdeathsig(sig: int = signal.SIGKILL) -> bool:

@@ -301,7 +301,8 @@ class RunFolder:
         names.update(self._manifest_files())
         for pattern in self.outputs:
             names.update(str(p.relative_to(self.path)) for p in self.path.glob(pattern))
-        return sorted(n for n in names if (self.path / n).exists() or (self.path / n).is_symlink())
+        return sorted(n for n in names if n != LOCK_FILE
+                      and ((self.path / n).exists() or (self.path / n).is_symlink()))
 
     def _manifest_files(self) -> list[str]:
         p = self.path / MANIFEST_FILE
