@@ -12,14 +12,54 @@ from typing import Any
 __all__ = ["atomic_write", "write_json", "write_text"]
 
 
+def _unnamed_file(folder: Path) -> "int | None":
+    """An unnamed file in ``folder`` (Linux ``O_TMPFILE``), or ``None`` where unsupported."""
+    flag = getattr(os, "O_TMPFILE", None)
+    if flag is None or not os.path.isdir("/proc/self/fd"):
+        return None
+    try:
+        return os.open(folder, flag | os.O_RDWR, 0o644)
+    except OSError:  # filesystem without O_TMPFILE support
+        return None
+
+
+def _link_fd(fd: int, dst: Path) -> None:
+    # linkat(AT_FDCWD, "/proc/self/fd/N", AT_FDCWD, dst, AT_SYMLINK_FOLLOW): give the file a name
+    import ctypes
+
+    libc = ctypes.CDLL(None, use_errno=True)
+    if libc.linkat(-100, f"/proc/self/fd/{fd}".encode(), -100, os.fsencode(dst), 0x400) != 0:
+        err = ctypes.get_errno()
+        raise OSError(err, os.strerror(err), str(dst))
+
+
 @contextmanager
 def atomic_write(path: "str | Path", mode: str = "w", **kwargs):
     """Open a temporary file beside ``path``; on success fsync and rename it onto ``path``.
 
-    A crash or kill part-way leaves the previous file (or none), never a half-written one.
+    A crash or kill part-way leaves the previous file (or none), never a half-written one. On
+    Linux the temporary is an unnamed ``O_TMPFILE`` file, given a name only for the instant of
+    the rename, so even ``kill -9`` leaves no temporary behind; elsewhere it is a hidden
+    ``.<name>.<random>.tmp`` that an exception removes (and a killed run's next start, see
+    :func:`csc_env.procs.clean_stale_temporaries`).
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    fd = _unnamed_file(path.parent)
+    if fd is not None:
+        with os.fdopen(fd, mode, **kwargs) as fh:
+            yield fh
+            fh.flush()
+            os.fchmod(fh.fileno(), 0o644)  # results are meant to be shared, whatever the umask
+            os.fsync(fh.fileno())
+            tmp = path.parent / f".{path.name}.{os.getpid()}.{os.urandom(4).hex()}.tmp"
+            _link_fd(fh.fileno(), tmp)
+            try:
+                os.replace(tmp, path)
+            except BaseException:
+                tmp.unlink(missing_ok=True)
+                raise
+        return
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, mode, **kwargs) as fh:
