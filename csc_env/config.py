@@ -381,6 +381,8 @@ def _format_error(err: ValidationError) -> str:
         inp = e.get("input")
         shown = "" if e["type"] == "extra_forbidden" or isinstance(inp, dict) else f", got {inp!r}"
         lines.append(f"{loc}: {msg}{shown}")
+    if len(lines) == 1:  # the usual case: one line naming the field
+        return f"invalid csc-env config: {lines[0]}"
     return "invalid csc-env config:\n  " + "\n  ".join(lines)
 
 

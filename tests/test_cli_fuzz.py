@@ -1,0 +1,229 @@
+"""Nothing a user types ends in a traceback: exit 0, or exit 2 with a short error naming the culprit.
+
+* a hypothesis fuzz over ``csc`` argument lists, in process (``csc_env.cli.main(argv)``), with
+  value pools mixing valid and bad values (the computations they start are kept tiny);
+* the cases of issue 9 through a subprocess, one by one.
+
+Cases whose fix needs the phase-2 wiring into the rewritten CLIs are marked
+``xfail(strict=True, reason="phase 2: ...")``: they fail today and flip to passing then.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+import subprocess
+import sys
+import tempfile
+import zipfile
+from pathlib import Path
+
+import pytest
+
+hypothesis = pytest.importorskip("hypothesis")
+from hypothesis import HealthCheck, example, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+SMALL = str(ROOT / "configs" / "small.yaml")
+TINY = str(ROOT / "configs" / "tiny_nsga2.yaml")
+ENV = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""),
+           OMP_NUM_THREADS="1")
+SCRATCH = Path(tempfile.mkdtemp(prefix="csc-fuzz-"))
+A_FILE = SCRATCH / "a_regular_file"
+A_FILE.write_text("not a folder")
+MISSING = str(SCRATCH / "no_such.yaml")
+
+OUTS = [str(SCRATCH / "out"), str(A_FILE), str(A_FILE / "sub"), "/proc/csc_out"]
+NUMBERS = ["0", "-1", "1", "2", "nan", "inf", "x", "", "1e9", "1.5", "true"]
+SETS = ["mission.g1_limit=.nan", "mission.design.n_cx=true", "bounds.speed_m_s=[40, .nan]",
+        "sensor.p_detect=0.95", "nonsense", "mission.segregated=1", "region.width_m=wide",
+        "optimizer.population=4", "prior.prior_path=" + str(A_FILE)]
+
+
+def _flags(spec: dict) -> st.SearchStrategy:
+    """A list of ``[flag, value]`` pieces drawn from ``spec`` (flag -> value pool or None)."""
+    pieces = []
+    for flag, pool in spec.items():
+        pieces.append(st.just([flag]) if pool is None else st.sampled_from(pool).map(lambda v, f=flag: [f, v]))
+    return st.lists(st.one_of(*pieces), max_size=4).map(lambda ls: [a for piece in ls for a in piece])
+
+
+COMMANDS = {
+    "simulate": ({"--config": [SMALL, MISSING, str(A_FILE)], "--world-seed": NUMBERS, "--policy":
+                  ["gradient", "bogus", "ppo:", "ppo:" + str(A_FILE), "random"], "--fusion": ["sum", "avg"],
+                  "--set": SETS, "--out": OUTS, "--gif-every": NUMBERS},
+                 ["--config", SMALL, "--no-figures", "--quiet", "--set", "mission.duration_s=10"]),
+    "compare": ({"--worlds": ["0", "-1", "1", "x"], "--first-world": NUMBERS, "--workers": ["0", "1", "1000"],
+                 "--policies": ["gradient", "bogus", "ppo:", ""], "--batch": NUMBERS, "--set": SETS,
+                 "--out": OUTS, "--fusion": ["sum", "avg", ""]},
+                ["--config", SMALL, "--worlds", "1", "--no-figures", "--quiet", "--set", "mission.duration_s=10"]),
+    "optimize": ({"--workers": ["0", "-2", "1", "x"], "--executor": ["serial", "thread"], "--population":
+                  ["2", "4", "x"], "--generations": ["0", "1", "-1"], "--set": SETS, "--out": OUTS,
+                  "--address": ["auto"], "--resume": [str(SCRATCH), str(A_FILE), MISSING]},
+                 ["--config", TINY, "--executor", "serial", "--no-progress", "--generations", "1",
+                  "--set", "optimizer.reeval_seeds=1", "--set", "optimizer.seeds_per_individual=1"]),
+    "report": ({"--agents": NUMBERS, "--out": OUTS}, [str(SCRATCH)]),
+    "evaluate": ({"--worlds": ["0", "-1", "x"], "--first-world": ["-1", "x"], "--policies":
+                  ["bogus", "ppo:", ""], "--out": OUTS}, ["--config", SMALL]),
+}
+
+
+def _argv(cmd: str) -> st.SearchStrategy:
+    spec, base = COMMANDS[cmd]
+    return _flags(spec).map(lambda extra: [cmd, *base, *extra])
+
+
+def run_main(argv: list[str]) -> tuple[int, str]:
+    """``csc_env.cli.main(argv)`` -> (exit status, stderr); an exception escaping is a failure."""
+    from csc_env.cli import main
+
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        try:
+            rc = main(argv)
+        except SystemExit as exc:  # argparse: usage error (2) or --help (0)
+            rc = exc.code if isinstance(exc.code, int) else 2
+    return rc, err.getvalue()
+
+
+def _check(argv: list[str]) -> None:
+    cwd = os.getcwd()
+    os.chdir(SCRATCH)  # default output folders land in the scratch folder
+    try:
+        rc, err = run_main(argv)
+    finally:
+        os.chdir(cwd)
+    assert "Traceback" not in err, (argv, err)
+    assert rc in (0, 2), (argv, rc, err)
+    if rc == 2:
+        last = err.strip().splitlines()[-1] if err.strip() else ""
+        assert last.startswith(("csc ", "usage:", "  ")) or ": error:" in last, (argv, err)
+
+
+FUZZ = settings(max_examples=40, deadline=None, derandomize=True,
+                suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+
+
+@FUZZ
+@given(argv=st.one_of(_argv("optimize"), _argv("report")))
+def test_fuzz_optimize_and_report(argv):
+    _check(argv)
+
+
+# the classes phase 2 fixes in the rewritten CLIs: these examples fail today
+@pytest.mark.xfail(strict=True, reason="phase 2: simulate/compare/evaluate check --out (csc_env.runs."
+                                       "check_out_dir) and their own arguments before any work")
+@FUZZ
+@example(argv=["simulate", "--config", SMALL, "--no-figures", "--quiet", "--out", str(A_FILE)])
+@example(argv=["evaluate", "--config", SMALL, "--worlds", "0"])
+@given(argv=st.one_of(_argv("simulate"), _argv("compare"), _argv("evaluate")))
+def test_fuzz_simulate_compare_evaluate(argv):
+    _check(argv)
+
+
+# ---------------------------------------------------------------------------- issue 9, case by case
+def _damaged_zips(folder: Path) -> dict[str, Path]:
+    src = ROOT / "train" / "checkpoints" / "ppo_small.zip"
+    made = {}
+    with zipfile.ZipFile(src) as z:
+        names = z.namelist()
+        for tag, fn in {"no_data": lambda n, d: None if n == "data" else d,
+                        "half_policy": lambda n, d: d[: len(d) // 2] if n == "policy.pth" else d,
+                        "broken_json": lambda n, d: b"{broken" if n == "data" else d}.items():
+            path = folder / f"{tag}.zip"
+            with zipfile.ZipFile(path, "w") as out:
+                for n in names:
+                    r = fn(n, z.read(n))
+                    if r is not None:
+                        out.writestr(n, r)
+            made[tag] = path
+    return made
+
+
+PHASE2_OUT = pytest.mark.xfail(strict=True, reason="phase 2: check_out_dir(--out) in this subcommand")
+PHASE2_EVAL = pytest.mark.xfail(strict=True, reason="phase 2: csc evaluate's own argument errors as ConfigError")
+PHASE2_PPO = pytest.mark.xfail(strict=True, reason="phase 2: train/sb3_policy.py turns a damaged ppo: zip "
+                                                   "into a ConfigError")
+PHASE2_TRAIN = pytest.mark.xfail(strict=True, reason="phase 2: csc train --name inside --runs-dir")
+
+CASES = [
+    # (id, argv with {file} {tmp} placeholders, words in the error line)
+    pytest.param("simulate_out_file", ["simulate", "--config", SMALL, "--no-figures", "--quiet", "--out", "{file}"],
+                 "is an existing file", marks=PHASE2_OUT),
+    pytest.param("simulate_out_unwritable", ["simulate", "--config", SMALL, "--no-figures", "--quiet", "--out",
+                                             "/proc/csc_out"], "/proc/csc_out", marks=PHASE2_OUT),
+    pytest.param("compare_out_file", ["compare", "--config", SMALL, "--worlds", "1", "--no-figures", "--quiet",
+                                      "--out", "{file}"], "is an existing file", marks=PHASE2_OUT),
+    pytest.param("optimize_out_file", ["optimize", "--config", TINY, "--out", "{file}", "--no-progress"],
+                 "is an existing file, not a folder"),
+    pytest.param("optimize_out_unwritable", ["optimize", "--config", TINY, "--out", "/proc/csc_out", "--no-progress"],
+                 "--out /proc/csc_out: cannot create the folder"),
+    pytest.param("evaluate_worlds_0", ["evaluate", "--config", SMALL, "--worlds", "0", "--out", "{tmp}/e"],
+                 "--worlds", marks=PHASE2_EVAL),
+    pytest.param("evaluate_first_world", ["evaluate", "--config", SMALL, "--first-world", "-1", "--out", "{tmp}/e"],
+                 "--first-world", marks=PHASE2_EVAL),
+    pytest.param("evaluate_bogus", ["evaluate", "--config", SMALL, "--policies", "bogus", "--out", "{tmp}/e"],
+                 "bogus", marks=PHASE2_EVAL),
+    pytest.param("evaluate_ppo_empty", ["evaluate", "--config", SMALL, "--policies", "ppo:", "--out", "{tmp}/e"],
+                 "ppo", marks=PHASE2_EVAL),
+    pytest.param("simulate_ppo_no_data", ["simulate", "--config", SMALL, "--policy", "ppo:{no_data}", "--out",
+                                          "{tmp}/s", "--no-figures", "--quiet"], "no_data.zip", marks=PHASE2_PPO),
+    pytest.param("simulate_ppo_half_policy", ["simulate", "--config", SMALL, "--policy", "ppo:{half_policy}", "--out",
+                                              "{tmp}/s", "--no-figures", "--quiet"], "half_policy.zip",
+                 marks=PHASE2_PPO),
+    pytest.param("evaluate_ppo_broken_json", ["evaluate", "--config", SMALL, "--policies", "ppo:{broken_json}",
+                                              "--worlds", "1", "--out", "{tmp}/e"], "broken_json.zip",
+                 marks=PHASE2_PPO),
+    pytest.param("train_name_escapes", ["train", "--config", str(ROOT / "configs" / "ppo_small.yaml"), "--name",
+                                        "../escape", "--runs-dir", "{tmp}/runs", "--total-steps", "1"],
+                 "--name", marks=PHASE2_TRAIN),
+    pytest.param("set_true_for_int", ["simulate", "--config", SMALL, "--set", "mission.design.n_cx=true",
+                                      "--out", "{tmp}/s", "--no-figures", "--quiet"],
+                 "mission.design.n_cx: must be an integer, not a boolean"),
+    pytest.param("nan_bound", ["optimize", "--config", TINY, "--set", "bounds.speed_m_s=[40, .nan]",
+                               "--out", "{tmp}/o", "--no-progress"], "bounds.speed_m_s.1: must be a finite number"),
+    pytest.param("nan_g1", ["simulate", "--config", SMALL, "--set", "mission.g1_limit=.nan", "--out", "{tmp}/s",
+                            "--no-figures", "--quiet"], "mission.g1_limit: must be a finite number"),
+    pytest.param("prior_3d", ["simulate", "--config", SMALL, "--set", "prior.prior_path={prior3d}", "--out",
+                              "{tmp}/s", "--no-figures", "--quiet"], "prior3d.npy): expected a 2-D"),
+    pytest.param("resume_empty_checkpoint", ["optimize", "--resume", "{emptyrun}", "--no-progress"],
+                 "checkpoint.pkl there"),
+]
+
+
+@pytest.mark.parametrize("case, argv, words", CASES)
+def test_issue_case_is_one_line_exit_2(tmp_path, case, argv, words):
+    import numpy as np
+
+    subs = {"file": str(A_FILE), "tmp": str(tmp_path)}
+    if any("{no_data}" in a or "{half_policy}" in a or "{broken_json}" in a for a in argv):
+        subs.update({k: str(v) for k, v in _damaged_zips(tmp_path).items()})
+    if any("{prior3d}" in a for a in argv):
+        np.save(tmp_path / "prior3d.npy", np.full((1, 40, 40), 0.5))
+        subs["prior3d"] = str(tmp_path / "prior3d.npy")
+    if any("{emptyrun}" in a for a in argv):
+        run = tmp_path / "emptyrun"
+        run.mkdir()
+        (run / "config.yaml").write_text(Path(TINY).read_text().replace("base: small.yaml", f"base: {SMALL}"))
+        subs["emptyrun"] = str(run)
+    argv = [a.format(**subs) for a in argv]
+    r = subprocess.run([sys.executable, "-m", "csc_env.cli", *argv], cwd=tmp_path, env=ENV,
+                       capture_output=True, text=True, timeout=300)
+    assert "Traceback" not in r.stderr, r.stderr
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and words in lines[0], r.stderr
+
+
+@pytest.mark.xfail(strict=True, reason="phase 2: csc report reads the run through csc_env.runs.open_finished_run")
+def test_report_says_why_it_refuses_a_killed_run(tmp_path):
+    from csc_env.runs import RunFolder
+
+    run = RunFolder(tmp_path / "r", kind="optimize").open(fresh=True)
+    (tmp_path / "r" / "pareto.json").write_text('{"points": []}')  # an old final left beside
+    run.release()  # as after kill -9: status "running", no holder
+    r = subprocess.run([sys.executable, "-m", "csc_env.cli", "report", str(tmp_path / "r")], cwd=ROOT, env=ENV,
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "the run was killed while running" in r.stderr
