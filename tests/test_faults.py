@@ -208,10 +208,11 @@ def test_optimize_caps_workers_at_the_population(tmp_path, monkeypatch):
 
     monkeypatch.setattr(procs, "usable_cpus", lambda: 64)
     log = []
-    cfg = load_config(TINY, overrides={"optimizer.generations": 1, "optimizer.reeval_seeds": 1})
+    cfg = load_config(TINY, overrides={"optimizer.generations": 1, "optimizer.reeval_seeds": 1,
+                                       "optimizer.population": 4})
     summary = optimize(cfg, tmp_path / "o", executor="process", workers=1000, progress=False, log=log.append)
-    assert summary["workers"] == 8  # population 8
-    assert "note: --workers 1000 capped at 8 (8 task(s))" in log
+    assert summary["workers"] == 4  # population 4: one task per individual
+    assert "note: --workers 1000 capped at 4 (4 task(s))" in log
 
 
 @pytest.mark.parametrize("address, needle", [
