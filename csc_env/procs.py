@@ -70,8 +70,6 @@ def die_with_parent(parent_pid: Optional[int] = None, period_s: float = WATCHDOG
         os.kill(os.getpid(), signal.SIGKILL)
     threading.Thread(target=_watchdog, args=(parent_pid, period_s), name="csc-parent-watchdog",
                      daemon=True).start()
-    # the parent stops workers itself (Ctrl-C, SIGTERM); a worker ignores the terminal's SIGINT
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def pool_initializer(parent_pid: int, inner: Optional[Callable[..., Any]] = None, inner_args: tuple = ()) -> None:

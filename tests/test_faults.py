@@ -447,6 +447,24 @@ def test_resume_with_both_checkpoints_damaged_exits_2(tmp_path):
 
 
 # ---------------------------------------------------------------------------- owned run folders, for real
+def test_reusing_a_run_folder_deletes_the_old_run_first(tmp_path):
+    from csc_env.optimize.run import optimize
+
+    cfg = load_config(TINY, overrides={"optimizer.generations": 2})
+    optimize(cfg, tmp_path / "a", executor="serial", progress=False, log=lambda s: None)
+    (tmp_path / "a" / "notes.txt").write_text("the user's")
+    with pytest.raises(ConfigError, match="already holds a run"):
+        optimize(cfg, tmp_path / "a", executor="serial", progress=False, log=lambda s: None)
+    other = cfg.replace(**{"optimizer.seed": 2, "optimizer.generations": 1})
+    optimize(other, tmp_path / "a", executor="serial", progress=False, log=lambda s: None, reuse=True)
+    optimize(other, tmp_path / "b", executor="serial", progress=False, log=lambda s: None)
+    for name in ("config.yaml", "evaluations.csv", "pareto.csv"):
+        assert (tmp_path / "a" / name).read_text() == (tmp_path / "b" / name).read_text(), name
+    assert not (tmp_path / "a" / "checkpoint.prev.pkl").exists()  # one generation: no previous one
+    assert (tmp_path / "a" / "notes.txt").exists()
+    assert open_finished_run(tmp_path / "a").status["generations"] == 1
+
+
 def test_second_csc_optimize_into_the_same_folder_fails_at_once(tmp_path):
     out = tmp_path / "shared"
     first = _csc("optimize", "--config", str(TINY), "--out", str(out), "--executor", "serial", "--no-progress",
