@@ -101,7 +101,45 @@ def _finite(x, what: str, where: str) -> None:
         raise AssertionError(f"non-finite {what} at {where}")
 
 
-def soak(total_steps: int, seed: int, episodes_per_config: int, log_every: int) -> dict:
+class _Stop(Exception):
+    pass
+
+
+def soak(total_steps: int, seed: int, episodes_per_config: int, log_every: int,
+         max_seconds: float = math.inf) -> dict:
+    """Run the soak; it stops early (``stopped_early``) at ``max_seconds`` or on Ctrl-C / SIGTERM."""
+    import signal
+
+    def _term(signum, frame):
+        raise KeyboardInterrupt
+    old = signal.signal(signal.SIGTERM, _term)
+    state: dict = {}
+    try:
+        _soak(state, total_steps, seed, episodes_per_config, log_every, max_seconds)
+        state["stopped_early"] = False
+    except (KeyboardInterrupt, _Stop):
+        state["stopped_early"] = True
+    finally:
+        signal.signal(signal.SIGTERM, old)
+    return _summary(state)
+
+
+def _summary(state: dict) -> dict:
+    samples = state["samples"]
+    wall = time.perf_counter() - state["t0"]
+    q = max(1, len(samples) // 4)
+    first = float(np.median([m for _, m in samples[:q]])) if samples else math.nan
+    last = float(np.median([m for _, m in samples[-q:]])) if samples else math.nan
+    return {"env_steps": state["steps"], "agent_steps": state["agent_steps"], "configs": state["configs"],
+            "episodes": state["episodes"], "stopped_early": state["stopped_early"], "wall_s": wall,
+            "env_steps_per_s": state["steps"] / wall, "rss_mb_first_quarter": first,
+            "rss_mb_last_quarter": last, "rss_growth_mb": last - first,
+            "rss_max_mb": max((m for _, m in samples), default=math.nan), "samples": samples,
+            "seed": state["seed"]}
+
+
+def _soak(state: dict, total_steps: int, seed: int, episodes_per_config: int, log_every: int,
+          max_seconds: float) -> None:
     import csc_env
     from csc_env.config import load_config
 
@@ -109,6 +147,7 @@ def soak(total_steps: int, seed: int, episodes_per_config: int, log_every: int) 
     steps = agent_steps = configs = episodes = 0
     samples: list[tuple[int, float]] = []
     t0 = time.perf_counter()
+    state.update(steps=0, agent_steps=0, configs=0, episodes=0, samples=samples, t0=t0, seed=seed)
     next_log = log_every
     while steps < total_steps:
         overrides = random_config(rng)
@@ -129,6 +168,7 @@ def soak(total_steps: int, seed: int, episodes_per_config: int, log_every: int) 
                 obs, rew, term, trunc, infos = env.step(acts)
                 steps += 1
                 agent_steps += n
+                state.update(steps=steps, agent_steps=agent_steps, configs=configs, episodes=episodes)
                 where = f"{where_cfg}, episode {ep}, step {env.sim.k}"
                 _finite(obs, "observation", where)
                 _finite(rew, "reward", where)
@@ -143,16 +183,11 @@ def soak(total_steps: int, seed: int, episodes_per_config: int, log_every: int) 
                     print(f"{steps:>9} env steps  {agent_steps:>10} agent-steps  {configs:>5} configs  "
                           f"{rate:8.0f} steps/s  RSS {samples[-1][1]:7.1f} MB", file=sys.stderr, flush=True)
                     next_log += log_every
+                    if time.perf_counter() - t0 > max_seconds:
+                        raise _Stop
             episodes += 1
+            state["episodes"] = episodes
         env.close()
-    wall = time.perf_counter() - t0
-    q = max(1, len(samples) // 4)
-    first = float(np.median([m for _, m in samples[:q]])) if samples else math.nan
-    last = float(np.median([m for _, m in samples[-q:]])) if samples else math.nan
-    return {"env_steps": steps, "agent_steps": agent_steps, "configs": configs, "episodes": episodes,
-            "wall_s": wall, "env_steps_per_s": steps / wall, "rss_mb_first_quarter": first,
-            "rss_mb_last_quarter": last, "rss_growth_mb": last - first,
-            "rss_max_mb": max((m for _, m in samples), default=math.nan), "samples": samples, "seed": seed}
 
 
 def main(argv=None) -> int:
@@ -163,9 +198,11 @@ def main(argv=None) -> int:
     ap.add_argument("--log-every", type=int, default=20_000)
     ap.add_argument("--max-growth-mb", type=float, default=50.0,
                     help="allowed RSS growth from the first to the last quarter of the samples")
+    ap.add_argument("--max-minutes", type=float, default=math.inf,
+                    help="stop at the first log point after this long (reported as stopped_early)")
     ap.add_argument("--json", help="write the result here")
     args = ap.parse_args(argv)
-    res = soak(args.steps, args.seed, args.episodes_per_config, args.log_every)
+    res = soak(args.steps, args.seed, args.episodes_per_config, args.log_every, args.max_minutes * 60)
     print(json.dumps({k: v for k, v in res.items() if k != "samples"}, indent=2))
     if args.json:
         from csc_env.io import write_json
@@ -174,7 +211,8 @@ def main(argv=None) -> int:
     if not res["rss_growth_mb"] < args.max_growth_mb:
         print(f"FAIL: RSS grew by {res['rss_growth_mb']:.1f} MB", file=sys.stderr)
         return 1
-    print("ok: no NaN/inf; memory flat", file=sys.stderr)
+    print(f"ok: no NaN/inf in {res['env_steps']} env steps; memory flat"
+          + (" (stopped early)" if res["stopped_early"] else ""), file=sys.stderr)
     return 0
 
 
