@@ -15,6 +15,10 @@ Each config is drawn at random (region 8..60 cells a side, 1..4 UAVs per team, s
 not, every fusion mode, with or without a communication range, both boundaries, flat or dict
 observations, continuous or discrete actions, random sensor, prior and reward settings) and
 validated by :func:`csc_env.config.load_config`; it flies ``--episodes-per-config`` episodes.
+
+Measured 2026-12-15 (seed 1, ``OMP_NUM_THREADS=1 nice -n 10``, shared 2-core machine, loaded at
+the start): 10^6 env steps (10.03 M agent-steps) over 7455 configs / 22 365 episodes in 970 s
+(1031 env steps/s), no NaN/inf; RSS 181.0 MB (first quarter) -> 181.2 MB (last quarter), max 182.4 MB.
 """
 
 from __future__ import annotations
