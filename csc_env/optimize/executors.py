@@ -39,14 +39,11 @@ def pin_threads() -> None:
 
 
 def cap_workers(workers: int, tasks: int, log=None) -> int:
-    """``workers`` capped at the number of tasks and of CPUs; ``log`` gets a note when capped."""
-    if workers < 1:
-        raise ConfigError(f"--workers must be >= 1, got {workers}")
-    cpus = os.cpu_count() or 1
-    n = max(1, min(int(workers), int(tasks), cpus))
-    if n < workers and log is not None:
-        log(f"note: --workers {workers} capped at {n} ({tasks} tasks, {cpus} CPUs)")
-    return n
+    """``workers`` capped at the number of tasks and of usable CPUs; ``log`` gets a note when
+    capped (:func:`csc_env.procs.cap_workers`)."""
+    from ..procs import cap_workers as _cap
+
+    return _cap(workers, n_tasks=tasks, note=log if log is not None else (lambda s: None))
 
 
 class TaskPool:
@@ -68,10 +65,14 @@ class TaskPool:
     def _ensure(self) -> ProcessPoolExecutor:
         if self._pool is None:
             pin_threads()
+            from ..procs import pool_initializer
+
             init, args = self._init
+            # workers die with this process, whatever kills it (csc_env.procs)
             self._pool = ProcessPoolExecutor(max_workers=self.workers,
                                              mp_context=mp.get_context("spawn"),
-                                             initializer=init, initargs=args)
+                                             initializer=pool_initializer,
+                                             initargs=(os.getpid(), init, args))
         return self._pool
 
     def imap(self, fn, tasks):
@@ -111,6 +112,7 @@ def _worker_setup(cfg_dict: dict, policy_spec: str):
 
 
 _CURRENT: Optional[tuple[dict, str]] = None
+RAY_CONNECT_TIMEOUT_S = 30.0
 
 
 def _pool_init(cfg_dict: dict, policy_spec: str) -> None:
@@ -215,8 +217,10 @@ class RayExecutor(SerialExecutor):
         self._started = False
         if not ray.is_initialized():
             env = {"env_vars": {v: "1" for v in THREAD_VARS}}
-            if address:
-                ray.init(address=address, runtime_env=env, log_to_driver=False)
+            from ..procs import connect_ray
+
+            if address:  # a probe and a timeout: an unreachable cluster is a one-line error
+                connect_ray(address, timeout_s=RAY_CONNECT_TIMEOUT_S, runtime_env=env, log_to_driver=False)
             else:
                 for var, val in env["env_vars"].items():
                     os.environ.setdefault(var, val)  # a local instance inherits this environment
