@@ -83,15 +83,21 @@ Rewards (cooperative, per step; :mod:`csc_env.task`):
     * ``outside``: ``-1`` per step outside the own sub-area.
 
     The weights are ``env.reward.w_*`` (defaults ``1, 0, 0``); the unweighted terms are in
-    ``infos[agent]["reward_terms"]``.
+    ``infos[agent]["reward_<term>"]``.
 
-Infos (every step):
+Infos (the same keys at reset and at every step, numbers only; :data:`INFO_KEYS`):
     ``team``; ``reflections`` (this agent's wall reflections so far this episode);
-    ``reward_terms``; ``TimeLimit.truncated`` (True on the final step, for SB3's bootstrapping).
-    On the final step also ``q_team`` (the agent's team's ``q_Si``) and ``metrics``, the
-    mission's metrics (:class:`~csc_env.core.MissionMetrics` as a dict: ``f1, f2, q, ratio, g1,
-    g2, detected_sighting, detected_belief, false_belief, n_targets, first_detection_s`` (None
-    for targets never seen), ``reflections, feasible``).
+    ``TimeLimit.truncated`` (True on the final step, for SB3's bootstrapping, and at reset,
+    where it tells that the previous episode ended by its time limit: SuperSuit merges reset
+    infos over the final step's); ``q_team`` (the
+    agent's team's ``q_Si`` so far; its final value on the final step); ``f2`` (``sum q_Si`` so
+    far); ``detected_sighting`` (targets sighted so far); ``reward_uncertainty``,
+    ``reward_detection``, ``reward_outside`` (this step's unweighted reward terms). Libraries
+    such as TorchRL build their info specs from the reset infos, so no key appears later.
+    After the final step ``env.metrics`` holds the mission's metrics
+    (:class:`~csc_env.core.MissionMetrics` as a dict: ``f1, f2, q, ratio, g1, g2,
+    detected_sighting, detected_belief, false_belief, n_targets, first_detection_s`` (None for
+    targets never seen), ``reflections, feasible``); it is None while a mission runs.
 
 Episodes:
     End by truncation after ``t_f / dt`` steps (``max_cycles``); ``terminations`` stay False.
@@ -135,10 +141,14 @@ from .mission import observation_builder_for
 from .observation import N_STATE, N_WINDOW_CHANNELS
 from .task import REWARD_TERMS, SearchTask
 
-__all__ = ["CSCParallelEnv", "parallel_env", "env", "raw_env", "make_config"]
+__all__ = ["CSCParallelEnv", "parallel_env", "env", "raw_env", "make_config", "INFO_KEYS"]
 
 _KNOWN_OPTIONS = ("world_seed", "sensor_seed")
-_THREE_TERMS = ("uncertainty", "detection", "outside")
+#: the per-agent reward terms in the infos, one key per term of :data:`csc_env.task.REWARD_TERMS`
+_TERM_KEYS = tuple(f"reward_{k}" for k in REWARD_TERMS)
+#: the keys of every agent's infos, at reset and every step (numbers only; see "Infos")
+INFO_KEYS = ("team", "reflections", "TimeLimit.truncated", "q_team", "f2",
+             "detected_sighting") + _TERM_KEYS
 
 
 def make_config(config: "str | Mapping[str, Any] | CSCConfig | None" = None,
@@ -257,6 +267,7 @@ class CSCParallelEnv(ParallelEnv):
         self.world_seed: Optional[int] = None
         self.sensor_seed: Optional[int] = None
         self._has_reset = False
+        self.metrics: Optional[dict] = None
         self._trail: list = []
         self._renderer = None
 
@@ -312,7 +323,12 @@ class CSCParallelEnv(ParallelEnv):
         self._has_reset = True
         if self.render_mode is not None:
             self._trail = [self.sim.pos[0].copy()]
-        infos = {a: {"team": t} for a, t in zip(self.agents, self._team)}
+        self.metrics = None
+        # TimeLimit.truncated is True at reset: the previous episode ended by its time limit (the
+        # only way episodes end), and SuperSuit's vector env merges the reset infos over the
+        # final step's, where SB3 reads the flag to bootstrap
+        infos = self._infos(np.zeros(len(self.agents), dtype=np.int64),
+                            np.zeros((len(REWARD_TERMS), len(self.agents))), True)
         obs = self._observations()
         if self.render_mode == "human":
             self.render()
@@ -349,29 +365,45 @@ class CSCParallelEnv(ParallelEnv):
         rewards = dict(zip(agents, total[0].tolist()))
         terminations = dict.fromkeys(agents, False)
         truncations = dict.fromkeys(agents, done)
-        refl = sim.reflections[0].tolist()
-        if REWARD_TERMS == _THREE_TERMS:  # a dict literal per agent: half the time of dict(zip())
-            u, d, o = (terms[k][0].tolist() for k in _THREE_TERMS)
-            infos = {a: {"team": t, "reflections": r,
-                         "reward_terms": {"uncertainty": x, "detection": y, "outside": z},
-                         "TimeLimit.truncated": done}
-                     for a, t, r, x, y, z in zip(agents, self._team, refl, u, d, o)}
-        else:
-            rows = np.stack([terms[k][0] for k in REWARD_TERMS], axis=1).tolist()
-            infos = {a: {"team": t, "reflections": r, "reward_terms": dict(zip(REWARD_TERMS, row)),
-                         "TimeLimit.truncated": done}
-                     for a, t, r, row in zip(agents, self._team, refl, rows)}
+        q_team = None
         if done:
             m = sim.metrics(0).as_dict()
             m.pop("mean_uncertainty", None)
-            q = m["q"]
-            for a, t in zip(agents, self._team):
-                infos[a]["q_team"] = q[t]
-                infos[a]["metrics"] = {k: (list(v) if isinstance(v, list) else v) for k, v in m.items()}
+            self.metrics = {k: (list(v) if isinstance(v, (list, np.ndarray)) else v)
+                            for k, v in m.items()}
+            q_team = np.asarray(m["q"], dtype=np.float64)
+        infos = self._infos(sim.reflections[0], np.stack([terms[k][0] for k in REWARD_TERMS]),
+                            done, q_team)
+        if done:
             self.agents = []
         if self.render_mode == "human":
             self.render()
         return obs, rewards, terminations, truncations, infos
+
+    def _infos(self, reflections: np.ndarray, terms: np.ndarray, done: bool,
+               q_team: Optional[np.ndarray] = None) -> dict:
+        """Per-agent infos: the keys of :data:`INFO_KEYS`, numbers only, at reset and every step.
+
+        ``terms`` is ``(len(REWARD_TERMS), N)``; ``q_team`` the teams' final ``q_Si`` (else the
+        running value from the core's team sums).
+        """
+        sim = self.sim
+        if q_team is None:
+            q_team = (sim.team_phi_sum0[0] - sim.team_phi_sum[0]) / sim.region_phi_sum0[0]
+        q = q_team.tolist()
+        f2 = float(sum(q))
+        sighted = int((sim.first_sight[0, :int(sim.n_targets[0])] >= 0).sum())
+        refl = np.asarray(reflections).tolist()
+        cols = np.asarray(terms, dtype=np.float64).tolist()
+        names = _TERM_KEYS
+        infos = {}
+        for i, (a, t) in enumerate(zip(self.agents, self._team)):
+            info = {"team": t, "reflections": refl[i], "TimeLimit.truncated": done,
+                    "q_team": q[t], "f2": f2, "detected_sighting": sighted}
+            for name, col in zip(names, cols):
+                info[name] = col[i]
+            infos[a] = info
+        return infos
 
     def _turn_rates_from(self, actions: Mapping[str, Any]) -> np.ndarray:
         """``(N,)`` turn rates (rad/s) from an action dict, validated; errors name the agent."""

@@ -154,3 +154,25 @@ def test_supersuit_vec_env_path():
         assert np.isfinite(rew).all()
     assert all(i["TimeLimit.truncated"] for i in info) and "terminal_observation" in info[0]
     v.close()
+
+
+@pytest.mark.parametrize("name", IDS)
+def test_infos_have_the_same_numeric_keys_at_reset_and_every_step(name):
+    # the contract TorchRL's PettingZooWrapper, BenchMARL and RLlib read: a key seen only at
+    # step, or a non-numeric value, breaks them
+    import numbers
+
+    from csc_env.csc_v0 import INFO_KEYS
+
+    env = _ctor("parallel", MATRIX[name])()
+    _, infos = env.reset(seed=0)
+    seen = [infos]
+    while env.agents:
+        *_, infos = env.step({a: env.action_space(a).sample() for a in env.agents})
+        seen.append(infos)
+    assert len(seen) == env.max_cycles + 1
+    for infos in seen:
+        assert set(infos) == set(env.possible_agents)
+        for a, info in infos.items():
+            assert tuple(info) == INFO_KEYS
+            assert all(isinstance(v, numbers.Real) for v in info.values()), (a, info)

@@ -53,7 +53,8 @@ def test_team_return_equals_q_and_teams_add_up_to_f2(overrides):
         # cooperative reward: each agent's return over the mission is its team's q_Si (Table 1)
         assert returns[a] == pytest.approx(m.q[team[i]], rel=1e-9, abs=1e-12)
         assert infos[a]["q_team"] == pytest.approx(m.q[team[i]], rel=1e-12)
-        assert infos[a]["metrics"]["f2"] == pytest.approx(m.f2, rel=1e-12)
+        assert infos[a]["f2"] == pytest.approx(m.f2, rel=1e-12)
+        assert env.metrics["f2"] == pytest.approx(m.f2, rel=1e-12)
     first = [int(np.flatnonzero(team == t)[0]) for t in range(env.sim.n_teams)]
     f2 = sum(returns[env.possible_agents[i]] for i in first)
     assert f2 == pytest.approx(m.f2, rel=1e-9)
@@ -72,8 +73,9 @@ def test_reward_is_the_weighted_sum_of_the_named_terms():
         _, rew, _, _, infos = env.step(acts)
         inside = env.sim.inside_own_area()[0]
         for i, a in enumerate(rew):
-            t = infos[a]["reward_terms"]
-            assert set(t) == {"uncertainty", "detection", "outside"}
+            assert {k for k in infos[a] if k.startswith("reward_")} == {
+                "reward_uncertainty", "reward_detection", "reward_outside"}
+            t = {k: infos[a]["reward_" + k] for k in ("uncertainty", "detection", "outside")}
             assert rew[a] == pytest.approx(2.0 * t["uncertainty"] + 0.5 * t["detection"]
                                            + 0.25 * t["outside"], rel=1e-12, abs=1e-15)
             assert t["outside"] == (0.0 if inside[i] else -1.0)
@@ -160,14 +162,14 @@ def test_truncation_flags_and_end_of_episode():
         last = k == n_steps
         assert all(v is last for v in trunc.values())
         assert all(infos[a]["TimeLimit.truncated"] is last for a in infos)
-        assert ("metrics" in infos["uav_0"]) is last
+        assert (env.metrics is not None) is last
         assert env.agents == ([] if last else env.possible_agents)
     # the final observation still says 0 time left
     assert obs["uav_0"][-1] == 0.0
     assert env.step({}) == ({}, {}, {}, {}, {})
     with pytest.raises(ValueError, match="episode is over"):
         env.step({"uav_0": np.zeros(1)})
-    m = infos["uav_3"]["metrics"]
+    m = env.metrics
     assert m["n_targets"] == 16 and len(m["first_detection_s"]) == 16
     assert all(v is None or 0 < v <= 60 for v in m["first_detection_s"])
     assert infos["uav_3"]["reflections"] == int(env.sim.reflections[0, 3])
@@ -498,3 +500,26 @@ def test_state_blocks_when_the_grid_does_not_divide():
             cnt[(7 * iy) // 40, (7 * ix) // 40] += 1
     assert set(cnt.ravel()) == {25.0, 30.0, 36.0}
     np.testing.assert_allclose(env.state()[:49], (acc / cnt).ravel(), rtol=1e-6)
+
+
+def test_running_infos_are_the_returns_and_sightings_so_far():
+    # with the default weights (1, 0, 0) and full team credit an agent's return so far is its
+    # team's q_Si so far; f2 is the sum over teams; sightings count the core's first sightings
+    env = csc_env.parallel_env(SMALL)
+    _, infos = env.reset(seed=5)
+    assert all(i["q_team"] == 0.0 and i["f2"] == 0.0 and i["detected_sighting"] == 0
+               and i["reward_uncertainty"] == 0.0 and i["TimeLimit.truncated"] is True
+               for i in infos.values())
+    team = env.sim.layout.team_of_agent
+    first = [env.possible_agents[int(np.flatnonzero(team == t)[0])] for t in range(env.sim.n_teams)]
+    rng = np.random.default_rng(1)
+    returns = dict.fromkeys(env.possible_agents, 0.0)
+    while env.agents:
+        _, rew, _, _, infos = env.step({a: rng.uniform(-1, 1, size=1) for a in env.agents})
+        for a in rew:
+            returns[a] += rew[a]
+            assert infos[a]["q_team"] == pytest.approx(returns[a], rel=1e-9, abs=1e-12)
+            assert infos[a]["reward_uncertainty"] == rew[a]
+        assert infos["uav_0"]["f2"] == pytest.approx(sum(returns[a] for a in first), rel=1e-9)
+        assert infos["uav_5"]["detected_sighting"] == int((env.sim.first_sight[0] >= 0).sum())
+    assert infos["uav_0"]["detected_sighting"] == env.metrics["detected_sighting"] > 0

@@ -39,7 +39,7 @@ def test_copy0_equals_env_with_same_seed_obs_rewards_and_next_episode():
         # the terminal observation is the env's last observation; obs is the next episode's
         term = np.stack([infos[i]["terminal_observation"] for i in range(N)])
         np.testing.assert_array_equal(term, np.stack([eobs[a] for a in env.possible_agents]))
-        m = einfos["uav_0"]["metrics"]
+        m = env.metrics
         ep = infos[0]["episode"]
         assert ep["f2"] == pytest.approx(m["f2"], rel=1e-9)
         assert ep["detections"] == m["detected_sighting"]

@@ -21,6 +21,7 @@ from __future__ import annotations
 from typing import Any, Optional
 
 import numpy as np
+from pettingzoo.utils import BaseParallelWrapper
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
 __all__ = ["make_supersuit_vec_env", "SuperSuitSeeding"]
@@ -83,7 +84,7 @@ class SuperSuitSeeding(VecEnvWrapper):
         if dones.any():
             for e in np.flatnonzero(dones):
                 info = infos[e]
-                m = info.get("metrics", {})
+                m = info  # the env's infos carry f2 and detected_sighting at every step
                 info["episode"] = {"r": float(self._returns[e]),
                                    "l": int(self._lengths[e]),
                                    "f2": float(m["f2"]) if "f2" in m else float("nan"),
@@ -102,6 +103,15 @@ class SuperSuitSeeding(VecEnvWrapper):
         return self.venv.get_attr(attr_name, indices)
 
 
+class _FinalInfosKept(BaseParallelWrapper):
+    """The env with empty reset infos: SuperSuit merges reset infos over the final step's on
+    auto-reset, which would replace the final ``f2`` and sightings by the new episode's zeros."""
+
+    def reset(self, seed=None, options=None):
+        obs, _ = self.env.reset(seed=seed, options=options)
+        return obs, {a: {} for a in obs}
+
+
 def make_supersuit_vec_env(config: Any, n_copies: int = 8, seed: Optional[int] = None,
                            overrides: Optional[dict] = None) -> SuperSuitSeeding:
     """``B`` SuperSuit clones of the PettingZoo env as one SB3 ``VecEnv`` of ``B * N`` agents."""
@@ -113,6 +123,6 @@ def make_supersuit_vec_env(config: Any, n_copies: int = 8, seed: Optional[int] =
     cfg = load_config(config, overrides=overrides)
     par = csc_env.parallel_env(cfg)
     n_agents = len(par.possible_agents)
-    venv = ss.pettingzoo_env_to_vec_env_v1(par)
+    venv = ss.pettingzoo_env_to_vec_env_v1(_FinalInfosKept(par))
     venv = ss.concat_vec_envs_v1(venv, int(n_copies), num_cpus=0, base_class="stable_baselines3")
     return SuperSuitSeeding(venv, n_copies, n_agents, seed=seed)
