@@ -2,7 +2,8 @@
 
 ``make_policy(spec, cfg)`` builds one from a name: ``gradient`` (the paper's controller, solver
 from ``cfg.controller``), ``gradient-exact``, ``gradient-iter``, ``lawnmower``, ``random``, or
-``ppo:PATH`` (a stable-baselines3 PPO checkpoint).
+``ppo:PATH`` (a stable-baselines3 PPO checkpoint), ``benchmarl:PATH`` (a BenchMARL checkpoint
+``.pt`` or run folder) or ``rllib:PATH`` (an RLlib checkpoint folder).
 """
 
 from __future__ import annotations
@@ -12,7 +13,8 @@ from .gradient import GradientPolicy
 
 __all__ = ["Policy", "GradientPolicy", "make_policy", "POLICY_NAMES"]
 
-POLICY_NAMES = ("gradient", "gradient-exact", "gradient-iter", "lawnmower", "random", "ppo:PATH")
+POLICY_NAMES = ("gradient", "gradient-exact", "gradient-iter", "lawnmower", "random", "ppo:PATH",
+                "benchmarl:PATH", "rllib:PATH")
 
 
 def make_policy(spec: str, cfg=None) -> Policy:
@@ -42,4 +44,14 @@ def make_policy(spec: str, cfg=None) -> Policy:
         from train.sb3_policy import SB3Policy
 
         return SB3Policy.load(arg, cfg)
+    if name in ("benchmarl", "rllib"):
+        if not arg:
+            raise ValueError(f"policy {name!r} needs a checkpoint path: {name}:PATH")
+        if name == "benchmarl":
+            from train.benchmarl_run import BenchMARLPolicy
+
+            return BenchMARLPolicy.load(arg, cfg)
+        from train.rllib_run import RLlibPolicy
+
+        return RLlibPolicy.load(arg, cfg)
     raise ValueError(f"unknown policy {spec!r}; choose from {', '.join(POLICY_NAMES)}")

@@ -11,7 +11,37 @@ from pathlib import Path
 __all__ = ["register"]
 
 
+#: --algo values: SB3's PPO, BenchMARL's algorithms, RLlib's multi-agent PPO
+_BENCHMARL_ALGOS = ("mappo", "ippo", "maddpg", "iddpg", "masac", "isac", "qmix", "vdn", "iql")
+ALGOS = ("ppo",) + _BENCHMARL_ALGOS + ("rllib-ppo",)
+
+
 def _train(args) -> int:
+    algo = args.algo or "ppo"
+    if algo in _BENCHMARL_ALGOS:
+        from .benchmarl_run import BenchMARLArgs, train_benchmarl
+
+        exp = train_benchmarl(BenchMARLArgs(
+            config=args.config, algo=algo, seed=args.seed, max_iters=args.max_iters,
+            name=args.name, runs_dir=args.runs_dir, progress=not args.no_progress))
+        print(f"csc train: {exp.total_frames} frames ({algo}, BenchMARL); run folder "
+              f"{exp.folder_name} (checkpoints/, csv and tensorboard logs); "
+              f"policy spec benchmarl:{exp.folder_name}")
+        return 0
+    if algo == "rllib-ppo":
+        from .rllib_run import RLlibArgs, train_rllib
+
+        res = train_rllib(RLlibArgs(
+            config=args.config, seed=args.seed, max_iters=args.max_iters, name=args.name,
+            runs_dir=args.runs_dir, address=args.address))
+        print(f"csc train: {res.env_steps} env steps (RLlib PPO, {res.n_env_runners} env runners); "
+              f"run folder {res.run_dir}; policy spec rllib:{res.checkpoint}")
+        return 0
+    if args.address is not None or args.max_iters is not None:
+        from csc_env.config import ConfigError
+
+        raise ConfigError("--address and --max-iters apply to --algo rllib-ppo / BenchMARL "
+                          "algorithms only")
     from .ppo import Args, train
 
     a = Args(config=args.config, total_steps=args.total_steps, seed=args.seed, name=args.name,
@@ -61,6 +91,14 @@ def register(sub) -> None:
     t.add_argument("--runs-dir", default="runs", help="parent folder of runs")
     t.add_argument("--adapter", choices=("batched", "supersuit"), default=None,
                    help="rollout adapter (default: the YAML's)")
+    t.add_argument("--algo", choices=ALGOS, default=None,
+                   help="ppo: SB3 parameter sharing (default); mappo, ippo, ...: BenchMARL "
+                        "(configs/benchmarl_*.yaml); rllib-ppo: RLlib on Ray (configs/rllib_*.yaml)")
+    t.add_argument("--max-iters", type=int, default=None,
+                   help="BenchMARL / RLlib training iterations (default: the YAML's)")
+    t.add_argument("--address", default=None,
+                   help="rllib-ppo: Ray cluster to join (ray://host:10001 or host:6379); "
+                        "default: start a local Ray instance")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     t.set_defaults(func=_train)
 

@@ -1,0 +1,37 @@
+# BenchMARL on the paper setting (200 x 200 cells, 54 UAVs, 120 steps); see benchmarl_small.yaml.
+
+# `csc train --algo mappo --config configs/benchmarl_paper.yaml`; every key is validated
+# (train/benchmarl_run.py), unknown keys are rejected.
+env_config: paper.yaml        # relative to this file
+env_overrides:
+  env.obs_window: 11          # 554 inputs, like configs/ppo_small.yaml
+task: paper
+algorithm: mappo
+seed: 0
+n_envs: 4                     # 4 x 54 UAVs
+n_discrete_actions: 5         # turn rates for QMIX, VDN, IQL
+model:
+  num_cells: [128, 128]
+  activation: tanh
+experiment:                   # benchmarl.experiment.ExperimentConfig fields over its defaults
+  max_n_iters: 100
+  max_n_frames: null
+  on_policy_collected_frames_per_batch: 480    # one 120-step mission x 4 copies
+  on_policy_n_minibatch_iters: 4
+  on_policy_minibatch_size: 240
+  off_policy_collected_frames_per_batch: 480
+  off_policy_n_optimizer_steps: 20
+  off_policy_train_batch_size: 256
+  off_policy_memory_size: 100000
+  lr: 0.0003
+  gamma: 0.99
+  evaluation: true
+  evaluation_interval: 4800       # every 10 iterations
+  evaluation_episodes: 2
+  loggers: [csv, tensorboard]
+  checkpoint_interval: 4800
+  checkpoint_at_end: true
+  keep_checkpoints_num: 3
+algorithms:
+  mappo: {entropy_coef: 0.0, lmbda: 0.95}
+  ippo: {entropy_coef: 0.0, lmbda: 0.95}

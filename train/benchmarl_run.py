@@ -1,0 +1,302 @@
+"""BenchMARL training runs on csc-env (MAPPO, IPPO, ...) and their checkpoints as policies.
+
+``train_benchmarl(BenchMARLArgs(config="configs/benchmarl_small.yaml", algo="mappo"))`` builds
+the csc-env task (:mod:`train.benchmarl_task`), BenchMARL's algorithm, MLP model and
+``ExperimentConfig`` from the YAML, and runs ``benchmarl.experiment.Experiment``: BenchMARL's own
+loop, loggers (csv / tensorboard) and checkpoints. The run folder is
+``runs/<name>/<benchmarl experiment name>/`` with ``checkpoints/checkpoint_<frames>.pt`` and
+``config.pkl``.
+
+A checkpoint is a policy spec: ``benchmarl:PATH`` (a ``.pt`` file, or a run folder: its newest
+checkpoint) gives :class:`BenchMARLPolicy`, which the mission runner (``csc simulate``,
+``compare``, ``evaluate``, ``optimize``) flies like any other policy.
+
+The YAML (every key validated, unknown keys rejected with the field's name)::
+
+    env_config: small.yaml      # relative to the YAML
+    env_overrides: {}
+    task: small                 # small | paper: the task's name in BenchMARL's folders
+    algorithm: mappo            # any of benchmarl.algorithms.algorithm_config_registry
+    seed: 0
+    n_envs: 8                   # batched copies for collection (one core batch)
+    n_discrete_actions: 5       # for algorithms with discrete actions (QMIX, VDN, IQL)
+    model: {num_cells: [64, 64], activation: tanh}
+    experiment: {...}           # fields of BenchMARL's ExperimentConfig over its defaults
+    algorithms: {mappo: {...}}  # fields of each algorithm's config over its defaults
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Dict, List, Optional
+
+import numpy as np
+import yaml
+from pydantic import Field, ValidationError
+
+from baselines.base import Policy
+from csc_env.config import ConfigError, FrozenModel, _format_error
+from csc_env.core.simulation import Simulation
+from train.extras import require
+
+__all__ = ["BenchMARLArgs", "BenchMARLRunConfig", "load_benchmarl_config", "train_benchmarl",
+           "BenchMARLPolicy", "latest_checkpoint", "ALGORITHMS"]
+
+#: BenchMARL's algorithms (``benchmarl.algorithms.algorithm_config_registry``)
+ALGORITHMS = ("mappo", "ippo", "maddpg", "iddpg", "masac", "isac", "qmix", "vdn", "iql")
+
+
+class ModelSettings(FrozenModel):
+    """BenchMARL's MLP (actor, and critic where the algorithm has one)."""
+
+    num_cells: List[int] = Field([64, 64], min_length=1)
+    activation: str = Field("tanh", pattern="^(tanh|relu)$")
+
+
+class BenchMARLRunConfig(FrozenModel):
+    """A BenchMARL run (see the module docstring)."""
+
+    env_config: str = "small.yaml"
+    env_overrides: Dict[str, Any] = {}
+    task: str = Field("small", pattern="^(small|paper)$")
+    algorithm: str = "mappo"
+    seed: int = Field(0, ge=0)
+    n_envs: int = Field(8, ge=1, le=4096)
+    n_discrete_actions: int = Field(5, ge=3, le=101)
+    model: ModelSettings = ModelSettings()
+    experiment: Dict[str, Any] = {}
+    algorithms: Dict[str, Dict[str, Any]] = {}
+
+
+def load_benchmarl_config(path: "str | Path") -> tuple[BenchMARLRunConfig, Path]:
+    """The validated run config and the env config's resolved path."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"config file not found: {path}")
+    raw = yaml.safe_load(path.read_text()) or {}
+    try:
+        rc = BenchMARLRunConfig.model_validate(raw)
+    except ValidationError as exc:
+        raise ConfigError(f"{path}: {_format_error(exc)}") from None
+    if rc.algorithm not in ALGORITHMS:
+        raise ConfigError(f"{path}: algorithm must be one of {', '.join(ALGORITHMS)}, "
+                          f"got {rc.algorithm!r}")
+    for name in rc.algorithms:
+        if name not in ALGORITHMS:
+            raise ConfigError(f"{path}: algorithms.{name}: unknown algorithm; "
+                              f"choose from {', '.join(ALGORITHMS)}")
+    env_path = (path.parent / rc.env_config).resolve()
+    if not env_path.is_file():
+        raise ConfigError(f"{path}: env_config: file not found: {env_path}")
+    return rc, env_path
+
+
+def _apply(obj: Any, values: Dict[str, Any], where: str) -> Any:
+    """A dataclass config with ``values`` set, each key checked against its fields."""
+    names = {f.name for f in dataclasses.fields(obj)}
+    for key, value in values.items():
+        if key not in names:
+            raise ConfigError(f"{where}.{key}: unknown field; known: {', '.join(sorted(names))}")
+        setattr(obj, key, value)
+    return obj
+
+
+@dataclass
+class BenchMARLArgs:
+    """Arguments of :func:`train_benchmarl` (``csc train --algo mappo ...``).
+
+    Attributes:
+        config: run YAML (``configs/benchmarl_small.yaml``).
+        algo: BenchMARL algorithm (default: the YAML's ``algorithm``).
+        seed: seed (default: the YAML's).
+        max_iters: experiment iterations (default: the YAML's ``experiment.max_n_iters``).
+        name: run folder name under ``runs_dir`` (default ``<algo>_<config stem>_s<seed>``).
+        runs_dir: parent folder of runs.
+        progress: BenchMARL's tqdm bar.
+    """
+
+    config: str = "configs/benchmarl_small.yaml"
+    algo: Optional[str] = None
+    seed: Optional[int] = None
+    max_iters: Optional[int] = None
+    name: Optional[str] = None
+    runs_dir: str = "runs"
+    progress: bool = True
+
+
+def build_experiment(args: BenchMARLArgs):
+    """The ``benchmarl.experiment.Experiment`` of a run (not yet run)."""
+    require("marl", what="csc train --algo " + (args.algo or "mappo"))
+    import torch
+    from benchmarl.algorithms import algorithm_config_registry
+    from benchmarl.experiment import Experiment, ExperimentConfig
+    from benchmarl.models.mlp import MlpConfig
+
+    from train.benchmarl_task import make_task
+
+    rc, env_path = load_benchmarl_config(args.config)
+    algo = args.algo or rc.algorithm
+    if algo not in ALGORITHMS:
+        raise ConfigError(f"algo must be one of {', '.join(ALGORITHMS)}, got {algo!r}")
+    seed = rc.seed if args.seed is None else int(args.seed)
+    if seed < 0:
+        raise ConfigError(f"seed must be >= 0, got {seed}")
+    task = make_task(rc.task, env_path, rc.env_overrides, rc.n_discrete_actions)
+
+    exp = ExperimentConfig.get_from_yaml()
+    exp.loggers = ["csv"]
+    exp.create_json = False
+    exp.render = False
+    exp.checkpoint_at_end = True
+    _apply(exp, rc.experiment, "experiment")
+    exp.on_policy_n_envs_per_worker = exp.off_policy_n_envs_per_worker = rc.n_envs
+    if args.max_iters is not None:
+        if int(args.max_iters) < 1:
+            raise ConfigError(f"max_iters must be >= 1, got {args.max_iters}")
+        exp.max_n_iters, exp.max_n_frames = int(args.max_iters), None
+    name = args.name or f"{algo}_{Path(args.config).stem}_s{seed}"
+    run_dir = Path(args.runs_dir) / name
+    run_dir.mkdir(parents=True, exist_ok=True)
+    exp.save_folder = str(run_dir.resolve())
+
+    algo_cfg = algorithm_config_registry[algo].get_from_yaml()
+    _apply(algo_cfg, rc.algorithms.get(algo, {}), f"algorithms.{algo}")
+    act = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[rc.model.activation]
+    model = MlpConfig(num_cells=list(rc.model.num_cells), layer_class=torch.nn.Linear,
+                      activation_class=act)
+    return Experiment(task=task, algorithm_config=algo_cfg, model_config=model, seed=seed,
+                      config=exp, critic_model_config=dataclasses.replace(model))
+
+
+def train_benchmarl(args: BenchMARLArgs):
+    """Run BenchMARL on csc-env; returns the finished ``Experiment`` (``.folder_name``)."""
+    import contextlib
+    import io
+
+    experiment = build_experiment(args)
+    quiet = contextlib.redirect_stderr(io.StringIO()) if not args.progress else contextlib.nullcontext()
+    with quiet:
+        experiment.run()
+    return experiment
+
+
+def latest_checkpoint(path: "str | Path") -> Path:
+    """``path`` if a ``.pt`` file, else the newest ``checkpoints/checkpoint_<frames>.pt`` under it."""
+    path = Path(path)
+    if path.is_file():
+        return path
+    if not path.is_dir():
+        raise ConfigError(f"BenchMARL checkpoint not found: {path}")
+    found = sorted(path.rglob("checkpoints/checkpoint_*.pt"),
+                   key=lambda p: (p.stat().st_mtime, int(p.stem.split("_")[-1])))
+    if not found:
+        raise ConfigError(f"no BenchMARL checkpoint (checkpoints/checkpoint_*.pt) under {path}")
+    return found[-1]
+
+
+class BenchMARLPolicy(Policy):
+    """The actor of a BenchMARL checkpoint, shared by the UAVs, acting deterministically.
+
+    Each UAV acts on its own observation (decentralised execution; MAPPO's centralised critic
+    is only for training). The turn rate is the actor's mean action clipped to ``[-1, 1]``
+    times ``psi_dot_max`` (eq. 10), or the evenly spaced rate of a discrete action.
+
+    Args:
+        policy: the experiment's ``policy`` (a TensorDict module reading
+            ``("uav", "observation")``, writing ``("uav", "action")``).
+        env_settings: the ``obs_window``/``obs_coarse`` the policy was trained with.
+        discrete: ``n`` turn rates if the actions are discrete, else ``None``.
+        name: label in tables.
+    """
+
+    uses_observations = True
+
+    def __init__(self, policy, env_settings: dict, discrete: Optional[int] = None,
+                 name: str = "benchmarl"):
+        self.policy = policy
+        self.observation = {k: int(env_settings[k]) for k in ("obs_window", "obs_coarse")}
+        self.discrete = discrete
+        self.name = name
+        from csc_env.observation import N_STATE, N_WINDOW_CHANNELS
+
+        K, G = self.observation["obs_window"], self.observation["obs_coarse"]
+        self.obs_size = N_WINDOW_CHANNELS * K * K + G * G + N_STATE
+
+    def observation_builder(self, sim: Simulation):
+        """The observation builder of ``sim`` with the settings the policy was trained with."""
+        from csc_env.observation import ObservationBuilder
+
+        return ObservationBuilder(sim, sim.cfg.env.model_copy(update=self.observation),
+                                  speed_max=sim.cfg.bounds.speed_m_s[1])
+
+    @classmethod
+    def load(cls, path: "str | Path", cfg=None, name: Optional[str] = None) -> "BenchMARLPolicy":
+        """Load a BenchMARL checkpoint (``.pt``, or a run folder: its newest checkpoint).
+
+        The experiment is rebuilt with BenchMARL's ``Experiment.reload_from_file`` into a
+        temporary folder (the run folder is not written), and only its policy is kept.
+
+        Raises:
+            ConfigError: no checkpoint, or the extra is missing.
+        """
+        require("marl", what="benchmarl: policies")
+        import contextlib
+        import io
+        import tempfile
+
+        from benchmarl.experiment import Experiment
+
+        ckpt = latest_checkpoint(path)
+        if not (ckpt.parent.parent / "config.pkl").is_file():
+            raise ConfigError(f"{ckpt}: not a BenchMARL checkpoint (no ../config.pkl)")
+        with tempfile.TemporaryDirectory() as tmp, contextlib.redirect_stdout(io.StringIO()):
+            exp = Experiment.reload_from_file(str(ckpt), experiment_patch={
+                "save_folder": tmp, "loggers": [], "create_json": False, "evaluation": False,
+                "evaluation_episodes": 1, "on_policy_n_envs_per_worker": 1,
+                "off_policy_n_envs_per_worker": 1,
+                "on_policy_collected_frames_per_batch": exp_frames(ckpt),
+                "off_policy_collected_frames_per_batch": exp_frames(ckpt),
+                "restore_map_location": "cpu"})
+            policy = exp.policy
+            env_cfg = exp.task.config["env"]["env"]
+            discrete = None if exp.continuous_actions else int(exp.task.config["n_discrete_actions"])
+            exp.close()
+        policy.eval()
+        # the policy builds its own observations (observation_builder), whatever cfg.env says
+        return cls(policy, env_cfg, discrete=discrete, name=name or f"benchmarl:{exp.algorithm_name}")
+
+    def act(self, sim: Simulation, obs: Optional[np.ndarray] = None) -> np.ndarray:
+        """Turn rates ``(B, N)`` (rad/s) from observations ``(B, N, D)``."""
+        import torch
+        from tensordict import TensorDict
+        from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+        if obs is None:
+            raise ValueError(f"{self.name} needs observations (uses_observations = True)")
+        B, N = sim.batch, sim.n_agents
+        if obs.shape != (B, N, self.obs_size):
+            raise ValueError(f"obs: expected shape {(B, N, self.obs_size)}, got {obs.shape}")
+        td = TensorDict({"uav": TensorDict(
+            {"observation": torch.as_tensor(obs, dtype=torch.float32)}, batch_size=(B, N))},
+            batch_size=(B,))
+        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+            a = self.policy(td).get(("uav", "action")).cpu().numpy()
+        psi = float(sim.cfg.uav.turn_rate_max_rad_s)
+        if self.discrete:
+            idx = (a.argmax(-1) if a.ndim == 3 and a.shape[-1] == self.discrete else a).reshape(B, N)
+            return np.linspace(-psi, psi, self.discrete)[idx.astype(np.int64)]
+        return np.clip(a.reshape(B, N), -1.0, 1.0) * psi
+
+
+def exp_frames(ckpt: Path) -> int:
+    """Frames per batch that fit one copy of the checkpoint's env (for a cheap reload)."""
+    import pickle
+
+    with open(ckpt.parent.parent / "config.pkl", "rb") as f:
+        task = pickle.load(f)
+        task_config = pickle.load(f)
+    from csc_env.config import load_config
+
+    return int(load_config(task_config["env"]).mission.n_steps)
