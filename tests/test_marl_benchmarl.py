@@ -1,0 +1,159 @@
+"""BenchMARL on csc-env: MAPPO and IPPO runs through `csc train` that save, load and evaluate."""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+pytest.importorskip("benchmarl", reason="needs the [marl] extra")
+
+import torch  # noqa: E402
+
+import csc_env  # noqa: E402
+from baselines import make_policy  # noqa: E402
+from csc_env.cli import main  # noqa: E402
+from csc_env.config import ConfigError, load_config  # noqa: E402
+from csc_env.mission import run_missions  # noqa: E402
+from train.benchmarl_run import BenchMARLArgs, BenchMARLPolicy, latest_checkpoint, load_benchmarl_config  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+SMALL = ROOT / "configs" / "small.yaml"
+
+
+@pytest.fixture(autouse=True)
+def _quiet():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        yield
+
+
+def _tiny_config(tmp_path: Path, **experiment) -> Path:
+    """configs/benchmarl_small.yaml at a CI budget: 2 copies, 2 iterations of 2 missions each."""
+    d = yaml.safe_load((ROOT / "configs" / "benchmarl_small.yaml").read_text())
+    d["env_config"] = str(SMALL)
+    d["n_envs"] = 2
+    d["model"]["num_cells"] = [16]
+    d["experiment"].update(
+        max_n_iters=2, on_policy_collected_frames_per_batch=240, on_policy_minibatch_size=120,
+        on_policy_n_minibatch_iters=1, evaluation_interval=240, evaluation_episodes=2,
+        checkpoint_interval=240, keep_checkpoints_num=None, loggers=["csv"])
+    d["experiment"].update(experiment)
+    path = tmp_path / "tiny.yaml"
+    path.write_text(yaml.safe_dump(d))
+    return path
+
+
+def _fly_env_with_actor(policy: BenchMARLPolicy, env_cfg, world: int, sensor: int) -> float:
+    """An independent path: the PettingZoo env, its own observations, the raw actor module."""
+    from tensordict import TensorDict
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    env = csc_env.parallel_env(env_cfg)
+    obs, _ = env.reset(options={"world_seed": world, "sensor_seed": sensor})
+    while env.agents:
+        x = torch.as_tensor(np.stack([obs[a] for a in env.possible_agents]))[None]
+        td = TensorDict({"uav": TensorDict({"observation": x}, batch_size=(1, x.shape[1]))},
+                        batch_size=(1,))
+        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+            a = policy.policy(td)["uav", "action"][0].numpy()
+        obs, *_ = env.step({ag: a[i] for i, ag in enumerate(env.possible_agents)})
+    return env.metrics["f2"]
+
+
+@pytest.mark.parametrize("algo", ["mappo", "ippo"])
+def test_benchmarl_run_saves_loads_and_evaluates(algo, tmp_path, capsys):
+    cfg_path = _tiny_config(tmp_path)
+    rc = main(["train", "--algo", algo, "--config", str(cfg_path), "--runs-dir",
+               str(tmp_path / "runs"), "--name", "run", "--no-progress"])
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert "480 frames" in out and "benchmarl:" in out  # 2 iterations x 240 frames
+    run = tmp_path / "runs" / "run"
+    (exp_dir,) = [p for p in run.iterdir() if p.is_dir()]
+    assert exp_dir.name.startswith(f"{algo}_small_mlp")
+    ckpts = sorted(p.name for p in (exp_dir / "checkpoints").glob("*.pt"))
+    assert ckpts == ["checkpoint_240.pt", "checkpoint_480.pt"]
+    assert latest_checkpoint(run).name == "checkpoint_480.pt"
+    # BenchMARL's own csv logs, with the task's csc/f2 and the eval return
+    scalars = next(exp_dir.rglob("scalars"))
+    assert (scalars / "csc_f2.csv").is_file() and (scalars / "eval_uav_reward_episode_reward_mean.csv").is_file()
+    f2_log = np.loadtxt(scalars / "csc_f2.csv", delimiter=",", ndmin=2)
+    assert f2_log.shape == (2, 2) and ((f2_log[:, 1] > 0) & (f2_log[:, 1] < 1)).all()
+
+    # the checkpoint is a policy spec; the mission runner flies it
+    env_cfg = load_config(SMALL, overrides={"env.obs_window": 11})
+    pol = make_policy(f"benchmarl:{run}", load_config(SMALL))
+    assert isinstance(pol, BenchMARLPolicy) and pol.uses_observations
+    assert pol.observation == {"obs_window": 11, "obs_coarse": 8} and pol.discrete is None
+    cfg = load_config(SMALL)  # obs_window 21: the policy builds its own 11 x 11 observations
+    res = run_missions(cfg, pol, world_seeds=[3, 4], sensor_seeds=[7, 8])
+    for m, w, z in zip(res.metrics, [3, 4], [7, 8]):
+        assert m.f2 == pytest.approx(_fly_env_with_actor(pol, env_cfg, w, z), rel=1e-6)
+
+    # and csc evaluate takes it next to a scripted baseline
+    rc = main(["evaluate", "--config", str(SMALL), "--policies", f"benchmarl:{run},random",
+               "--worlds", "2", "--out", str(tmp_path / "eval"), "--no-progress"])
+    assert rc == 0 and (tmp_path / "eval" / "summary.csv").is_file()
+    text = (tmp_path / "eval" / "summary.csv").read_text()
+    assert f"benchmarl:{run}" in text
+
+
+def test_benchmarl_config_errors_name_the_field(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    d = yaml.safe_load((ROOT / "configs" / "benchmarl_small.yaml").read_text())
+    d["env_config"] = str(SMALL)
+    d["experiment"]["no_such_field"] = 1
+    bad.write_text(yaml.safe_dump(d))
+    from train.benchmarl_run import build_experiment
+
+    with pytest.raises(ConfigError, match="experiment.no_such_field: unknown field"):
+        build_experiment(BenchMARLArgs(config=str(bad), runs_dir=str(tmp_path)))
+    d["experiment"].pop("no_such_field")
+    d["algorithm"] = "dqn"
+    bad.write_text(yaml.safe_dump(d))
+    with pytest.raises(ConfigError, match="algorithm must be one of mappo"):
+        load_benchmarl_config(bad)
+    with pytest.raises(ConfigError, match="no BenchMARL checkpoint"):
+        make_policy(f"benchmarl:{tmp_path}")
+    assert main(["train", "--algo", "mappo", "--config", str(tmp_path / "missing.yaml")]) == 2
+
+
+def test_shipped_benchmarl_configs_validate():
+    for name in ("benchmarl_small.yaml", "benchmarl_paper.yaml"):
+        rc, env_path = load_benchmarl_config(ROOT / "configs" / name)
+        assert env_path.is_file() and rc.algorithm == "mappo"
+    assert load_benchmarl_config(ROOT / "configs" / "benchmarl_paper.yaml")[0].task == "paper"
+
+
+_SLOW = pytest.mark.slow
+
+
+@pytest.mark.parametrize("algo,discrete", [
+    ("masac", None), ("qmix", 5),
+    pytest.param("maddpg", None, marks=_SLOW), pytest.param("iddpg", None, marks=_SLOW),
+    pytest.param("isac", None, marks=_SLOW), pytest.param("vdn", 5, marks=_SLOW),
+    pytest.param("iql", 5, marks=_SLOW),
+])
+def test_the_other_benchmarl_algorithms_run_unchanged(algo, discrete, tmp_path):
+    # off-policy (replay buffer) and discrete-action (QMIX, VDN, IQL: 5 turn rates) algorithms
+    cfg_path = _tiny_config(tmp_path, off_policy_collected_frames_per_batch=120,
+                            off_policy_n_optimizer_steps=2, off_policy_train_batch_size=32,
+                            off_policy_memory_size=1000, evaluation_interval=120,
+                            checkpoint_interval=120)
+    rc = main(["train", "--algo", algo, "--config", str(cfg_path), "--runs-dir",
+               str(tmp_path / "runs"), "--name", "run", "--no-progress"])
+    assert rc == 0
+    pol = make_policy(f"benchmarl:{tmp_path / 'runs' / 'run'}", load_config(SMALL))
+    assert pol.discrete == discrete
+    cfg = load_config(SMALL, overrides={"uav.boundary": "none"})  # no wall mirrors the heading
+    res = run_missions(cfg, pol, world_seeds=[3], record_paths=True)
+    assert 0 < res.metrics[0].f2 < 1
+    if discrete:  # every turn rate flown is one of the 5 evenly spaced ones
+        psi = np.diff(res.headings[0], axis=0)
+        rates = np.linspace(-1, 1, 5) * cfg.uav.turn_rate_max_rad_s * cfg.mission.dt_s
+        wrapped = (psi + np.pi) % (2 * np.pi) - np.pi
+        assert np.abs(wrapped[..., None] - rates).min(axis=-1).max() < 1e-9
