@@ -131,7 +131,7 @@ class RLlibResult:
     checkpoint: Path
     iterations: int
     env_steps: int
-    n_env_runners: int
+    n_env_runners: int  # healthy remote env runners of the algorithm
     history: List[Dict[str, float]]
 
 
@@ -233,6 +233,7 @@ def train_rllib(args: RLlibArgs) -> RLlibResult:
                           temp_dir=args.ray_temp_dir)
     try:
         algo = build_ppo_config(rc, cfg, seed, runners).build_algo()
+        runners = int(algo.env_runner_group.num_healthy_remote_workers())
         history = []
         ckpt = run_dir / "checkpoint"
         env_steps = 0
