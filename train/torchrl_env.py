@@ -58,11 +58,13 @@ class CSCTorchRLEnv(EnvBase):
         seed: stream seed (``None``: fresh entropy); see the module docstring.
         overrides: dotted-path config overrides.
         device: torch device of the tensordicts (the core runs on the CPU).
+        return_state: include the global ``state`` (centralised critics); ``False`` saves its
+            cost per step for decentralised learners (IPPO).
     """
 
     def __init__(self, config: Any = "configs/small.yaml", n_copies: int = 8,
                  seed: Optional[int] = None, overrides: Optional[dict] = None,
-                 device: Any = "cpu"):
+                 device: Any = "cpu", return_state: bool = True):
         import csc_env
 
         if isinstance(n_copies, bool) or int(n_copies) < 1:
@@ -72,6 +74,7 @@ class CSCTorchRLEnv(EnvBase):
             raise ValueError("CSCTorchRLEnv supports env.obs_mode 'flat' only; "
                              f"got {cfg.env.obs_mode!r}")
         self.cfg = cfg
+        self.return_state = bool(return_state)
         self.n_copies = B = int(n_copies)
         super().__init__(device=device, batch_size=torch.Size([B]))
         self.sim = sim = Simulation(cfg, batch=B, record=False)
@@ -110,11 +113,11 @@ class CSCTorchRLEnv(EnvBase):
         group_obs = Composite({"observation": per_agent(obs_spec), "info": info_spec}, shape=(N,))
         flag = Categorical(n=2, shape=(N, 1), dtype=torch.bool, device=dev)
         root_flag = Categorical(n=2, shape=(1,), dtype=torch.bool, device=dev)
-        self.full_observation_spec_unbatched = Composite({
-            GROUP: group_obs,
-            "state": _gym_to_torchrl_spec_transform(state_space, remap_state_to_observation=False,
-                                                    device=dev),
-        })
+        obs_specs = {GROUP: group_obs}
+        if self.return_state:
+            obs_specs["state"] = _gym_to_torchrl_spec_transform(
+                state_space, remap_state_to_observation=False, device=dev)
+        self.full_observation_spec_unbatched = Composite(obs_specs)
         self.full_action_spec_unbatched = Composite(
             {GROUP: Composite({"action": per_agent(act_spec)}, shape=(N,))})
         self.full_reward_spec_unbatched = Composite(
@@ -215,17 +218,19 @@ class CSCTorchRLEnv(EnvBase):
             info[key] = torch.as_tensor(terms[name], dtype=torch.float32)
         flag = torch.full((B, N, 1), done, dtype=torch.bool)
         never = torch.zeros((B, N, 1), dtype=torch.bool)
-        group = {"observation": obs, "info": TensorDict(info, batch_size=(B, N)),
+        # every tensor is built here with its final shape and dtype on the CPU: skip the checks
+        new = TensorDict._new_unsafe
+        group = {"observation": obs, "info": new(info, batch_size=(B, N)),
                  "done": flag, "terminated": never, "truncated": flag.clone()}
         if reward is not None:
             group["reward"] = torch.as_tensor(reward, dtype=torch.float32).reshape(B, N, 1)
         root = torch.full((B, 1), done, dtype=torch.bool)
-        return TensorDict({
-            GROUP: TensorDict(group, batch_size=(B, N)),
-            "state": torch.from_numpy(self._states()),
-            "done": root, "terminated": torch.zeros((B, 1), dtype=torch.bool),
-            "truncated": root.clone(),
-        }, batch_size=(B,), device=dev)
+        out = {GROUP: new(group, batch_size=(B, N)), "done": root,
+               "terminated": torch.zeros((B, 1), dtype=torch.bool), "truncated": root.clone()}
+        if self.return_state:
+            out["state"] = torch.from_numpy(self._states())
+        td = new(out, batch_size=(B,))
+        return td if dev is None or dev == torch.device("cpu") else td.to(dev)
 
     def _states(self) -> np.ndarray:
         """``(B, S^2 + 4 N + 1)`` float32: the env's ``state()`` of every copy."""
