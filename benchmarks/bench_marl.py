@@ -11,7 +11,9 @@ small (8 UAVs) and the paper (54 UAVs) scale:
   with its PPO RLModule, in this process (``num_env_runners=0``).
 
 Every path runs the same small policy: an MLP ``obs -> 64 -> 1`` (tanh) shared by the UAVs
-(RLlib: its default PPO module with one hidden layer of 64). Ratios are to the wrapper.
+(RLlib: its default PPO module with one hidden layer of 64). Each path reports agent-steps per
+wall second and per CPU second of the process (on a shared machine the latter is what one
+dedicated core gives); ratios are of the CPU-second rates, to the wrapper's.
 
     OMP_NUM_THREADS=1 python benchmarks/bench_marl.py [--seconds 3] [--obs-window 11] [--out DIR]
 """
@@ -37,16 +39,18 @@ def _mlp(d: int):
                                torch.nn.Tanh())
 
 
-def _timed(step, agents_per_step: int, seconds: float) -> float:
-    """Agent-steps/s of calling ``step()`` for about ``seconds`` (after one warm-up call)."""
+def _timed(step, agents_per_step: int, seconds: float) -> tuple[float, float]:
+    """Agent-steps per wall second and per CPU second of this process, calling ``step()`` for
+    about ``seconds`` (after one warm-up call). On a shared machine the CPU-second rate is what
+    one dedicated core would give."""
     step()
-    n, t0 = 0, time.perf_counter()
+    n, t0, c0 = 0, time.perf_counter(), time.process_time()
     while True:
         step()
         n += 1
         dt = time.perf_counter() - t0
         if dt >= seconds:
-            return n * agents_per_step / dt
+            return n * agents_per_step / dt, n * agents_per_step / (time.process_time() - c0)
 
 
 def bench_wrapper(cfg, seconds: float) -> float:
@@ -127,13 +131,13 @@ def bench_rllib(cfg, seconds: float) -> float:
         counted["agent_steps"] = sum(e.env_steps() for e in eps) * n
 
     step()
-    total, t0 = 0, time.perf_counter()
+    total, t0, c0 = 0, time.perf_counter(), time.process_time()
     while time.perf_counter() - t0 < seconds:
         step()
         total += counted["agent_steps"]
-    rate = total / (time.perf_counter() - t0)
+    rates = total / (time.perf_counter() - t0), total / (time.process_time() - c0)
     runner.stop()
-    return rate
+    return rates
 
 
 def main(argv=None) -> int:
@@ -168,12 +172,14 @@ def main(argv=None) -> int:
             res[f"sb3 (B={copies})"] = bench_sb3(cfg, copies, a.seconds)
         if "rllib" not in skip:
             res["rllib env runner"] = bench_rllib(cfg, a.seconds)
-        base = res.get("wrapper")
-        for path, rate in res.items():
+        base = res.get("wrapper", (None, None))[1]
+        for path, (rate, cpu_rate) in res.items():
             rows.append({"scale": scale, "n_agents": cfg.n_agents, "path": path,
-                         "agent_steps_per_s": rate, "vs_wrapper": rate / base if base else None})
-            print(f"{scale:5s} {cfg.n_agents:3d} UAVs  {path:30s} {rate:12,.0f} agent-steps/s"
-                  + (f"  x{rate / base:6.1f}" if base else ""), flush=True)
+                         "agent_steps_per_s": rate, "agent_steps_per_cpu_s": cpu_rate,
+                         "vs_wrapper": cpu_rate / base if base else None})
+            print(f"{scale:5s} {cfg.n_agents:3d} UAVs  {path:30s} {rate:10,.0f} /s wall "
+                  f"{cpu_rate:10,.0f} /CPU-s" + (f"  x{cpu_rate / base:6.1f}" if base else ""),
+                  flush=True)
     load1 = os.getloadavg()
     doc = {"obs_window": a.obs_window, "seconds": a.seconds, "threads": 1,
            "loadavg_1min_start_end": [load0[0], load1[0]], "cpus": os.cpu_count(), "rows": rows}
@@ -184,11 +190,12 @@ def main(argv=None) -> int:
         out = Path(a.out)
         out.mkdir(parents=True, exist_ok=True)
         write_text(out / "bench_marl.json", json.dumps(doc, indent=1))
-        lines = ["| scale | UAVs | path | agent-steps/s | x wrapper |", "|---|---|---|---|---|"]
+        lines = ["| scale | UAVs | path | agent-steps/s (wall) | agent-steps per CPU-s | x wrapper |",
+                 "|---|---|---|---|---|---|"]
         for r in rows:
             ratio = f"{r['vs_wrapper']:.1f}" if r["vs_wrapper"] else ""
             lines.append(f"| {r['scale']} | {r['n_agents']} | {r['path']} | "
-                         f"{r['agent_steps_per_s']:,.0f} | {ratio} |")
+                         f"{r['agent_steps_per_s']:,.0f} | {r['agent_steps_per_cpu_s']:,.0f} | {ratio} |")
         lines.append(f"\nobs_window {a.obs_window}, 1 thread, {a.seconds:g} s each; load average "
                      f"{load0[0]:.2f} -> {load1[0]:.2f} on {os.cpu_count()} shared cores.")
         write_text(out / "bench_marl.md", "\n".join(lines) + "\n")
