@@ -94,6 +94,27 @@ def test_benchmarl_run_saves_loads_and_evaluates(algo, tmp_path, capsys):
     for m, w, z in zip(res.metrics, [3, 4], [7, 8]):
         assert m.f2 == pytest.approx(_fly_env_with_actor(pol, env_cfg, w, z), rel=1e-6)
 
+    # another number of UAVs (csc optimize varies team sizes): each UAV's action is the actor's
+    # on its own observation, here computed one UAV at a time in a group of 8 copies of it
+    import types
+
+    from tensordict import TensorDict
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    fake = types.SimpleNamespace(batch=2, n_agents=11, cfg=cfg)
+    x = np.random.default_rng(0).uniform(0, 1, size=(2, 11, pol.obs_size)).astype(np.float32)
+    u = pol.act(fake, x)
+    for b in range(2):
+        for i in range(11):
+            one = torch.as_tensor(x[b, i]).expand(1, 8, -1)
+            td = TensorDict({"uav": TensorDict({"observation": one}, batch_size=(1, 8))},
+                            batch_size=(1,))
+            with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+                ref = float(pol.policy(td)["uav", "action"][0, 0, 0])
+            # float32 matmuls of different batch sizes round differently (~1e-7 of a unit action)
+            assert u[b, i] == pytest.approx(np.clip(ref, -1, 1) * cfg.uav.turn_rate_max_rad_s,
+                                            rel=1e-5, abs=1e-6)
+
     # and csc evaluate takes it next to a scripted baseline
     rc = main(["evaluate", "--config", str(SMALL), "--policies", f"benchmarl:{run},random",
                "--worlds", "2", "--out", str(tmp_path / "eval"), "--no-progress"])

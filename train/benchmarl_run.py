@@ -206,6 +206,12 @@ class BenchMARLPolicy(Policy):
     Args:
         policy: the experiment's ``policy`` (a TensorDict module reading
             ``("uav", "observation")``, writing ``("uav", "action")``).
+        n_agents: the group size the actor was built for (BenchMARL's networks take exactly
+            that many agents); a mission with another number of UAVs (``csc optimize`` varies
+            the team sizes) is flown in chunks of ``n_agents`` UAVs, which is exact for a
+            decentralised actor with shared parameters (each UAV's action depends on its own
+            observation only).
+        shared: whether the actor's parameters are shared by the agents.
         env_settings: the ``obs_window``/``obs_coarse`` the policy was trained with.
         discrete: ``n`` turn rates if the actions are discrete, else ``None``.
         name: label in tables.
@@ -214,8 +220,11 @@ class BenchMARLPolicy(Policy):
     uses_observations = True
 
     def __init__(self, policy, env_settings: dict, discrete: Optional[int] = None,
-                 name: str = "benchmarl"):
+                 name: str = "benchmarl", n_agents: Optional[int] = None,
+                 shared: bool = True):
         self.policy = policy
+        self.n_agents = n_agents  # UAVs of the group the actor was built for
+        self.shared = shared      # one set of parameters for every agent
         self.observation = {k: int(env_settings[k]) for k in ("obs_window", "obs_coarse")}
         self.discrete = discrete
         self.name = name
@@ -262,10 +271,13 @@ class BenchMARLPolicy(Policy):
             policy = exp.policy
             env_cfg = exp.task.config["env"]["env"]
             discrete = None if exp.continuous_actions else int(exp.task.config["n_discrete_actions"])
+            n_agents = len(exp.group_map["uav"])
+            shared = bool(exp.config.share_policy_params)
             exp.close()
         policy.eval()
         # the policy builds its own observations (observation_builder), whatever cfg.env says
-        return cls(policy, env_cfg, discrete=discrete, name=name or f"benchmarl:{exp.algorithm_name}")
+        return cls(policy, env_cfg, discrete=discrete, name=name or f"benchmarl:{exp.algorithm_name}",
+                   n_agents=n_agents, shared=shared)
 
     def act(self, sim: Simulation, obs: Optional[np.ndarray] = None) -> np.ndarray:
         """Turn rates ``(B, N)`` (rad/s) from observations ``(B, N, D)``."""
@@ -278,16 +290,26 @@ class BenchMARLPolicy(Policy):
         B, N = sim.batch, sim.n_agents
         if obs.shape != (B, N, self.obs_size):
             raise ValueError(f"obs: expected shape {(B, N, self.obs_size)}, got {obs.shape}")
-        td = TensorDict({"uav": TensorDict(
-            {"observation": torch.as_tensor(obs, dtype=torch.float32)}, batch_size=(B, N))},
-            batch_size=(B,))
+        x = torch.as_tensor(obs, dtype=torch.float32)
+        n = self.n_agents or N
+        if N != n:
+            if not self.shared:
+                raise ConfigError(f"{self.name}: the actor has one network per agent for {n} "
+                                  f"UAVs; it cannot fly {N}")
+            flat = x.reshape(B * N, -1)
+            rows = -(-(B * N) // n) * n  # pad to whole groups of n UAVs
+            x = torch.cat([flat, flat.new_zeros(rows - B * N, flat.shape[1])]).reshape(-1, n, flat.shape[1])
+        td = TensorDict({"uav": TensorDict({"observation": x}, batch_size=x.shape[:2])},
+                        batch_size=x.shape[:1])
         with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
             a = self.policy(td).get(("uav", "action")).cpu().numpy()
+        if N != n:
+            a = a.reshape(-1, *a.shape[2:])[:B * N].reshape(B, N, *a.shape[2:])
         psi = float(sim.cfg.uav.turn_rate_max_rad_s)
         if self.discrete:
             idx = (a.argmax(-1) if a.ndim == 3 and a.shape[-1] == self.discrete else a).reshape(B, N)
             return np.linspace(-psi, psi, self.discrete)[idx.astype(np.int64)]
-        return np.clip(a.reshape(B, N), -1.0, 1.0) * psi
+        return np.clip(a.reshape(B, N).astype(np.float64), -1.0, 1.0) * psi
 
 
 def exp_frames(ckpt: Path) -> int:
