@@ -109,7 +109,8 @@ class RLlibArgs:
         address: Ray cluster to join (``host:port`` of the GCS, or ``ray://host:port``);
             ``None`` starts a local Ray instance (shut down at the end).
         connect_timeout_s: how long to wait for ``address`` to answer.
-        ray_temp_dir: Ray's session folder for a local instance (default Ray's own).
+        ray_temp_dir: Ray's session folder for a local instance (default: a fresh
+            ``csc-ray-*`` folder in the system temp dir, removed after the run).
     """
 
     config: str = "configs/rllib_small.yaml"
@@ -227,10 +228,24 @@ def train_rllib(args: RLlibArgs) -> RLlibResult:
     run_dir = Path(args.runs_dir).resolve() / name
     run_dir.mkdir(parents=True, exist_ok=True)
 
+    import shutil
+    import tempfile
+
     import ray
 
-    started = connect_ray(args.address, num_cpus=runners + 1, timeout_s=args.connect_timeout_s,
-                          temp_dir=args.ray_temp_dir)
+    # a local Ray's session folder: the given one, else a short-named one of our own that is
+    # removed after the run (Ray leaves its session folders behind otherwise)
+    own_tmp = None
+    temp_dir = args.ray_temp_dir
+    if args.address is None and temp_dir is None and not ray.is_initialized():
+        temp_dir = own_tmp = tempfile.mkdtemp(prefix="csc-ray-")
+    try:
+        started = connect_ray(args.address, num_cpus=runners + 1,
+                              timeout_s=args.connect_timeout_s, temp_dir=temp_dir)
+    except BaseException:
+        if own_tmp:
+            shutil.rmtree(own_tmp, ignore_errors=True)
+        raise
     try:
         algo = build_ppo_config(rc, cfg, seed, runners).build_algo()
         runners = int(algo.env_runner_group.num_healthy_remote_workers())
@@ -252,6 +267,8 @@ def train_rllib(args: RLlibArgs) -> RLlibResult:
     finally:
         if started:
             ray.shutdown()
+        if own_tmp:
+            shutil.rmtree(own_tmp, ignore_errors=True)
     return RLlibResult(run_dir=run_dir, checkpoint=ckpt, iterations=iters, env_steps=env_steps,
                        n_env_runners=runners, history=history)
 
@@ -322,7 +339,7 @@ class RLlibPolicy(Policy):
             raise ConfigError(f"RLlib checkpoint not found: {path} (expected csc_policy.json and "
                               f"learner_group/learner/rl_module/{MODULE_ID}/)")
         env_cfg = load_config(json.loads(meta.read_text())["env"])
-        module = RLModule.from_checkpoint(str(mod_dir))
+        module = RLModule.from_checkpoint(str(mod_dir.resolve()))  # pyarrow wants absolute paths
         module.eval()
         return cls(module, env_cfg, name=name or f"rllib:{path.parent.name}")
 
