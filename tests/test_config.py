@@ -30,6 +30,13 @@ def test_there_are_configs():
 
 @pytest.mark.parametrize("path", CONFIGS, ids=[Path(p).name for p in CONFIGS])
 def test_every_shipped_config_loads(path):
+    # configs/benchmarl_*.yaml and rllib_*.yaml are MARL training runs (train/benchmarl_run.py,
+    # train/rllib_run.py)
+    for prefix, module, name in (("benchmarl_", "train.benchmarl_run", "load_benchmarl_config"),
+                                 ("rllib_", "train.rllib_run", "load_rllib_config")):
+        if Path(path).name.startswith(prefix):
+            getattr(importlib.import_module(module), name)(path)
+            return
     if _is_train_config(path):
         try:
             train_config = importlib.import_module("train.config")
