@@ -90,7 +90,8 @@ Infos (the same keys at reset and at every step, numbers only; :data:`INFO_KEYS`
     ``TimeLimit.truncated`` (True on the final step, for SB3's bootstrapping, and at reset,
     where it tells that the previous episode ended by its time limit: SuperSuit merges reset
     infos over the final step's); ``q_team`` (the
-    agent's team's ``q_Si`` so far; its final value on the final step); ``f2`` (``sum q_Si`` so
+    agent's team's ``q_Si`` so far, from the core's running sums; on the final step equal to the
+    metrics' ``q`` to rounding); ``f2`` (``sum q_Si`` so
     far); ``detected_sighting`` (targets sighted so far); ``reward_uncertainty``,
     ``reward_detection``, ``reward_outside`` (this step's unweighted reward terms). Libraries
     such as TorchRL build their info specs from the reset infos, so no key appears later.
@@ -365,31 +366,27 @@ class CSCParallelEnv(ParallelEnv):
         rewards = dict(zip(agents, total[0].tolist()))
         terminations = dict.fromkeys(agents, False)
         truncations = dict.fromkeys(agents, done)
-        q_team = None
         if done:
             m = sim.metrics(0).as_dict()
             m.pop("mean_uncertainty", None)
             self.metrics = {k: (list(v) if isinstance(v, (list, np.ndarray)) else v)
                             for k, v in m.items()}
-            q_team = np.asarray(m["q"], dtype=np.float64)
         infos = self._infos(sim.reflections[0], np.stack([terms[k][0] for k in REWARD_TERMS]),
-                            done, q_team)
+                            done)
         if done:
             self.agents = []
         if self.render_mode == "human":
             self.render()
         return obs, rewards, terminations, truncations, infos
 
-    def _infos(self, reflections: np.ndarray, terms: np.ndarray, done: bool,
-               q_team: Optional[np.ndarray] = None) -> dict:
+    def _infos(self, reflections: np.ndarray, terms: np.ndarray, done: bool) -> dict:
         """Per-agent infos: the keys of :data:`INFO_KEYS`, numbers only, at reset and every step.
 
-        ``terms`` is ``(len(REWARD_TERMS), N)``; ``q_team`` the teams' final ``q_Si`` (else the
-        running value from the core's team sums).
+        ``terms`` is ``(len(REWARD_TERMS), N)``. ``q_team`` comes from the core's running team
+        sums (on the final step it equals ``env.metrics["q"]`` to rounding, ~1e-15).
         """
         sim = self.sim
-        if q_team is None:
-            q_team = (sim.team_phi_sum0[0] - sim.team_phi_sum[0]) / sim.region_phi_sum0[0]
+        q_team = (sim.team_phi_sum0[0] - sim.team_phi_sum[0]) / sim.region_phi_sum0[0]
         q = q_team.tolist()
         f2 = float(sum(q))
         sighted = int((sim.first_sight[0, :int(sim.n_targets[0])] >= 0).sum())

@@ -18,6 +18,14 @@ ALGOS = ("ppo",) + _BENCHMARL_ALGOS + ("rllib-ppo",)
 
 def _train(args) -> int:
     algo = args.algo or "ppo"
+    if args.config is None:  # each backend's own default run config
+        args.config = {"ppo": "configs/ppo_small.yaml", "rllib-ppo": "configs/rllib_small.yaml"}.get(
+            algo, "configs/benchmarl_small.yaml")
+    if algo != "ppo" and (args.total_steps is not None or args.resume or args.adapter):
+        from csc_env.config import ConfigError
+
+        raise ConfigError("--total-steps, --resume and --adapter apply to --algo ppo (SB3) only; "
+                          "use --max-iters")
     if algo in _BENCHMARL_ALGOS:
         from .benchmarl_run import BenchMARLArgs, train_benchmarl
 
@@ -81,7 +89,9 @@ def register(sub) -> None:
     t = sub.add_parser("train", help="train parameter-sharing PPO (stable-baselines3)",
                        description="Train a PPO policy shared by all UAVs; writes runs/<name>/.",
                        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    t.add_argument("--config", default="configs/ppo_small.yaml", help="training config YAML")
+    t.add_argument("--config", default=None,
+                   help="training config YAML (default configs/ppo_small.yaml, "
+                        "configs/benchmarl_small.yaml or configs/rllib_small.yaml by --algo)")
     t.add_argument("--total-steps", type=int, default=None,
                    help="total agent-steps (default: total_timesteps of the YAML)")
     t.add_argument("--seed", type=int, default=None, help="seed (default: the YAML's)")

@@ -198,10 +198,7 @@ class CSCTorchRLEnv(EnvBase):
         B, N = self.n_copies, self.n_agents
         dev = self.device
         obs = torch.from_numpy(self.builder.build().reshape(B, N, -1))
-        if done:
-            q = np.stack([sim.metrics(b).q for b in range(B)])  # the env's final q_Si
-        else:
-            q = (sim.team_phi_sum0 - sim.team_phi_sum) / sim.region_phi_sum0[:, None]
+        q = (sim.team_phi_sum0 - sim.team_phi_sum) / sim.region_phi_sum0[:, None]  # the env's
         sighted = ((sim.first_sight >= 0)
                    & (np.arange(sim.first_sight.shape[1]) < sim.n_targets[:, None])).sum(axis=1)
         # reset infos say TimeLimit.truncated = True, like the env's (see csc_v0 "Infos")
