@@ -178,3 +178,22 @@ def test_the_other_benchmarl_algorithms_run_unchanged(algo, discrete, tmp_path):
         rates = np.linspace(-1, 1, 5) * cfg.uav.turn_rate_max_rad_s * cfg.mission.dt_s
         wrapped = (psi + np.pi) % (2 * np.pi) - np.pi
         assert np.abs(wrapped[..., None] - rates).min(axis=-1).max() < 1e-9
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("algo", ["mappo", "ippo"])
+def test_benchmarl_paper_task_trains_and_flies(algo, tmp_path):
+    # the paper's setting: 54 UAVs on 200 x 200 cells, one iteration of 4 missions
+    d = yaml.safe_load((ROOT / "configs" / "benchmarl_paper.yaml").read_text())
+    d["env_config"] = str(ROOT / "configs" / "paper.yaml")
+    d["experiment"].update(max_n_iters=1, evaluation_interval=480, checkpoint_interval=480,
+                           loggers=["csv"])
+    path = tmp_path / "paper.yaml"
+    path.write_text(yaml.safe_dump(d))
+    assert main(["train", "--algo", algo, "--config", str(path), "--runs-dir",
+                 str(tmp_path / "runs"), "--name", "run", "--no-progress"]) == 0
+    cfg = load_config(ROOT / "configs" / "paper.yaml")
+    pol = make_policy(f"benchmarl:{tmp_path / 'runs' / 'run'}", cfg)
+    assert pol.n_agents == 54
+    res = run_missions(cfg, pol, world_seeds=[0], record_paths=False)
+    assert 0 < res.metrics[0].f2 < 1
