@@ -18,13 +18,23 @@ import importlib.util
 
 from .config import ConfigError
 
-__all__ = ["MissingExtraError", "require", "EXTRAS", "install_hint"]
+__all__ = ["MissingExtraError", "require", "EXTRAS", "EXTRA_MODULES", "install_hint"]
 
 # what each extra is for, and a hint printed after the pip command
 EXTRAS = {
     "rl": ("learned policies: csc train, csc evaluate, ppo:PATH",
            "CPU-only torch: first pip install torch --index-url https://download.pytorch.org/whl/cpu"),
     "ray": ("csc optimize --executor ray", ""),
+    "marl": ("TorchRL / BenchMARL: csc train --algo mappo|ippo|..., benchmarl:PATH", ""),
+    "rllib": ("RLlib: csc train --algo rllib-ppo, rllib:PATH", ""),
+}
+
+#: the modules each extra provides (checked by ``require(extra)`` with no modules named)
+EXTRA_MODULES = {
+    "rl": ("torch", "stable_baselines3"),
+    "ray": ("ray",),
+    "marl": ("torch", "torchrl", "tensordict", "benchmarl"),
+    "rllib": ("torch", "ray.rllib"),
 }
 
 
@@ -40,15 +50,25 @@ def install_hint(extra: str) -> str:
     return f"{msg} ({hint})" if hint else msg
 
 
-def require(extra: str, *modules: str) -> None:
+def _found(mod: str) -> bool:
+    try:
+        return importlib.util.find_spec(mod) is not None
+    except ModuleNotFoundError:  # a parent package is missing
+        return False
+
+
+def require(extra: str, *modules: str, what: str = "") -> None:
     """Raise :class:`MissingExtraError` unless every module in ``modules`` can be imported.
 
     Only looks the modules up (``importlib.util.find_spec``); imports nothing.
 
     Args:
         extra: the extra that provides them (``"rl"``, ``"ray"``, ...).
-        modules: top-level module names, e.g. ``"torch"``, ``"stable_baselines3"``.
+        modules: module names, e.g. ``"torch"``, ``"stable_baselines3"`` (default: every module
+            of the extra, :data:`EXTRA_MODULES`).
+        what: the command or policy that needs it, put in front of the message.
     """
-    missing = [m for m in modules if importlib.util.find_spec(m) is None]
+    missing = [m for m in (modules or EXTRA_MODULES.get(extra, ())) if not _found(m)]
     if missing:
-        raise MissingExtraError(f"{install_hint(extra)}; not installed: {', '.join(missing)}")
+        lead = f"{what}: " if what else ""
+        raise MissingExtraError(f"{lead}{install_hint(extra)}; not installed: {', '.join(missing)}")

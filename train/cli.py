@@ -1,7 +1,9 @@
-"""``csc train``: PPO training runs (``csc evaluate`` lives in :mod:`csc_env.commands`).
+"""``csc train``: training runs with SB3 (``--algo ppo``), BenchMARL (``mappo``, ``ippo``, ...)
+or RLlib (``rllib-ppo``); ``csc evaluate`` lives in :mod:`csc_env.commands`.
 
-The flags derive from :class:`train.ppo.Args` (declared once); torch and SB3 load only when the
-command runs, and a missing install is one line naming ``pip install "csc-env[rl]"``.
+The flags derive from :class:`train.config.Args` and :class:`train.config.BackendArgs` (declared
+once); torch and the RL libraries load only when the command runs, and a missing install is one
+line naming the ``pip install`` of its extra.
 """
 
 from __future__ import annotations
@@ -14,7 +16,56 @@ from csc_env.cli_args import (add_common, add_dataclass_arguments, check_out, ch
 __all__ = ["register"]
 
 
+def _train_marl(args, algo: str) -> int:
+    """``--algo`` a BenchMARL algorithm or ``rllib-ppo``."""
+    from csc_env.config import ConfigError
+
+    from .config import BENCHMARL_ALGOS
+
+    sb3_only = [f for f, v in (("--total-steps", args.total_steps), ("--resume", args.resume),
+                               ("--adapter", args.adapter), ("--out", args.out),
+                               ("--set", args.set)) if v]
+    if sb3_only:
+        raise ConfigError(f"{', '.join(sb3_only)} apply to --algo ppo (SB3) only; "
+                          f"with --algo {algo} use --config, --seed, --max-iters, --name, --runs-dir")
+    if args.max_iters is not None:
+        check_range("--max-iters", args.max_iters, 1)
+    if args.seed is not None:
+        check_range("--seed", args.seed, 0)
+    check_out(args.runs_dir, "--runs-dir")
+    if algo in BENCHMARL_ALGOS:
+        from .benchmarl_run import BenchMARLArgs, train_benchmarl
+
+        exp = train_benchmarl(BenchMARLArgs(
+            config=args.config, algo=algo, seed=args.seed, max_iters=args.max_iters,
+            name=args.name, runs_dir=args.runs_dir, progress=not args.quiet))
+        print(f"csc train: {exp.total_frames} frames ({algo}, BenchMARL); run folder "
+              f"{exp.folder_name} (checkpoints/, csv and tensorboard logs); "
+              f"policy spec benchmarl:{exp.folder_name}")
+        return 0
+    from .rllib_run import RLlibArgs, train_rllib
+
+    res = train_rllib(RLlibArgs(
+        config=args.config, seed=args.seed, max_iters=args.max_iters, name=args.name,
+        runs_dir=args.runs_dir, address=args.address))
+    print(f"csc train: {res.env_steps} env steps (RLlib PPO, {res.n_env_runners} env runners); "
+          f"run folder {res.run_dir}; policy spec rllib:{res.checkpoint}")
+    return 0
+
+
 def _train(args) -> int:
+    from csc_env.config import ConfigError
+
+    from .config import DEFAULT_CONFIGS
+
+    algo = args.algo
+    if args.config is None:  # each backend's own default run config
+        args.config = DEFAULT_CONFIGS[algo]
+    if algo != "ppo":
+        return _train_marl(args, algo)
+    if args.address is not None or args.max_iters is not None:
+        raise ConfigError("--address and --max-iters apply to --algo rllib-ppo and the BenchMARL "
+                          "algorithms only")
     from .registry import require_rl
 
     require_rl("csc train")
@@ -42,12 +93,16 @@ def _train(args) -> int:
 
 def register(sub) -> None:
     """Add the ``train`` sub-command to the ``csc`` parser."""
-    from .config import Args
+    from .config import Args, BackendArgs
 
-    t = sub.add_parser("train", help="train parameter-sharing PPO (stable-baselines3)",
-                       description="Train a PPO policy shared by all UAVs; writes runs/<name>/ "
-                                   "(or --out). Needs csc-env[rl].")
-    add_common(t, config="configs/ppo_small.yaml", out=None, config_help="training config YAML",
-               out_help="run folder (default: RUNS_DIR/NAME)")
+    t = sub.add_parser("train", help="train a policy shared by all UAVs (SB3 PPO, BenchMARL, RLlib)",
+                       description="Train a policy shared by all UAVs; writes runs/<name>/ (or --out "
+                                   "with --algo ppo). --algo ppo needs csc-env[rl], the BenchMARL "
+                                   "algorithms csc-env[marl], rllib-ppo csc-env[rllib].")
+    add_common(t, config=None, out=None,
+               config_help="training config (default by --algo: configs/ppo_small.yaml, "
+                           "configs/benchmarl_small.yaml, configs/rllib_small.yaml)",
+               out_help="run folder (default: RUNS_DIR/NAME; --algo ppo only)")
+    add_dataclass_arguments(t, BackendArgs)
     add_dataclass_arguments(t, Args, skip=("config", "out", "progress", "overrides", "log"))
     t.set_defaults(func=_train)

@@ -169,3 +169,27 @@ class Args:
     overrides: Optional[dict] = field(default=None, metadata={
         "help": "dotted overrides of the training config (--set)"})
     log: Optional[object] = field(default=None, metadata={"help": "callable for notes (default: print)"})
+
+
+#: ``csc train --algo`` values: SB3's PPO, BenchMARL's algorithms, RLlib's multi-agent PPO
+BENCHMARL_ALGOS = ("mappo", "ippo", "maddpg", "iddpg", "masac", "isac", "qmix", "vdn", "iql")
+ALGOS = ("ppo",) + BENCHMARL_ALGOS + ("rllib-ppo",)
+
+#: each backend's default run config
+DEFAULT_CONFIGS = {"ppo": "configs/ppo_small.yaml", "rllib-ppo": "configs/rllib_small.yaml",
+                   **{a: "configs/benchmarl_small.yaml" for a in BENCHMARL_ALGOS}}
+
+
+@dataclass
+class BackendArgs:
+    """The ``csc train`` flags that choose the training library (declared once, like :class:`Args`)."""
+
+    algo: str = field(default="ppo", metadata={
+        "choices": ALGOS,
+        "help": "ppo: SB3 parameter sharing; mappo, ippo, ...: BenchMARL (configs/benchmarl_*.yaml); "
+                "rllib-ppo: RLlib on Ray (configs/rllib_*.yaml)"})
+    max_iters: Optional[int] = field(default=None, metadata={
+        "help": "BenchMARL / RLlib training iterations (default: the YAML's)"})
+    address: Optional[str] = field(default=None, metadata={
+        "help": "rllib-ppo: Ray cluster to join (ray://host:10001 or host:6379); default: start "
+                "a local Ray instance"})
