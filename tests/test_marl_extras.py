@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from csc_env.cli import main
-from train import extras
+from csc_env import extras
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -42,7 +42,7 @@ def test_missing_extra_is_one_line_with_the_pip_install(argv, extra, missing, hi
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1, err
-    assert missing in err and f"pip install 'csc-env[{extra}]'" in err
+    assert missing in err and f'pip install "csc-env[{extra}]"' in err
 
 
 def test_require_passes_when_installed():

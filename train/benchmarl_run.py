@@ -39,7 +39,7 @@ from pydantic import Field, ValidationError
 from baselines.base import Policy
 from csc_env.config import ConfigError, FrozenModel, _format_error
 from csc_env.core.simulation import Simulation
-from train.extras import require
+from csc_env.extras import require
 
 __all__ = ["BenchMARLArgs", "BenchMARLRunConfig", "load_benchmarl_config", "train_benchmarl",
            "BenchMARLPolicy", "latest_checkpoint", "ALGORITHMS"]

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from typing import Any, Callable, Dict, List, Optional
 
-from train.extras import require
+from csc_env.extras import require
 
 require("marl", what="BenchMARL tasks")
 

@@ -6,7 +6,6 @@ built, and a missing install gives one line naming the extra to install.
 
 from __future__ import annotations
 
-from csc_env.config import ConfigError
 from csc_env.policy import register_policy
 
 #: The one line printed when a learned policy needs the RL extra.
@@ -34,3 +33,27 @@ def _ppo(arg, cfg):
 
 
 register_policy("ppo", _ppo, arg="PATH", help="a stable-baselines3 PPO checkpoint (csc train)")
+
+
+def _benchmarl(arg, cfg):
+    from csc_env.extras import require
+
+    require("marl", what=f"policy 'benchmarl:{arg}'")
+    from .benchmarl_run import BenchMARLPolicy
+
+    return BenchMARLPolicy.load(arg, cfg)
+
+
+def _rllib(arg, cfg):
+    from csc_env.extras import require
+
+    require("rllib", what=f"policy 'rllib:{arg}'")
+    from .rllib_run import RLlibPolicy
+
+    return RLlibPolicy.load(arg, cfg)
+
+
+register_policy("benchmarl", _benchmarl, arg="PATH",
+                help="a BenchMARL checkpoint (.pt) or run folder (csc train --algo mappo|ippo|...)")
+register_policy("rllib", _rllib, arg="PATH",
+                help="an RLlib checkpoint folder (csc train --algo rllib-ppo)")

@@ -39,7 +39,7 @@ from pydantic import Field, ValidationError
 from baselines.base import Policy
 from csc_env.config import ConfigError, FrozenModel, _format_error, config_to_dict, load_config
 from csc_env.core.simulation import Simulation
-from train.extras import require
+from csc_env.extras import require
 
 __all__ = ["RLlibArgs", "RLlibRunConfig", "RLlibResult", "load_rllib_config", "train_rllib",
            "RLlibPolicy", "connect_ray", "ENV_NAME", "MODULE_ID"]

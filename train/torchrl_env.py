@@ -26,7 +26,7 @@ from typing import Any, Optional
 
 import numpy as np
 
-from train.extras import require
+from csc_env.extras import require
 
 require("marl", what="the TorchRL env")
 
