@@ -36,9 +36,8 @@ import numpy as np
 import yaml
 from pydantic import Field, ValidationError
 
-from baselines.base import Policy
 from csc_env.config import ConfigError, FrozenModel, _format_error
-from csc_env.core.simulation import Simulation
+from csc_env.policy import ObservationSettings, Policy, SimView
 from csc_env.extras import require
 
 __all__ = ["BenchMARLArgs", "BenchMARLRunConfig", "load_benchmarl_config", "train_benchmarl",
@@ -221,24 +220,25 @@ class BenchMARLPolicy(Policy):
 
     def __init__(self, policy, env_settings: dict, discrete: Optional[int] = None,
                  name: str = "benchmarl", n_agents: Optional[int] = None,
-                 shared: bool = True):
+                 shared: bool = True, speed_max: Optional[float] = None):
         self.policy = policy
         self.n_agents = n_agents  # UAVs of the group the actor was built for
         self.shared = shared      # one set of parameters for every agent
         self.observation = {k: int(env_settings[k]) for k in ("obs_window", "obs_coarse")}
         self.discrete = discrete
         self.name = name
+        self.speed_max = speed_max  # v normalisation of the training config (None: the flown one's)
         from csc_env.observation import N_STATE, N_WINDOW_CHANNELS
 
         K, G = self.observation["obs_window"], self.observation["obs_coarse"]
         self.obs_size = N_WINDOW_CHANNELS * K * K + G * G + N_STATE
 
-    def observation_builder(self, sim: Simulation):
-        """The observation builder of ``sim`` with the settings the policy was trained with."""
-        from csc_env.observation import ObservationBuilder
-
-        return ObservationBuilder(sim, sim.cfg.env.model_copy(update=self.observation),
-                                  speed_max=sim.cfg.bounds.speed_m_s[1])
+    def observation_settings(self, cfg) -> ObservationSettings:
+        """The observations the policy was trained on (window sizes and speed normalisation),
+        for missions of ``cfg``."""
+        speed_max = cfg.bounds.speed_m_s[1] if self.speed_max is None else self.speed_max
+        return ObservationSettings(env=cfg.env.model_copy(update=self.observation),
+                                   speed_max=float(speed_max))
 
     @classmethod
     def load(cls, path: "str | Path", cfg=None, name: Optional[str] = None) -> "BenchMARLPolicy":
@@ -270,16 +270,17 @@ class BenchMARLPolicy(Policy):
                 "restore_map_location": "cpu"})
             policy = exp.policy
             env_cfg = exp.task.config["env"]["env"]
+            speed_max = float(exp.task.config["env"]["bounds"]["speed_m_s"][1])
             discrete = None if exp.continuous_actions else int(exp.task.config["n_discrete_actions"])
             n_agents = len(exp.group_map["uav"])
             shared = bool(exp.config.share_policy_params)
             exp.close()
         policy.eval()
-        # the policy builds its own observations (observation_builder), whatever cfg.env says
+        # the policy builds its own observations (observation_settings), whatever cfg.env says
         return cls(policy, env_cfg, discrete=discrete, name=name or f"benchmarl:{exp.algorithm_name}",
-                   n_agents=n_agents, shared=shared)
+                   n_agents=n_agents, shared=shared, speed_max=speed_max)
 
-    def act(self, sim: Simulation, obs: Optional[np.ndarray] = None) -> np.ndarray:
+    def act(self, sim: SimView, obs: Optional[np.ndarray] = None) -> np.ndarray:
         """Turn rates ``(B, N)`` (rad/s) from observations ``(B, N, D)``."""
         import torch
         from tensordict import TensorDict

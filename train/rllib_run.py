@@ -36,9 +36,8 @@ import numpy as np
 import yaml
 from pydantic import Field, ValidationError
 
-from baselines.base import Policy
 from csc_env.config import ConfigError, FrozenModel, _format_error, config_to_dict, load_config
-from csc_env.core.simulation import Simulation
+from csc_env.policy import ObservationSettings, Policy, SimView
 from csc_env.extras import require
 
 __all__ = ["RLlibArgs", "RLlibRunConfig", "RLlibResult", "load_rllib_config", "train_rllib",
@@ -310,17 +309,17 @@ class RLlibPolicy(Policy):
         self.discrete = (int(env_cfg.env.n_discrete_actions)
                          if env_cfg.env.action_mode == "discrete" else None)
         self.name = name
+        self.speed_max = float(env_cfg.bounds.speed_m_s[1])  # v normalisation it was trained with
         from csc_env.observation import N_STATE, N_WINDOW_CHANNELS
 
         K, G = self.observation["obs_window"], self.observation["obs_coarse"]
         self.obs_size = N_WINDOW_CHANNELS * K * K + G * G + N_STATE
 
-    def observation_builder(self, sim: Simulation):
-        """The observation builder of ``sim`` with the settings the policy was trained with."""
-        from csc_env.observation import ObservationBuilder
-
-        return ObservationBuilder(sim, sim.cfg.env.model_copy(update=self.observation),
-                                  speed_max=sim.cfg.bounds.speed_m_s[1])
+    def observation_settings(self, cfg) -> ObservationSettings:
+        """The observations the policy was trained on (window sizes and speed normalisation),
+        for missions of ``cfg``."""
+        return ObservationSettings(env=cfg.env.model_copy(update=self.observation),
+                                   speed_max=self.speed_max)
 
     @classmethod
     def load(cls, path: "str | Path", cfg=None, name: Optional[str] = None) -> "RLlibPolicy":
@@ -343,7 +342,7 @@ class RLlibPolicy(Policy):
         module.eval()
         return cls(module, env_cfg, name=name or f"rllib:{path.parent.name}")
 
-    def act(self, sim: Simulation, obs: Optional[np.ndarray] = None) -> np.ndarray:
+    def act(self, sim: SimView, obs: Optional[np.ndarray] = None) -> np.ndarray:
         """Turn rates ``(B, N)`` (rad/s) from observations ``(B, N, D)``."""
         import torch
 
