@@ -131,7 +131,8 @@ def _median_mean(xs):
 
 def bench_config(name, segregated, repeats, batch=None, overrides=None):
     from csc_env.config import load_config
-    from csc_env.core import Simulation, kernels
+    from csc_env.core import Simulation
+    from csc_env.core.voronoi import voronoi_moments_bruteforce
     from csc_env.observation import ObservationBuilder
 
     cfg = load_config(ROOT / "configs" / name, overrides=overrides or {})
@@ -161,9 +162,9 @@ def bench_config(name, segregated, repeats, batch=None, overrides=None):
             if extra == "obs":
                 builder.build(out)
             elif extra == "brute":
-                kernels.voronoi_moments_bruteforce(sim.pos, sim.phi, sim.map_of_agent,
-                                                   sim.team_members, lay.team_sizes, lay.rects,
-                                                   g.dx, g.dy, *bufs)
+                voronoi_moments_bruteforce(sim.pos, sim.phi, sim.map_of_agent,
+                                           sim.team_members, lay.team_sizes, lay.rects,
+                                           g.dx, g.dy, *bufs)
             times[k] = (t1 - t0, t2 - t1, time.perf_counter() - t2)
         return times
 

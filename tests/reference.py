@@ -1,8 +1,9 @@
 """Plain, slow reference twins of the core's fast kernels (VMAS-style).
 
-Written from SPEC.md, independently of ``csc_env/core/kernels.py``: loops over every cell and
-every agent, Python integers for the hash, the Bayes update in probability form. Tests hold the
-fast code equal to these.
+Written from SPEC.md, independently of the compiled kernels (``csc_env/core/rng.py``,
+``sensing.py``, ``voronoi.py``, ``kinematics.py``): loops over every cell and every agent,
+Python integers for the hash, the Bayes update in probability form. Tests hold the fast code
+equal to these.
 """
 
 from __future__ import annotations

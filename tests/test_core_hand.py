@@ -308,13 +308,14 @@ def test_bad_turn_rates_name_the_agent_and_leave_the_state_alone():
 def test_reflect_along_a_wall_stays_inside_despite_rounding():
     """On the bottom wall flying west into the left wall: mirroring pi - psi alone rounds the
     new heading a hair below the x axis (y = -1e-14); the bottom wall mirrors it back."""
-    from csc_env.core import kernels, models
+    from csc_env.core import models
+    from csc_env.core.kinematics import unicycle_step
 
     pos = np.array([[[5.803323859868507, 0.0]]])
     head = np.array([[-3.1415926535897936]])
     u = np.zeros((1, 1))
     out = [np.empty_like(pos), np.empty_like(head), np.empty(head.shape, dtype=bool)]
-    kernels.unicycle_step(pos, head, 45.0, u, 1.0, 0.3, 150.0, 150.0, True, *out)
+    unicycle_step(pos, head, 45.0, u, 1.0, 0.3, 150.0, 150.0, True, *out)
     for p, h, hit in (out, models.unicycle_step(pos, head, 45.0, u, 1.0, 0.3, 150.0, 150.0),
                       ref.unicycle_step(pos, head, 45.0, u, 1.0, 0.3, 150.0, 150.0, True)):
         assert hit[0, 0]

@@ -10,7 +10,10 @@ import pytest
 
 import reference as ref
 from csc_env.config import load_config
-from csc_env.core import Simulation, kernels, models
+from csc_env.core import Simulation, models
+from csc_env.core.kinematics import unicycle_step
+from csc_env.core.rng import agent_stream, cell_uniform, uniform01
+from csc_env.core.voronoi import voronoi_moments_bruteforce
 from csc_env.observation import ObservationBuilder
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
@@ -37,10 +40,10 @@ def test_counter_uniform_matches_python_integers():
     for _ in range(300):
         key = int(rng.integers(0, 2**63)) * 2 + int(rng.integers(0, 2))
         step, agent, cell = (int(v) for v in rng.integers(0, 2**20, size=3))
-        fast = kernels.uniform01(np.uint64(key), step, agent, cell)
+        fast = uniform01(np.uint64(key), step, agent, cell)
         assert fast == ref.uniform01(key, step, agent, cell)
-        h = kernels.agent_stream(np.uint64(key), step, agent)
-        assert kernels.cell_uniform(np.uint64(h), cell) == fast
+        h = agent_stream(np.uint64(key), step, agent)
+        assert cell_uniform(np.uint64(h), cell) == fast
 
 
 def test_look_increment_probability_form_equals_log_odds_form():
@@ -134,9 +137,8 @@ def _check_voronoi(sim):
     # the brute-force kernel agrees too
     B, N = sim.batch, sim.n_agents
     out = [np.empty((B, N)) for _ in range(3)]
-    kernels.voronoi_moments_bruteforce(sim.pos, sim.phi, sim.map_of_agent, sim.team_members,
-                                       lay.team_sizes, lay.rects, sim.grid.dx, sim.grid.dy,
-                                       *out)
+    voronoi_moments_bruteforce(sim.pos, sim.phi, sim.map_of_agent, sim.team_members,
+                               lay.team_sizes, lay.rects, sim.grid.dx, sim.grid.dy, *out)
     np.testing.assert_allclose(mass, out[0] * sim.grid.cell_area, rtol=1e-11, atol=1e-9)
 
 
@@ -194,7 +196,7 @@ def test_compiled_kinematics_match_reference_and_numpy_model():
     for reflect in (True, False):
         want = ref.unicycle_step(pos, head, 25.0, u, 1.0, 0.3, W, H, reflect)
         got = [np.empty_like(pos), np.empty_like(head), np.empty(head.shape, dtype=bool)]
-        kernels.unicycle_step(pos, head, 25.0, u, 1.0, 0.3, W, H, reflect, *got)
+        unicycle_step(pos, head, 25.0, u, 1.0, 0.3, W, H, reflect, *got)
         np_model = models.unicycle_step(pos, head, 25.0, u, 1.0, 0.3, W, H,
                                         "reflect" if reflect else "none")
         for a, b, c in zip(got, want, np_model):

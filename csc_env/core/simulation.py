@@ -23,7 +23,9 @@ from typing import Optional, Sequence
 import numpy as np
 
 from ..config import CSCConfig, DesignConfig
-from . import kernels
+from .kinematics import unicycle_step
+from .sensing import sense_per_agent, sense_shared
+from .voronoi import voronoi_mass_centroid, voronoi_owner
 from .layout import Layout, make_layout
 from .models import (consensus_weights, log_odds_from_prob, look_increments, neighbour_graph,
                      prob_from_log_odds, uncertainty)
@@ -259,8 +261,8 @@ class Simulation:
         pos = np.empty_like(self.pos)
         heading = np.empty_like(self.heading)
         reflected = np.empty(heading.shape, dtype=bool)
-        if kernels.unicycle_step(self.pos, self.heading, self.speed, u, self.dt, self._umax,
-                                 g.width, g.height, self._reflect, pos, heading, reflected):
+        if unicycle_step(self.pos, self.heading, self.speed, u, self.dt, self._umax,
+                           g.width, g.height, self._reflect, pos, heading, reflected):
             b, i = np.argwhere(~np.isfinite(u))[0]
             raise ValueError(f"turn_rates: non-finite value {u[b, i]} for agent {i} of copy {b}")
         if self.done:
@@ -271,11 +273,11 @@ class Simulation:
         r2 = self.footprint_radius ** 2
         lay = self.layout
         if self.shared:
-            kernels.sense_shared(self.k, self.keys, self.pos, lay.team_of_agent, lay.rects,
-                                 g.dx, g.dy, r2, self.target_id, self.p, self.q,
-                                 self.inc_hit, self.inc_miss, self._scale, self.k_phi,
-                                 self.log_odds[:, 0], self.phi[:, 0], self.team_phi_sum,
-                                 self.first_sight, self.looks)
+            sense_shared(self.k, self.keys, self.pos, lay.team_of_agent, lay.rects,
+                         g.dx, g.dy, r2, self.target_id, self.p, self.q,
+                         self.inc_hit, self.inc_miss, self._scale, self.k_phi,
+                         self.log_odds[:, 0], self.phi[:, 0], self.team_phi_sum,
+                         self.first_sight, self.looks)
         else:
             self._step_per_agent(r2)
         if self.record:
@@ -285,9 +287,9 @@ class Simulation:
     def _step_per_agent(self, r2: float) -> None:
         g, lay = self.grid, self.layout
         inc = self._increments  # zero on entry: each team's slab is cleared after use below
-        kernels.sense_per_agent(self.k, self.keys, self.pos, lay.team_of_agent, lay.rects,
-                                g.dx, g.dy, r2, self.target_id, self.p, self.q,
-                                self.inc_hit, self.inc_miss, inc, self.first_sight, self.looks)
+        sense_per_agent(self.k, self.keys, self.pos, lay.team_of_agent, lay.rects,
+                        g.dx, g.dy, r2, self.target_id, self.p, self.q,
+                        self.inc_hit, self.inc_miss, inc, self.first_sight, self.looks)
         for t, (ix0, ix1, iy0, iy1) in enumerate(lay.rects):
             idx = self.team_members[t][self.team_members[t] >= 0]
             n = len(idx)
@@ -350,9 +352,9 @@ class Simulation:
         mass = np.empty((B, N))
         centroid = np.empty((B, N, 2))
         lay = self.layout
-        kernels.voronoi_mass_centroid(self.pos, self.phi, self.map_of_agent, self.team_members,
-                                      lay.team_sizes, lay.rects, self.grid.dx, self.grid.dy,
-                                      mass, centroid)
+        voronoi_mass_centroid(self.pos, self.phi, self.map_of_agent, self.team_members,
+                              lay.team_sizes, lay.rects, self.grid.dx, self.grid.dy,
+                              mass, centroid)
         return mass, centroid
 
     def voronoi_owner(self) -> np.ndarray:
@@ -360,8 +362,8 @@ class Simulation:
         cell is in; nearest agent of the cell's team, ties to the lower agent index."""
         lay = self.layout
         owner = -np.ones((self.batch, self.grid.ny, self.grid.nx), dtype=np.int64)
-        kernels.voronoi_owner(self.pos, self.team_members, lay.team_sizes, lay.rects,
-                              self.grid.dx, self.grid.dy, owner)
+        voronoi_owner(self.pos, self.team_members, lay.team_sizes, lay.rects,
+                      self.grid.dx, self.grid.dy, owner)
         return owner
 
     def inside_own_area(self) -> np.ndarray:
