@@ -4,6 +4,7 @@ from .layout import Layout, design_from_vector, make_layout, sub_area_rects
 from .models import (consensus_weights, log_odds_from_prob, look_increments, neighbour_graph,
                      prob_from_log_odds, uncertainty, unicycle_step, wrap_angle)
 from .simulation import STREAM_SEED_FLOOR, MissionMetrics, Simulation, episode_seeds, sensor_key
+from .warmup import warmup
 from .world import Grid, World, gaussian_mixture, make_world, prior_from_mixture
 
 __all__ = [
@@ -11,5 +12,5 @@ __all__ = [
     "Layout", "make_layout", "sub_area_rects", "design_from_vector",
     "Simulation", "MissionMetrics", "sensor_key", "episode_seeds", "STREAM_SEED_FLOOR",
     "consensus_weights", "log_odds_from_prob", "look_increments", "neighbour_graph",
-    "prob_from_log_odds", "uncertainty", "unicycle_step", "wrap_angle",
+    "prob_from_log_odds", "uncertainty", "unicycle_step", "wrap_angle", "warmup",
 ]

@@ -1,4 +1,4 @@
-"""How the core compiles with numba: three decorators.
+"""How the core compiles with numba: three decorators, and the first-use notice.
 
 * :data:`kernel`: ``njit(cache=True)``, entry points and functions that allocate arrays.
 * :data:`inline`: ``njit(cache=True, inline="always")``, the small functions kernels are
@@ -10,14 +10,64 @@
   compiled without reference counting (it may not create arrays: the :data:`kernel` that
   calls it allocates them) runs its inlined helpers as fast as the code written out in place
   (measured; ``docs/core.md``).
+
+Compiled code is cached on disk (``cache=True``) where numba puts it: ``__pycache__`` beside
+the sources when that folder is writable, else the user cache (``$XDG_CACHE_HOME/numba``,
+normally ``~/.cache/numba``), or ``$NUMBA_CACHE_DIR`` when set. :func:`announce_compile`
+prints one line on stderr before kernels are compiled (not when they load from the cache).
 """
 
 from __future__ import annotations
 
+import sys
+from typing import Iterable
+
 from numba import njit
 
-__all__ = ["kernel", "inline", "nrt_free"]
+__all__ = ["kernel", "inline", "nrt_free", "pending_compile", "announce_compile",
+           "COMPILE_NOTICE"]
 
 kernel = njit(cache=True)
 inline = njit(cache=True, inline="always")
 nrt_free = njit(cache=True, _nrt=False)
+
+COMPILE_NOTICE = "csc-env: compiling numba kernels (first use, cached afterwards)"
+
+_checked: set[int] = set()  # dispatchers known to be compiled or cached in this process
+
+
+def _cached_on_disk(dispatcher) -> bool:
+    """Whether the on-disk cache holds code of ``dispatcher`` for this machine (any signature)."""
+    try:
+        cache_file = dispatcher._cache._cache_file
+        magic = dispatcher.targetctx.codegen().magic_tuple()
+        return any(key[1] == magic for key in cache_file._load_index())
+    except Exception:  # noqa: BLE001 - numba internals moved: assume cached, stay quiet
+        return True
+
+
+def pending_compile(dispatchers: Iterable) -> list[str]:
+    """Names of the kernels among ``dispatchers`` that a call would compile (neither compiled
+    in this process nor in the disk cache)."""
+    out = []
+    for d in dispatchers:
+        if id(d) in _checked:
+            continue
+        if d.overloads or _cached_on_disk(d):
+            _checked.add(id(d))
+        else:
+            out.append(d.py_func.__name__)
+    return out
+
+
+def announce_compile(dispatchers: Iterable) -> bool:
+    """Print :data:`COMPILE_NOTICE` (and the kernels' names) on stderr if calling
+    ``dispatchers`` will compile any of them; each kernel is announced once per process.
+    Returns whether it printed."""
+    dispatchers = list(dispatchers)
+    names = pending_compile(dispatchers)
+    if not names:
+        return False
+    print(f"{COMPILE_NOTICE}: {', '.join(names)} ...", file=sys.stderr, flush=True)
+    _checked.update(id(d) for d in dispatchers)
+    return True

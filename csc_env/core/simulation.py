@@ -23,6 +23,7 @@ from typing import Optional, Sequence
 import numpy as np
 
 from ..config import CSCConfig, DesignConfig
+from ._jit import announce_compile
 from .kinematics import unicycle_step
 from .sensing import sense_per_agent, sense_shared
 from .voronoi import voronoi_mass_centroid, voronoi_owner
@@ -171,6 +172,18 @@ class Simulation:
             self._scale = np.ones(self.n_teams)
         self.worlds: list[World] = []
         self.k = 0
+        self._kernels_ready = False  # first step / voronoi_moments: say if they must compile
+
+    def _announce_compile(self) -> None:
+        if not self._kernels_ready:
+            announce_compile(self.kernels())  # one line on stderr if numba must compile
+            self._kernels_ready = True
+
+    def kernels(self) -> list:
+        """The compiled kernels a mission of this simulation runs (:meth:`step` and
+        :meth:`voronoi_moments`)."""
+        return [unicycle_step, sense_shared if self.shared else sense_per_agent,
+                voronoi_mass_centroid]
 
     # ------------------------------------------------------------------ reset
     def reset(self, world_seeds: Optional[Sequence[int]] = None,
@@ -252,6 +265,7 @@ class Simulation:
         Returns:
             ``(B, N)`` bool, the agents whose heading was mirrored off a wall this step.
         """
+        self._announce_compile()
         u = np.asarray(turn_rates, dtype=np.float64)
         if u.shape != (self.batch, self.n_agents):
             raise ValueError(f"turn_rates: expected shape {(self.batch, self.n_agents)}, got {u.shape}")
@@ -348,6 +362,7 @@ class Simulation:
             ``(mass (B, N), centroid (B, N, 2))``: ``A_i = sum_{V_i} phi delta`` and
             ``C_i = (1/A_i) sum_{V_i} mu_c phi delta``; the centroid is NaN where ``A_i = 0``.
         """
+        self._announce_compile()
         B, N = self.batch, self.n_agents
         mass = np.empty((B, N))
         centroid = np.empty((B, N, 2))
@@ -360,6 +375,7 @@ class Simulation:
     def voronoi_owner(self) -> np.ndarray:
         """``(B, ny, nx)`` int: the agent whose Voronoi cell (within its team's sub-area) each
         cell is in; nearest agent of the cell's team, ties to the lower agent index."""
+        announce_compile([voronoi_owner])
         lay = self.layout
         owner = -np.ones((self.batch, self.grid.ny, self.grid.nx), dtype=np.int64)
         voronoi_owner(self.pos, self.team_members, lay.team_sizes, lay.rects,

@@ -78,14 +78,26 @@ def voronoi_moments_bruteforce(pos, phi, map_of_agent, members, n_members, rects
 
 # ----------------------------------------------------------------------------- one team
 @kernel
+def _stable_order_by_x(pos, b, members, nm):
+    """Positions ``m`` of ``members[:nm]`` in ascending ``x``, ties in index order (insertion
+    sort: teams are small, and numba's own argsort costs seconds to compile)."""
+    order = np.empty(nm, dtype=np.int64)
+    for m in range(nm):
+        x = pos[b, members[m], 0]
+        k = m
+        while k > 0 and pos[b, members[order[k - 1]], 0] > x:
+            order[k] = order[k - 1]
+            k -= 1
+        order[k] = m
+    return order
+
+
+@kernel
 def _team_sorted(pos, b, members, nm, tol):
     """The team's :class:`Team`, sorted by x (stable: ties by index), grouped where
     consecutive x differ by at most ``tol`` (near-parallel lines, whose breakpoints rounding
     would blur), and the number of groups."""
-    xs = np.empty(nm)
-    for m in range(nm):
-        xs[m] = pos[b, members[m], 0]
-    order = np.argsort(xs, kind="mergesort")
+    order = _stable_order_by_x(pos, b, members, nm)
     srt = np.empty(nm, dtype=np.int64)
     sx = np.empty(nm)
     sy = np.empty(nm)
@@ -179,7 +191,7 @@ def _lower_envelope(team, ng, e_row, dmax, xlo, xhi, half_inv_dx, hull):
     return nh
 
 
-@inline
+@nrt_free
 def _group_nearest(p, xc, hull, team, e_row):
     """``(d, agent)``: exact float distance from the cell centre ``(xc, y_c)`` to the nearest
     member of line ``p``'s group, and that member (lower index on ties)."""
@@ -321,7 +333,7 @@ def _run_sums(phi, b, m, iy, start, end, dx):
 
 @nrt_free
 def _team_pass(pos, phi, map_of_agent, b, ix0, ix1, iy0, iy1, dx, dy, team, ng, e_row, hull,
-               runs, mass, sum_x, sum_y, owner, want_moments):
+               runs, mass, sum_x, sum_y, owner):
     """One team of copy ``b`` over its domain ``[ix0, ix1) x [iy0, iy1)``: per row, the
     envelope's runs (eq. 7), summed into ``mass``, ``sum_x``, ``sum_y`` (eqs. 8-9) or painted
     into ``owner``."""
@@ -339,7 +351,7 @@ def _team_pass(pos, phi, map_of_agent, b, ix0, ix1, iy0, iy1, dx, dy, team, ng, 
         n = _walk_envelope(nh, ix0, ix1, dx, hull, team, e_row, runs)
         for r in range(n):
             j = runs.owner[r]
-            if not want_moments:
+            if owner.size:
                 for ix in range(runs.start[r], runs.end[r]):
                     owner[b, iy, ix] = j
                 continue
@@ -351,10 +363,11 @@ def _team_pass(pos, phi, map_of_agent, b, ix0, ix1, iy0, iy1, dx, dy, team, ng, 
 
 @kernel
 def _voronoi_pass(pos, phi, map_of_agent, members, n_members, rects, dx, dy,
-                  mass, sum_x, sum_y, owner, want_moments):
+                  mass, sum_x, sum_y, owner):
     """Shared body of :func:`voronoi_moments` and :func:`voronoi_owner`: the work arrays,
-    then :func:`_team_pass` for every copy and team."""
-    if want_moments:
+    then :func:`_team_pass` for every copy and team. Paints ``owner``, or, when it is empty,
+    sums the moments (one compiled pass for both)."""
+    if not owner.size:
         mass[:] = 0.0
         sum_x[:] = 0.0
         sum_y[:] = 0.0
@@ -375,7 +388,7 @@ def _voronoi_pass(pos, phi, map_of_agent, members, n_members, rects, dx, dy,
             team, ng = _team_sorted(pos, b, members[t], n_members[t], group_tol)
             _team_pass(pos, phi, map_of_agent, b, rects[t, 0], rects[t, 1], rects[t, 2],
                        rects[t, 3], dx, dy, team, ng, e_row, hull, runs, mass, sum_x, sum_y,
-                       owner, want_moments)
+                       owner)
 
 
 # ----------------------------------------------------------------------------- public kernels
@@ -397,7 +410,7 @@ def voronoi_moments(pos, phi, map_of_agent, members, n_members, rects, dx, dy,
             cell centres.
     """
     _voronoi_pass(pos, phi, map_of_agent, members, n_members, rects, dx, dy,
-                  mass, sum_x, sum_y, np.empty((1, 1, 1), dtype=np.int64), True)
+                  mass, sum_x, sum_y, np.empty((0, 0, 0), dtype=np.int64))
 
 
 @kernel
@@ -409,7 +422,7 @@ def voronoi_mass_centroid(pos, phi, map_of_agent, members, n_members, rects, dx,
     sx = np.empty((nb, na))
     sy = np.empty((nb, na))
     _voronoi_pass(pos, phi, map_of_agent, members, n_members, rects, dx, dy,
-                  mass, sx, sy, np.empty((1, 1, 1), dtype=np.int64), True)
+                  mass, sx, sy, np.empty((0, 0, 0), dtype=np.int64))
     area = dx * dy
     for b in range(nb):
         for i in range(na):
@@ -429,4 +442,4 @@ def voronoi_owner(pos, members, n_members, rects, dx, dy, owner):
     same row envelopes as :func:`voronoi_moments` (cells outside every domain untouched)."""
     z = np.empty((1, 1), dtype=np.float64)
     _voronoi_pass(pos, np.empty((1, 1, 1, 1)), np.zeros(1, dtype=np.int64), members,
-                  n_members, rects, dx, dy, z, z, z, owner, False)
+                  n_members, rects, dx, dy, z, z, z, owner)
