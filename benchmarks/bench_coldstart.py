@@ -105,7 +105,7 @@ def run(code_or_argv, cache_dir: str) -> dict:
     argv = [sys.executable, "-c", code_or_argv] if isinstance(code_or_argv, str) else code_or_argv
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    proc = subprocess.run(argv, cwd=ROOT, env=env, capture_output=True, text=True)
+    proc = subprocess.run(argv, cwd=os.environ.get("CSC_BENCH_CWD", ROOT), env=env, capture_output=True, text=True)
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if proc.returncode != 0:
@@ -128,6 +128,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", help="write the figures here")
     ap.add_argument("--skip-optimize", action="store_true")
+    ap.add_argument("--skip-kernels", action="store_true",
+                    help="no per-kernel breakdown (e.g. on a tree from before the kernel split)")
     args = ap.parse_args(argv)
     paper = str(ROOT / "configs" / "paper.yaml")
     rows: dict[str, tuple[dict, dict]] = {
@@ -144,8 +146,10 @@ def main(argv=None) -> int:
             with tempfile.TemporaryDirectory(prefix="csc-numba-") as cache:
                 rows["csc optimize tiny, 2 workers"] = (run(cmd + [out + "/cold"], cache),
                                                          run(cmd + [out + "/warm"], cache))
-    with tempfile.TemporaryDirectory(prefix="csc-numba-") as cache:
-        kernels = run(KERNELS.format(paper=paper), cache)["inner"]
+    kernels = {}
+    if not args.skip_kernels:
+        with tempfile.TemporaryDirectory(prefix="csc-numba-") as cache:
+            kernels = run(KERNELS.format(paper=paper), cache)["inner"]
 
     print(f"{'':34s} {'cold wall':>9s} {'cold cpu':>9s} {'warm wall':>9s} {'warm cpu':>9s}"
           "  notice (cold, warm)")
@@ -155,7 +159,8 @@ def main(argv=None) -> int:
     m_cold, m_warm = (r["inner"] for r in rows["first paper mission (process)"])
     print(f"{'  the mission alone (in process)':34s} {m_cold['mission_s']:9.2f} {'':9s} "
           f"{m_warm['mission_s']:9.2f}")
-    print("\nfirst call of each kernel on a cold cache (s, wall / cpu), in this order:")
+    if kernels:
+        print("\nfirst call of each kernel on a cold cache (s, wall / cpu), in this order:")
     for name, (wall, cpu) in kernels.items():
         print(f"  {name:34s} {wall:7.2f} {cpu:7.2f}")
     load = os.getloadavg()[0]
