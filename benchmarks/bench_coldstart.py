@@ -11,7 +11,8 @@ process on the same folder (warm: the kernels load from the cache):
 * ``kernels``: one process on a cold cache calling each kernel for the first time, in turn
   (the per-kernel compile breakdown; rng and footprint helpers are inlined into their callers);
 * ``optimize``: ``csc optimize --config configs/tiny_nsga2.yaml --workers 2 --out TMP`` (the
-  two spawned workers on one cache folder).
+  two spawned workers on one cache folder), and the same after ``csc_env.core.warmup(cfg)``
+  in the parent process (what the optimiser does once it calls it before starting its pool).
 
 Wall seconds and CPU seconds (user + sys of the process and its children) are both shown:
 on a shared machine the wall time grows with the load, the CPU time much less.
@@ -146,6 +147,17 @@ def main(argv=None) -> int:
             with tempfile.TemporaryDirectory(prefix="csc-numba-") as cache:
                 rows["csc optimize tiny, 2 workers"] = (run(cmd + [out + "/cold"], cache),
                                                          run(cmd + [out + "/warm"], cache))
+            import csc_env.core
+
+            if hasattr(csc_env.core, "warmup"):
+                # what the optimiser does once it calls warmup() before starting its pool
+                tiny = str(ROOT / "configs" / "tiny_nsga2.yaml")
+                cmd[2] = ("from csc_env.config import load_config\n"
+                          "from csc_env.core import warmup\n"
+                          f"warmup(load_config({tiny!r}))\n" + cmd[2])
+                with tempfile.TemporaryDirectory(prefix="csc-numba-") as cache:
+                    rows["  the same, warmup() before the pool"] = (
+                        run(cmd + [out + "/cold-w"], cache), run(cmd + [out + "/warm-w"], cache))
     kernels = {}
     if not args.skip_kernels:
         with tempfile.TemporaryDirectory(prefix="csc-numba-") as cache:

@@ -340,6 +340,7 @@ def _team_pass(pos, phi, map_of_agent, b, ix0, ix1, iy0, iy1, dx, dy, team, ng, 
     xlo = (ix0 + 0.5) * dx
     xhi = (ix1 - 0.5) * dx
     half_inv_dx = 0.5 / dx
+    paint = owner.size > 0
     n = 0
     for iy in range(iy0, iy1):
         yc = (iy + 0.5) * dy
@@ -351,7 +352,7 @@ def _team_pass(pos, phi, map_of_agent, b, ix0, ix1, iy0, iy1, dx, dy, team, ng, 
         n = _walk_envelope(nh, ix0, ix1, dx, hull, team, e_row, runs)
         for r in range(n):
             j = runs.owner[r]
-            if owner.size:
+            if paint:
                 for ix in range(runs.start[r], runs.end[r]):
                     owner[b, iy, ix] = j
                 continue
@@ -371,7 +372,10 @@ def _voronoi_pass(pos, phi, map_of_agent, members, n_members, rects, dx, dy,
         mass[:] = 0.0
         sum_x[:] = 0.0
         sum_y[:] = 0.0
-    width = 2 * rects[:, 1].max() + 4
+    nx = 0
+    for t in range(rects.shape[0]):  # (a loop: numba's array max costs ~1 s to compile)
+        nx = max(nx, rects[t, 1])
+    width = 2 * nx + 4
     runs = Runs(np.empty(width, dtype=np.int64), np.empty(width, dtype=np.int64),
                 np.empty(width, dtype=np.int64))
     nmax = members.shape[1]
