@@ -68,6 +68,8 @@ def announce_compile(dispatchers: Iterable) -> bool:
     names = pending_compile(dispatchers)
     if not names:
         return False
-    print(f"{COMPILE_NOTICE}: {', '.join(names)} ...", file=sys.stderr, flush=True)
+    # on a terminal a progress bar may be drawing on the current line: start a new one
+    lead = "\n" if getattr(sys.stderr, "isatty", lambda: False)() else ""
+    print(f"{lead}{COMPILE_NOTICE}: {', '.join(names)} ...", file=sys.stderr, flush=True)
     _checked.update(id(d) for d in dispatchers)
     return True
