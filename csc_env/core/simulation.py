@@ -23,7 +23,10 @@ from typing import Optional, Sequence
 import numpy as np
 
 from ..config import CSCConfig, DesignConfig
-from . import kernels
+from ._jit import announce_compile
+from .kinematics import unicycle_step
+from .sensing import sense_per_agent, sense_shared
+from .voronoi import voronoi_mass_centroid, voronoi_owner
 from .layout import Layout, make_layout
 from .models import (consensus_weights, log_odds_from_prob, look_increments, neighbour_graph,
                      prob_from_log_odds, uncertainty)
@@ -169,6 +172,18 @@ class Simulation:
             self._scale = np.ones(self.n_teams)
         self.worlds: list[World] = []
         self.k = 0
+        self._kernels_ready = False  # first step / voronoi_moments: say if they must compile
+
+    def _announce_compile(self) -> None:
+        if not self._kernels_ready:
+            announce_compile(self.kernels())  # one line on stderr if numba must compile
+            self._kernels_ready = True
+
+    def kernels(self) -> list:
+        """The compiled kernels a mission of this simulation runs (:meth:`step` and
+        :meth:`voronoi_moments`)."""
+        return [unicycle_step, sense_shared if self.shared else sense_per_agent,
+                voronoi_mass_centroid]
 
     # ------------------------------------------------------------------ reset
     def reset(self, world_seeds: Optional[Sequence[int]] = None,
@@ -250,6 +265,7 @@ class Simulation:
         Returns:
             ``(B, N)`` bool, the agents whose heading was mirrored off a wall this step.
         """
+        self._announce_compile()
         u = np.asarray(turn_rates, dtype=np.float64)
         if u.shape != (self.batch, self.n_agents):
             raise ValueError(f"turn_rates: expected shape {(self.batch, self.n_agents)}, got {u.shape}")
@@ -259,8 +275,8 @@ class Simulation:
         pos = np.empty_like(self.pos)
         heading = np.empty_like(self.heading)
         reflected = np.empty(heading.shape, dtype=bool)
-        if kernels.unicycle_step(self.pos, self.heading, self.speed, u, self.dt, self._umax,
-                                 g.width, g.height, self._reflect, pos, heading, reflected):
+        if unicycle_step(self.pos, self.heading, self.speed, u, self.dt, self._umax,
+                           g.width, g.height, self._reflect, pos, heading, reflected):
             b, i = np.argwhere(~np.isfinite(u))[0]
             raise ValueError(f"turn_rates: non-finite value {u[b, i]} for agent {i} of copy {b}")
         if self.done:
@@ -271,11 +287,11 @@ class Simulation:
         r2 = self.footprint_radius ** 2
         lay = self.layout
         if self.shared:
-            kernels.sense_shared(self.k, self.keys, self.pos, lay.team_of_agent, lay.rects,
-                                 g.dx, g.dy, r2, self.target_id, self.p, self.q,
-                                 self.inc_hit, self.inc_miss, self._scale, self.k_phi,
-                                 self.log_odds[:, 0], self.phi[:, 0], self.team_phi_sum,
-                                 self.first_sight, self.looks)
+            sense_shared(self.k, self.keys, self.pos, lay.team_of_agent, lay.rects,
+                         g.dx, g.dy, r2, self.target_id, self.p, self.q,
+                         self.inc_hit, self.inc_miss, self._scale, self.k_phi,
+                         self.log_odds[:, 0], self.phi[:, 0], self.team_phi_sum,
+                         self.first_sight, self.looks)
         else:
             self._step_per_agent(r2)
         if self.record:
@@ -285,9 +301,9 @@ class Simulation:
     def _step_per_agent(self, r2: float) -> None:
         g, lay = self.grid, self.layout
         inc = self._increments  # zero on entry: each team's slab is cleared after use below
-        kernels.sense_per_agent(self.k, self.keys, self.pos, lay.team_of_agent, lay.rects,
-                                g.dx, g.dy, r2, self.target_id, self.p, self.q,
-                                self.inc_hit, self.inc_miss, inc, self.first_sight, self.looks)
+        sense_per_agent(self.k, self.keys, self.pos, lay.team_of_agent, lay.rects,
+                        g.dx, g.dy, r2, self.target_id, self.p, self.q,
+                        self.inc_hit, self.inc_miss, inc, self.first_sight, self.looks)
         for t, (ix0, ix1, iy0, iy1) in enumerate(lay.rects):
             idx = self.team_members[t][self.team_members[t] >= 0]
             n = len(idx)
@@ -346,22 +362,24 @@ class Simulation:
             ``(mass (B, N), centroid (B, N, 2))``: ``A_i = sum_{V_i} phi delta`` and
             ``C_i = (1/A_i) sum_{V_i} mu_c phi delta``; the centroid is NaN where ``A_i = 0``.
         """
+        self._announce_compile()
         B, N = self.batch, self.n_agents
         mass = np.empty((B, N))
         centroid = np.empty((B, N, 2))
         lay = self.layout
-        kernels.voronoi_mass_centroid(self.pos, self.phi, self.map_of_agent, self.team_members,
-                                      lay.team_sizes, lay.rects, self.grid.dx, self.grid.dy,
-                                      mass, centroid)
+        voronoi_mass_centroid(self.pos, self.phi, self.map_of_agent, self.team_members,
+                              lay.team_sizes, lay.rects, self.grid.dx, self.grid.dy,
+                              mass, centroid)
         return mass, centroid
 
     def voronoi_owner(self) -> np.ndarray:
         """``(B, ny, nx)`` int: the agent whose Voronoi cell (within its team's sub-area) each
         cell is in; nearest agent of the cell's team, ties to the lower agent index."""
+        announce_compile([voronoi_owner])
         lay = self.layout
         owner = -np.ones((self.batch, self.grid.ny, self.grid.nx), dtype=np.int64)
-        kernels.voronoi_owner(self.pos, self.team_members, lay.team_sizes, lay.rects,
-                              self.grid.dx, self.grid.dy, owner)
+        voronoi_owner(self.pos, self.team_members, lay.team_sizes, lay.rects,
+                      self.grid.dx, self.grid.dy, owner)
         return owner
 
     def inside_own_area(self) -> np.ndarray:
