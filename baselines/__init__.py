@@ -1,8 +1,8 @@
 """Controllers for csc-env: the paper's gradient controller, scripted baselines, learned policies.
 
 ``make_policy(spec, cfg)`` builds one from a name: ``gradient`` (the paper's controller, solver
-from ``cfg.controller``), ``gradient-exact``, ``gradient-iter``, ``lawnmower``, ``random``, or
-``ppo:PATH`` (a stable-baselines3 PPO checkpoint).
+from ``cfg.controller``), ``gradient-exact``, ``gradient-iter``, ``lawnmower``, ``random``,
+``greedy`` (expected-information-gain planner), or ``ppo:PATH`` (a stable-baselines3 PPO checkpoint).
 """
 
 from __future__ import annotations
@@ -12,7 +12,8 @@ from .gradient import GradientPolicy
 
 __all__ = ["Policy", "GradientPolicy", "make_policy", "POLICY_NAMES"]
 
-POLICY_NAMES = ("gradient", "gradient-exact", "gradient-iter", "lawnmower", "random", "ppo:PATH")
+POLICY_NAMES = ("gradient", "gradient-exact", "gradient-iter", "lawnmower", "random", "greedy",
+                "ppo:PATH")
 
 
 def make_policy(spec: str, cfg=None) -> Policy:
@@ -32,6 +33,10 @@ def make_policy(spec: str, cfg=None) -> Policy:
         from .lawnmower import LawnmowerPolicy
 
         return LawnmowerPolicy()
+    if name == "greedy":
+        from .greedy import GreedyPolicy
+
+        return GreedyPolicy()
     if name == "random":
         from .random_policy import RandomPolicy
 

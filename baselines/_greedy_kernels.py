@@ -1,0 +1,170 @@
+"""Compiled (numba) inner loop of the greedy expected-information-gain planner.
+
+The plain twin is ``tests/reference_greedy.py``; ``tests/test_greedy.py`` holds the two equal.
+See :mod:`baselines.greedy` for the model.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from csc_env.core.kernels import _bbox
+
+__all__ = ["expected_uncertainty", "plan_footprint_path", "greedy_turn_rates"]
+
+
+@njit(cache=True)
+def expected_uncertainty(log_odds, n, scale, inc_hit, inc_miss, p, q, k_phi):
+    """Expected ``phi`` of one cell after ``n`` more looks (eqs. 1, 4, 5, 6).
+
+    With the map's own belief ``P = 1 / (1 + exp(Q))`` that the cell holds a target, ``k`` of the
+    ``n`` looks are positive with probability ``P Binom(k; n, p) + (1 - P) Binom(k; n, q)``, and
+    the map then reads ``Q' = Q + s (k ln(q/p) + (n - k) ln((1-q)/(1-p)))``, with ``s`` the
+    fusion's factor on a look (``1/N`` for consensus). Returns
+    ``sum_k [P Binom(k; n, p) + (1 - P) Binom(k; n, q)] exp(-k_phi |Q'|)``.
+    """
+    if n == 0:
+        return math.exp(-k_phi * abs(log_odds))
+    prob = 1.0 / (1.0 + math.exp(log_odds))
+    bp = (1.0 - p) ** n  # Binom(0; n, p)
+    bq = (1.0 - q) ** n
+    rp = p / (1.0 - p)
+    rq = q / (1.0 - q)
+    a = scale * inc_hit
+    b = scale * inc_miss
+    total = 0.0
+    for k in range(n + 1):
+        qk = log_odds + k * a + (n - k) * b
+        total += (prob * bp + (1.0 - prob) * bq) * math.exp(-k_phi * abs(qk))
+        f = (n - k) / (k + 1.0)
+        bp *= f * rp
+        bq *= f * rq
+    return total
+
+
+@njit(cache=True, inline="always")
+def _move(x, y, psi, u, step, dt, width, height, reflect):
+    """One step of the unicycle with reflection, exactly as ``kernels.unicycle_step``."""
+    psi = psi + u * dt
+    nxp = x + step * math.cos(psi)
+    nyp = y + step * math.sin(psi)
+    if reflect:
+        for _ in range(2):
+            out_x = nxp < 0.0 or nxp > width
+            out_y = nyp < 0.0 or nyp > height
+            if not (out_x or out_y):
+                break
+            if out_x:
+                psi = math.pi - psi
+            if out_y:
+                psi = -psi
+            nxp = x + step * math.cos(psi)
+            nyp = y + step * math.sin(psi)
+    psi = (psi + math.pi) % (2.0 * math.pi) - math.pi
+    return nxp, nyp, psi
+
+
+@njit(cache=True)
+def plan_footprint_path(x, y, psi, u, n_steps, speed, dt, width, height, reflect, out):
+    """Positions ``out[s] = (x, y)`` after ``s + 1`` steps of constant turn rate ``u``."""
+    step = speed * dt
+    for s in range(n_steps):
+        x, y, psi = _move(x, y, psi, u, step, dt, width, height, reflect)
+        out[s, 0] = x
+        out[s, 1] = y
+
+
+@njit(cache=True)
+def _count_looks(path, n_steps, rect, dx, dy, r, r2, cnt, touched, n_touched):
+    """Add one look to every cell of the team's domain within ``R_s`` of each path point;
+    cells reaching a count of 1 are appended to ``touched``. Returns the new ``n_touched``."""
+    for s in range(n_steps):
+        x = path[s, 0]
+        y = path[s, 1]
+        ix0, ix1 = _bbox(x, rect[0], rect[1], dx, r)
+        iy0, iy1 = _bbox(y, rect[2], rect[3], dy, r)
+        for iy in range(iy0, iy1):
+            ddy = (iy + 0.5) * dy - y
+            for ix in range(ix0, ix1):
+                ddx = (ix + 0.5) * dx - x
+                if ddx * ddx + ddy * ddy <= r2:
+                    if cnt[iy, ix] == 0:
+                        touched[n_touched, 0] = iy
+                        touched[n_touched, 1] = ix
+                        n_touched += 1
+                    cnt[iy, ix] += 1
+    return n_touched
+
+
+@njit(cache=True)
+def greedy_turn_rates(pos, heading, log_odds, map_of_agent, members, n_members, rects,
+                      dx, dy, r2, speed, dt, width, height, reflect, candidates, horizon,
+                      p, q, inc_hit, inc_miss, scale, k_phi, turn_rates, gains):
+    """Every agent's greedy turn rate (see :mod:`baselines.greedy`).
+
+    Teams are planned independently; within a team, agents in index order. Agent ``j`` scores
+    each candidate ``u_c`` by the expected drop of uncertainty over its team's domain,
+    ``sum_cells E[phi | n_prev] - E[phi | n_prev + n_own(u_c)]`` on its own map
+    ``log_odds[b, map_of_agent[j]]``, where ``n_own`` counts the looks of its ``horizon``-step
+    constant-turn path and ``n_prev`` those of the paths already chosen by its teammates;
+    it takes the candidate with the largest score (ties to the earlier candidate).
+
+    Args:
+        pos, heading: ``(B, N, 2)``, ``(B, N)``; log_odds ``(B, M, ny, nx)``.
+        map_of_agent: ``(N,)``; members ``(T, max_team)`` (padded -1); n_members ``(T,)``;
+        rects: ``(T, 4)`` ``[ix0, ix1, iy0, iy1]``.
+        r2: ``R_s ** 2``; speed, dt; width, height (m); reflect: boundary mode.
+        candidates: ``(U,)`` turn rates in the order of preference for ties.
+        horizon: look-ahead steps (>= 1).
+        scale: ``(T,)`` fusion factor on one look.
+        turn_rates: ``(B, N)`` output; gains: ``(B, N, U)`` output (each candidate's score).
+    """
+    nb = pos.shape[0]
+    nt = rects.shape[0]
+    ny = log_odds.shape[2]
+    nx = log_odds.shape[3]
+    nu = candidates.shape[0]
+    r = math.sqrt(r2)
+    cnt_prev = np.zeros((ny, nx), dtype=np.int64)
+    cnt_own = np.zeros((ny, nx), dtype=np.int64)
+    touched_own = np.empty((ny * nx, 2), dtype=np.int64)
+    touched_team = np.empty((ny * nx, 2), dtype=np.int64)
+    paths = np.empty((nu, max(horizon, 1), 2))
+    for b in range(nb):
+        for t in range(nt):
+            rect = rects[t]
+            s = scale[t]
+            n_team = 0
+            for m in range(n_members[t]):
+                j = members[t, m]
+                mp = map_of_agent[j]
+                best = -np.inf
+                best_c = 0
+                for c in range(nu):
+                    path = paths[c]
+                    plan_footprint_path(pos[b, j, 0], pos[b, j, 1], heading[b, j], candidates[c],
+                                        horizon, speed, dt, width, height, reflect, path)
+                    n_own = _count_looks(path, horizon, rect, dx, dy, r, r2, cnt_own,
+                                         touched_own, 0)
+                    g = 0.0
+                    for e in range(n_own):
+                        iy = touched_own[e, 0]
+                        ix = touched_own[e, 1]
+                        qv = log_odds[b, mp, iy, ix]
+                        n0 = cnt_prev[iy, ix]
+                        g += (expected_uncertainty(qv, n0, s, inc_hit, inc_miss, p, q, k_phi)
+                              - expected_uncertainty(qv, n0 + cnt_own[iy, ix], s, inc_hit,
+                                                     inc_miss, p, q, k_phi))
+                        cnt_own[iy, ix] = 0
+                    gains[b, j, c] = g
+                    if g > best:
+                        best = g
+                        best_c = c
+                turn_rates[b, j] = candidates[best_c]
+                n_team = _count_looks(paths[best_c], horizon, rect, dx, dy, r, r2, cnt_prev,
+                                      touched_team, n_team)
+            for e in range(n_team):
+                cnt_prev[touched_team[e, 0], touched_team[e, 1]] = 0
