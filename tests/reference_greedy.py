@@ -1,0 +1,111 @@
+"""Plain (numpy + per-cell Python) twin of the greedy planner in ``baselines/_greedy_kernels.py``.
+
+Written from the model in ``baselines/greedy.py``'s docstring, not from the kernel: footprints
+are boolean masks over the whole grid, paths come from the numpy kinematics
+``csc_env.core.models.unicycle_step``, expectations from ``math.comb``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Optional
+
+import numpy as np
+
+from baselines.base import Policy
+from baselines.gradient import exact_turn_rate
+from baselines.greedy import candidate_turn_rates, look_scale
+from csc_env.core.models import unicycle_step
+
+
+def expected_uncertainty(log_odds: float, n: int, scale: float, p: float, q: float,
+                         k_phi: float) -> float:
+    """``E[phi]`` of a cell of log-odds ``Q`` after ``n`` looks, each adding
+    ``scale ln(q/p)`` (positive) or ``scale ln((1-q)/(1-p))`` (negative)."""
+    prob = 1.0 / (1.0 + math.exp(log_odds))
+    hit, miss = math.log(q / p), math.log((1 - q) / (1 - p))
+    total = 0.0
+    for k in range(n + 1):
+        w = math.comb(n, k) * (prob * p ** k * (1 - p) ** (n - k)
+                               + (1 - prob) * q ** k * (1 - q) ** (n - k))
+        total += w * math.exp(-k_phi * abs(log_odds + scale * (k * hit + (n - k) * miss)))
+    return total
+
+
+def path_of(sim, x: float, y: float, psi: float, u: float, n_steps: int) -> list:
+    """Positions after 1..n_steps steps of constant turn rate ``u``."""
+    pos, heading = np.array([x, y]), np.array(psi)
+    out = []
+    for _ in range(n_steps):
+        pos, heading, _ = unicycle_step(pos, heading, sim.speed, np.array(u), sim.dt,
+                                        sim.cfg.uav.turn_rate_max_rad_s, sim.grid.width,
+                                        sim.grid.height, sim.cfg.uav.boundary)
+        out.append((float(pos[0]), float(pos[1])))
+    return out
+
+
+def look_counts(sim, path: list, team: int) -> np.ndarray:
+    """``(ny, nx)`` looks of a path on the team's domain (cell centres within ``R_s``)."""
+    g = sim.grid
+    xc = (np.arange(g.nx) + 0.5) * g.dx
+    yc = (np.arange(g.ny) + 0.5) * g.dy
+    ix0, ix1, iy0, iy1 = sim.layout.rects[team]
+    domain = np.zeros((g.ny, g.nx), dtype=bool)
+    domain[iy0:iy1, ix0:ix1] = True
+    counts = np.zeros((g.ny, g.nx), dtype=np.int64)
+    for x, y in path:
+        d2 = (xc[None, :] - x) ** 2 + (yc[:, None] - y) ** 2
+        counts += (d2 <= sim.footprint_radius ** 2) & domain
+    return counts
+
+
+def greedy_reference(sim, horizon: int, n_turns: int):
+    """``(turn_rates (B, N), gains (B, N, U))`` of every agent, planned team by team, agents in
+    index order, each counting its lower-index teammates' chosen paths."""
+    cand = candidate_turn_rates(n_turns, sim.cfg.uav.turn_rate_max_rad_s)
+    horizon = max(1, min(horizon, sim.n_steps - sim.k))
+    scale = look_scale(sim)
+    B, N = sim.batch, sim.n_agents
+    u = np.zeros((B, N))
+    gains = np.zeros((B, N, len(cand)))
+    for b in range(B):
+        for t in range(sim.n_teams):
+            prev = np.zeros((sim.grid.ny, sim.grid.nx), dtype=np.int64)
+            for j in np.flatnonzero(sim.layout.team_of_agent == t):
+                qmap = sim.log_odds[b, sim.map_of_agent[j]]
+                counts_of = []
+                for c, uc in enumerate(cand):
+                    path = path_of(sim, *sim.pos[b, j], sim.heading[b, j], uc, horizon)
+                    own = look_counts(sim, path, t)
+                    counts_of.append(own)
+                    g = 0.0
+                    for iy, ix in zip(*np.nonzero(own)):
+                        e0 = expected_uncertainty(qmap[iy, ix], prev[iy, ix], scale[t],
+                                                  sim.p, sim.q, sim.k_phi)
+                        e1 = expected_uncertainty(qmap[iy, ix], prev[iy, ix] + own[iy, ix],
+                                                  scale[t], sim.p, sim.q, sim.k_phi)
+                        g += e0 - e1
+                    gains[b, j, c] = g
+                best = int(np.argmax(gains[b, j]))  # first maximum: ties to the earlier candidate
+                u[b, j] = cand[best]
+                prev += counts_of[best]
+    return u, gains
+
+
+class ReferenceGreedyPolicy(Policy):
+    """The twin as a policy (same fallback as :class:`baselines.greedy.GreedyPolicy`)."""
+
+    name = "greedy-reference"
+
+    def __init__(self, horizon: int = 4, n_turns: int = 5):
+        self.horizon, self.n_turns = horizon, n_turns
+
+    def act(self, sim, obs: Optional[np.ndarray] = None) -> np.ndarray:
+        u, gains = greedy_reference(sim, self.horizon, self.n_turns)
+        lost = (gains == 0.0).all(axis=-1)
+        if lost.any():
+            _, centroid = sim.voronoi_moments()
+            turn = exact_turn_rate(sim.pos, sim.heading, centroid, sim.dt,
+                                   sim.cfg.uav.turn_rate_max_rad_s)
+            u[lost] = turn[lost]
+        return u
