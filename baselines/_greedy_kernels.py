@@ -13,7 +13,11 @@ from numba import njit
 
 from csc_env.core.kernels import _bbox
 
-__all__ = ["expected_uncertainty", "plan_footprint_path", "greedy_turn_rates"]
+__all__ = ["expected_uncertainty", "plan_footprint_path", "greedy_turn_rates", "TIE_RTOL"]
+
+#: Scores within this relative distance of the best so far are ties (kept by the earlier
+#: candidate): equal look sets summed in another order differ by rounding only.
+TIE_RTOL = 1e-9
 
 
 @njit(cache=True)
@@ -33,15 +37,29 @@ def expected_uncertainty(log_odds, n, scale, inc_hit, inc_miss, p, q, k_phi):
     bq = (1.0 - q) ** n
     rp = p / (1.0 - p)
     rq = q / (1.0 - q)
-    a = scale * inc_hit
-    b = scale * inc_miss
+    # Q_k = Q_0 + k c falls with k (c = s (ln(q/p) - ln((1-q)/(1-p))) < 0): phi_k is a geometric
+    # sequence on each side of Q = 0, so two exponentials per cell instead of n + 1
+    c = scale * (inc_hit - inc_miss)
+    qk = log_odds + n * scale * inc_miss
+    e = math.exp(-k_phi * abs(qk))
+    ratio_pos = math.exp(-k_phi * c)  # phi_{k+1} / phi_k while Q_{k+1} >= 0
+    ratio_neg = math.exp(k_phi * c)  # while Q_k < 0
+    positive = qk >= 0.0
     total = 0.0
     for k in range(n + 1):
-        qk = log_odds + k * a + (n - k) * b
-        total += (prob * bp + (1.0 - prob) * bq) * math.exp(-k_phi * abs(qk))
+        total += (prob * bp + (1.0 - prob) * bq) * e
         f = (n - k) / (k + 1.0)
         bp *= f * rp
         bq *= f * rq
+        qk += c
+        if positive:
+            if qk >= 0.0:
+                e *= ratio_pos
+            else:
+                positive = False
+                e = math.exp(k_phi * qk)
+        else:
+            e *= ratio_neg
     return total
 
 
@@ -110,7 +128,8 @@ def greedy_turn_rates(pos, heading, log_odds, map_of_agent, members, n_members, 
     ``sum_cells E[phi | n_prev] - E[phi | n_prev + n_own(u_c)]`` on its own map
     ``log_odds[b, map_of_agent[j]]``, where ``n_own`` counts the looks of its ``horizon``-step
     constant-turn path and ``n_prev`` those of the paths already chosen by its teammates;
-    it takes the candidate with the largest score (ties to the earlier candidate).
+    it takes the candidate with the largest score (ties, within ``TIE_RTOL``, to the earlier
+    candidate).
 
     Args:
         pos, heading: ``(B, N, 2)``, ``(B, N)``; log_odds ``(B, M, ny, nx)``.
@@ -133,7 +152,10 @@ def greedy_turn_rates(pos, heading, log_odds, map_of_agent, members, n_members, 
     touched_own = np.empty((ny * nx, 2), dtype=np.int64)
     touched_team = np.empty((ny * nx, 2), dtype=np.int64)
     paths = np.empty((nu, max(horizon, 1), 2))
+    base = np.empty((ny, nx))
+    stamp = np.empty((ny, nx), dtype=np.int64)
     for b in range(nb):
+        stamp[:] = -1
         for t in range(nt):
             rect = rects[t]
             s = scale[t]
@@ -155,12 +177,17 @@ def greedy_turn_rates(pos, heading, log_odds, map_of_agent, members, n_members, 
                         ix = touched_own[e, 1]
                         qv = log_odds[b, mp, iy, ix]
                         n0 = cnt_prev[iy, ix]
-                        g += (expected_uncertainty(qv, n0, s, inc_hit, inc_miss, p, q, k_phi)
-                              - expected_uncertainty(qv, n0 + cnt_own[iy, ix], s, inc_hit,
-                                                     inc_miss, p, q, k_phi))
+                        if stamp[iy, ix] != j:  # E[phi | n_prev] once per agent and cell
+                            stamp[iy, ix] = j
+                            base[iy, ix] = expected_uncertainty(qv, n0, s, inc_hit, inc_miss,
+                                                                p, q, k_phi)
+                        g += base[iy, ix] - expected_uncertainty(qv, n0 + cnt_own[iy, ix], s,
+                                                                 inc_hit, inc_miss, p, q, k_phi)
                         cnt_own[iy, ix] = 0
                     gains[b, j, c] = g
-                    if g > best:
+                    # equal footprints give equal scores up to rounding: those are ties, kept
+                    # by the earlier (straighter) candidate
+                    if c == 0 or g > best + TIE_RTOL * abs(best):
                         best = g
                         best_c = c
                 turn_rates[b, j] = candidates[best_c]

@@ -14,6 +14,7 @@ import numpy as np
 
 from baselines.base import Policy
 from baselines.gradient import exact_turn_rate
+from baselines._greedy_kernels import TIE_RTOL
 from baselines.greedy import candidate_turn_rates, look_scale
 from csc_env.core.models import unicycle_step
 
@@ -86,7 +87,11 @@ def greedy_reference(sim, horizon: int, n_turns: int):
                                                   scale[t], sim.p, sim.q, sim.k_phi)
                         g += e0 - e1
                     gains[b, j, c] = g
-                best = int(np.argmax(gains[b, j]))  # first maximum: ties to the earlier candidate
+                best = 0  # ties (within TIE_RTOL of the best so far) to the earlier candidate
+                for c in range(1, len(cand)):
+                    if gains[b, j, c] > gains[b, j, best] * (1 + np.sign(gains[b, j, best])
+                                                             * TIE_RTOL):
+                        best = c
                 u[b, j] = cand[best]
                 prev += counts_of[best]
     return u, gains

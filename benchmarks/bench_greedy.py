@@ -1,0 +1,78 @@
+"""Milliseconds per paper mission with the greedy planner, against the gradient controller.
+
+Target (issue 12): a segregated paper mission (54 UAVs, 200 x 200 cells, 120 steps) within 1 s
+on one core. Runs on one core (numba and BLAS threads pinned to 1 before import), after a
+warm-up mission that compiles (or loads) the kernels; reports the median over ``--repeats``
+missions flown alone, the split between the planner (``policy.act``) and the core's ``step``,
+and the gradient controller's time in the same run (the ratio is what survives a loaded machine).
+
+Usage::
+
+    python benchmarks/bench_greedy.py                       # paper.yaml, 5 repeats
+    python benchmarks/bench_greedy.py --horizon 6 --n-turns 7 --no-segregation
+"""
+
+from __future__ import annotations
+
+import os
+
+for _v in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
+
+import argparse  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+
+def fly(cfg, policy, segregated, seed):
+    """One mission; returns (total s, policy s, step s, f2)."""
+    from csc_env.core import Simulation
+
+    t0 = time.perf_counter()
+    sim = Simulation(cfg, batch=1, segregated=segregated, record=True)
+    sim.reset(world_seeds=[seed], sensor_seeds=[seed])
+    policy.reset(sim, seed=0)
+    t_pol = t_step = 0.0
+    while not sim.done:
+        a = time.perf_counter()
+        u = policy.act(sim)
+        b = time.perf_counter()
+        sim.step(u)
+        t_pol += b - a
+        t_step += time.perf_counter() - b
+    return time.perf_counter() - t0, t_pol, t_step, sim.metrics(0).f2
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--config", default="configs/paper.yaml")
+    ap.add_argument("--horizon", type=int, default=4)
+    ap.add_argument("--n-turns", type=int, default=5)
+    ap.add_argument("--repeats", type=int, default=5, help="missions flown per policy")
+    ap.add_argument("--no-segregation", action="store_true")
+    args = ap.parse_args(argv)
+
+    from baselines import make_policy
+    from baselines.greedy import GreedyPolicy
+    from csc_env.config import load_config
+
+    cfg = load_config(args.config)
+    seg = not args.no_segregation
+    policies = {"greedy": GreedyPolicy(args.horizon, args.n_turns),
+                "gradient": make_policy("gradient", cfg)}
+    print(f"{args.config}, segregated={seg}, greedy horizon={args.horizon} "
+          f"n_turns={args.n_turns}, one core, median of {args.repeats} missions")
+    rows = {}
+    for name, pol in policies.items():
+        fly(cfg, pol, seg, 10_000)  # warm-up: compile or load the kernels
+        runs = np.array([fly(cfg, pol, seg, 1000 + r)[:3] for r in range(args.repeats)])
+        tot, act, step = np.median(runs, axis=0) * 1e3
+        rows[name] = tot
+        print(f"{name:9s} {tot:8.1f} ms/mission  (act {act:7.1f} ms, step {step:6.1f} ms)")
+    print(f"greedy / gradient: {rows['greedy'] / rows['gradient']:.1f}x")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
