@@ -33,17 +33,23 @@ def expected_uncertainty(log_odds, n, scale, inc_hit, inc_miss, p, q, k_phi):
     if n == 0:
         return math.exp(-k_phi * abs(log_odds))
     prob = 1.0 / (1.0 + math.exp(log_odds))
-    bp = (1.0 - p) ** n  # Binom(0; n, p)
-    bq = (1.0 - q) ** n
-    rp = p / (1.0 - p)
-    rq = q / (1.0 - q)
-    # Q_k = Q_0 + k c falls with k (c = s (ln(q/p) - ln((1-q)/(1-p))) < 0): phi_k is a geometric
-    # sequence on each side of Q = 0, so two exponentials per cell instead of n + 1
     c = scale * (inc_hit - inc_miss)
-    qk = log_odds + n * scale * inc_miss
+    return _expected(log_odds, prob, n, scale * inc_miss, c, k_phi, (1.0 - p) ** n,
+                     (1.0 - q) ** n, p / (1.0 - p), q / (1.0 - q), math.exp(-k_phi * c),
+                     math.exp(k_phi * c))
+
+
+@njit(cache=True, inline="always")
+def _expected(log_odds, prob, n, v_miss, c, k_phi, bp, bq, rp, rq, ratio_pos, ratio_neg):
+    """:func:`expected_uncertainty` with its constants precomputed: ``v_miss = s ln((1-q)/(1-p))``,
+    ``c = s (ln(q/p) - ln((1-q)/(1-p)))``, ``bp = (1-p)^n``, ``bq = (1-q)^n``,
+    ``rp = p/(1-p)``, ``rq = q/(1-q)``, ``ratio_pos = exp(-k_phi c)``, ``ratio_neg = exp(k_phi c)``.
+
+    ``Q_k = Q + n v_miss + k c`` falls with ``k`` (``c < 0``), so ``phi_k`` is a geometric
+    sequence on each side of ``Q = 0``: at most two exponentials per cell instead of ``n + 1``.
+    """
+    qk = log_odds + n * v_miss
     e = math.exp(-k_phi * abs(qk))
-    ratio_pos = math.exp(-k_phi * c)  # phi_{k+1} / phi_k while Q_{k+1} >= 0
-    ratio_neg = math.exp(k_phi * c)  # while Q_k < 0
     positive = qk >= 0.0
     total = 0.0
     for k in range(n + 1):
@@ -152,13 +158,28 @@ def greedy_turn_rates(pos, heading, log_odds, map_of_agent, members, n_members, 
     touched_own = np.empty((ny * nx, 2), dtype=np.int64)
     touched_team = np.empty((ny * nx, 2), dtype=np.int64)
     paths = np.empty((nu, max(horizon, 1), 2))
-    base = np.empty((ny, nx))
+    cache = np.empty((ny, nx, max(horizon, 1) + 1))
+    cell_prob = np.empty((ny, nx))
+    # (1-p)^n, (1-q)^n up to the most looks a cell can get from one team's paths
+    n_max = members.shape[1] * horizon + 1
+    pow_p = np.empty(n_max + 1)
+    pow_q = np.empty(n_max + 1)
+    pow_p[0] = 1.0
+    pow_q[0] = 1.0
+    for n in range(1, n_max + 1):
+        pow_p[n] = pow_p[n - 1] * (1.0 - p)
+        pow_q[n] = pow_q[n - 1] * (1.0 - q)
+    rp = p / (1.0 - p)
+    rq = q / (1.0 - q)
     stamp = np.empty((ny, nx), dtype=np.int64)
     for b in range(nb):
         stamp[:] = -1
         for t in range(nt):
             rect = rects[t]
-            s = scale[t]
+            v_miss = scale[t] * inc_miss
+            c_slope = scale[t] * (inc_hit - inc_miss)
+            ratio_pos = math.exp(-k_phi * c_slope)
+            ratio_neg = math.exp(k_phi * c_slope)
             n_team = 0
             for m in range(n_members[t]):
                 j = members[t, m]
@@ -175,14 +196,28 @@ def greedy_turn_rates(pos, heading, log_odds, map_of_agent, members, n_members, 
                     for e in range(n_own):
                         iy = touched_own[e, 0]
                         ix = touched_own[e, 1]
-                        qv = log_odds[b, mp, iy, ix]
-                        n0 = cnt_prev[iy, ix]
-                        if stamp[iy, ix] != j:  # E[phi | n_prev] once per agent and cell
+                        n_add = cnt_own[iy, ix]
+                        # E[phi | n_prev + m] once per agent, cell and m: the candidates'
+                        # footprints overlap
+                        if stamp[iy, ix] != j:
                             stamp[iy, ix] = j
-                            base[iy, ix] = expected_uncertainty(qv, n0, s, inc_hit, inc_miss,
-                                                                p, q, k_phi)
-                        g += base[iy, ix] - expected_uncertainty(qv, n0 + cnt_own[iy, ix], s,
-                                                                 inc_hit, inc_miss, p, q, k_phi)
+                            qv = log_odds[b, mp, iy, ix]
+                            prob = 1.0 / (1.0 + math.exp(qv))
+                            cell_prob[iy, ix] = prob
+                            n0 = cnt_prev[iy, ix]
+                            cache[iy, ix, 0] = _expected(qv, prob, n0, v_miss, c_slope, k_phi,
+                                                         pow_p[n0], pow_q[n0], rp, rq,
+                                                         ratio_pos, ratio_neg)
+                            for mm in range(1, horizon + 1):
+                                cache[iy, ix, mm] = -1.0
+                        e = cache[iy, ix, n_add]
+                        if e < 0.0:
+                            n1 = cnt_prev[iy, ix] + n_add
+                            e = _expected(log_odds[b, mp, iy, ix], cell_prob[iy, ix], n1, v_miss,
+                                          c_slope, k_phi, pow_p[n1], pow_q[n1], rp, rq,
+                                          ratio_pos, ratio_neg)
+                            cache[iy, ix, n_add] = e
+                        g += cache[iy, ix, 0] - e
                         cnt_own[iy, ix] = 0
                     gains[b, j, c] = g
                     # equal footprints give equal scores up to rounding: those are ties, kept
