@@ -92,11 +92,11 @@ def _move(x, y, psi, u, step, dt, width, height, reflect):
 
 
 @njit(cache=True)
-def plan_footprint_path(x, y, psi, u, n_steps, speed, dt, width, height, reflect, out):
-    """Positions ``out[s] = (x, y)`` after ``s + 1`` steps of constant turn rate ``u``."""
+def plan_footprint_path(x, y, psi, plan, n_steps, speed, dt, width, height, reflect, out):
+    """Positions ``out[s] = (x, y)`` after ``s + 1`` steps of turn rates ``plan[0..s]``."""
     step = speed * dt
     for s in range(n_steps):
-        x, y, psi = _move(x, y, psi, u, step, dt, width, height, reflect)
+        x, y, psi = _move(x, y, psi, plan[s], step, dt, width, height, reflect)
         out[s, 0] = x
         out[s, 1] = y
 
@@ -125,15 +125,15 @@ def _count_looks(path, n_steps, rect, dx, dy, r, r2, cnt, touched, n_touched):
 
 @njit(cache=True)
 def greedy_turn_rates(pos, heading, log_odds, map_of_agent, members, n_members, rects,
-                      dx, dy, r2, speed, dt, width, height, reflect, candidates, horizon,
+                      dx, dy, r2, speed, dt, width, height, reflect, plans, horizon,
                       p, q, inc_hit, inc_miss, scale, k_phi, turn_rates, gains):
     """Every agent's greedy turn rate (see :mod:`baselines.greedy`).
 
     Teams are planned independently; within a team, agents in index order. Agent ``j`` scores
-    each candidate ``u_c`` by the expected drop of uncertainty over its team's domain,
-    ``sum_cells E[phi | n_prev] - E[phi | n_prev + n_own(u_c)]`` on its own map
+    each candidate plan ``c`` (a turn-rate sequence) by the expected drop of uncertainty over
+    its team's domain, ``sum_cells E[phi | n_prev] - E[phi | n_prev + n_own(c)]`` on its map
     ``log_odds[b, map_of_agent[j]]``, where ``n_own`` counts the looks of its ``horizon``-step
-    constant-turn path and ``n_prev`` those of the paths already chosen by its teammates;
+    path and ``n_prev`` those of the paths already chosen by its teammates;
     it takes the candidate with the largest score (ties, within ``TIE_RTOL``, to the earlier
     candidate).
 
@@ -142,8 +142,9 @@ def greedy_turn_rates(pos, heading, log_odds, map_of_agent, members, n_members, 
         map_of_agent: ``(N,)``; members ``(T, max_team)`` (padded -1); n_members ``(T,)``;
         rects: ``(T, 4)`` ``[ix0, ix1, iy0, iy1]``.
         r2: ``R_s ** 2``; speed, dt; width, height (m); reflect: boundary mode.
-        candidates: ``(U,)`` turn rates in the order of preference for ties.
-        horizon: look-ahead steps (>= 1).
+        plans: ``(U, H)`` candidate turn-rate sequences (rad/s, within ``psi_dot_max``), in the
+            order of preference for ties; the agent flies ``plans[c, 0]`` of the best.
+        horizon: look-ahead steps (``1 <= horizon <= H``).
         scale: ``(T,)`` fusion factor on one look.
         turn_rates: ``(B, N)`` output; gains: ``(B, N, U)`` output (each candidate's score).
     """
@@ -151,7 +152,7 @@ def greedy_turn_rates(pos, heading, log_odds, map_of_agent, members, n_members, 
     nt = rects.shape[0]
     ny = log_odds.shape[2]
     nx = log_odds.shape[3]
-    nu = candidates.shape[0]
+    nu = plans.shape[0]
     r = math.sqrt(r2)
     cnt_prev = np.zeros((ny, nx), dtype=np.int64)
     cnt_own = np.zeros((ny, nx), dtype=np.int64)
@@ -188,7 +189,7 @@ def greedy_turn_rates(pos, heading, log_odds, map_of_agent, members, n_members, 
                 best_c = 0
                 for c in range(nu):
                     path = paths[c]
-                    plan_footprint_path(pos[b, j, 0], pos[b, j, 1], heading[b, j], candidates[c],
+                    plan_footprint_path(pos[b, j, 0], pos[b, j, 1], heading[b, j], plans[c],
                                         horizon, speed, dt, width, height, reflect, path)
                     n_own = _count_looks(path, horizon, rect, dx, dy, r, r2, cnt_own,
                                          touched_own, 0)
@@ -225,7 +226,7 @@ def greedy_turn_rates(pos, heading, log_odds, map_of_agent, members, n_members, 
                     if c == 0 or g > best + TIE_RTOL * abs(best):
                         best = g
                         best_c = c
-                turn_rates[b, j] = candidates[best_c]
+                turn_rates[b, j] = plans[best_c, 0]
                 n_team = _count_looks(paths[best_c], horizon, rect, dx, dy, r, r2, cnt_prev,
                                       touched_team, n_team)
             for e in range(n_team):

@@ -41,7 +41,11 @@ from . import _greedy_kernels as kern
 from .base import Policy
 from .gradient import exact_turn_rate
 
-__all__ = ["GreedyPolicy", "candidate_turn_rates", "look_scale"]
+__all__ = ["GreedyPolicy", "candidate_turn_rates", "candidate_plans", "look_scale", "PATH_SHAPES"]
+
+#: Candidate path families: ``constant`` (each turn rate held over the look-ahead) and
+#: ``turn-straight`` (those, plus each non-zero rate held for 1 .. horizon - 1 steps, then straight).
+PATH_SHAPES = ("constant", "turn-straight")
 
 
 def candidate_turn_rates(n_turns: int, turn_rate_max: float) -> np.ndarray:
@@ -56,6 +60,26 @@ def candidate_turn_rates(n_turns: int, turn_rate_max: float) -> np.ndarray:
     order = np.argsort(np.abs(np.arange(n_turns) - n_turns // 2) * 2
                        - (np.arange(n_turns) < n_turns // 2), kind="stable")
     return grid[order]
+
+
+def candidate_plans(n_turns: int, horizon: int, turn_rate_max: float,
+                    shape: str = "constant") -> np.ndarray:
+    """``(U, horizon)`` candidate turn-rate sequences, in the order ties are broken in.
+
+    ``constant``: the ``n_turns`` rates of :func:`candidate_turn_rates`, each held; ``turn-straight``
+    adds, for ``m = 1 .. horizon - 1`` and each non-zero rate, ``m`` steps of it then straight.
+    """
+    if shape not in PATH_SHAPES:
+        raise ValueError(f"greedy: paths must be one of {', '.join(PATH_SHAPES)}, got {shape!r}")
+    rates = candidate_turn_rates(n_turns, turn_rate_max)
+    plans = [np.full(horizon, u) for u in rates]
+    if shape == "turn-straight":
+        for m in range(1, horizon):
+            for u in rates[rates != 0.0]:
+                plan = np.zeros(horizon)
+                plan[:m] = u
+                plans.append(plan)
+    return np.array(plans).reshape(len(plans), horizon)
 
 
 def look_scale(sim: Simulation) -> np.ndarray:
@@ -74,31 +98,37 @@ class GreedyPolicy(Policy):
         n_turns: number of constant turn rates tried (odd, >= 1).
         fallback: ``"centroid"`` (turn toward the Voronoi centroid when no candidate reaches the
             team's domain) or ``"straight"`` (fly straight then).
+        paths: candidate path family, one of :data:`PATH_SHAPES`.
 
-    Attributes after :meth:`act`: ``last_gains (B, N, n_turns)`` each candidate's score, in the
-    order of :attr:`candidates`.
+    Attributes after :meth:`act`: ``last_gains (B, N, U)`` each candidate's score, in the
+    order of :meth:`plans`.
     """
 
     name = "greedy"
     uses_observations = False
 
-    def __init__(self, horizon: int = 4, n_turns: int = 5, fallback: str = "centroid"):
+    def __init__(self, horizon: int = 4, n_turns: int = 5, fallback: str = "centroid",
+                 paths: str = "constant"):
         if int(horizon) != horizon or horizon < 1:
             raise ValueError(f"greedy: horizon must be an integer >= 1, got {horizon}")
-        candidate_turn_rates(n_turns, 1.0)  # validates n_turns
+        candidate_plans(n_turns, 1, 1.0, paths)  # validates n_turns and paths
         if fallback not in ("centroid", "straight"):
             raise ValueError(f"greedy: fallback must be 'centroid' or 'straight', got {fallback!r}")
         self.horizon = int(horizon)
         self.n_turns = int(n_turns)
         self.fallback = fallback
+        self.paths = paths
         self.last_gains: Optional[np.ndarray] = None
 
-    def candidates(self, sim: Simulation) -> np.ndarray:
-        return candidate_turn_rates(self.n_turns, sim.cfg.uav.turn_rate_max_rad_s)
+    def plans(self, sim: Simulation) -> np.ndarray:
+        """``(U, h)`` the candidate plans of this step (``h``: the horizon, cut at ``t_f``)."""
+        horizon = max(1, min(self.horizon, sim.n_steps - sim.k))
+        return candidate_plans(self.n_turns, self.horizon, sim.cfg.uav.turn_rate_max_rad_s,
+                               self.paths)[:, :horizon]
 
     def act(self, sim: Simulation, obs: Optional[np.ndarray] = None) -> np.ndarray:
-        cand = self.candidates(sim)
-        horizon = max(1, min(self.horizon, sim.n_steps - sim.k))
+        cand = np.ascontiguousarray(self.plans(sim))
+        horizon = cand.shape[1]
         B, N = sim.batch, sim.n_agents
         u = np.empty((B, N))
         gains = np.empty((B, N, len(cand)))

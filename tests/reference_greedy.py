@@ -15,7 +15,7 @@ import numpy as np
 from baselines.base import Policy
 from baselines.gradient import exact_turn_rate
 from baselines._greedy_kernels import TIE_RTOL
-from baselines.greedy import candidate_turn_rates, look_scale
+from baselines.greedy import candidate_plans, look_scale
 from csc_env.core.models import unicycle_step
 
 
@@ -33,11 +33,11 @@ def expected_uncertainty(log_odds: float, n: int, scale: float, p: float, q: flo
     return total
 
 
-def path_of(sim, x: float, y: float, psi: float, u: float, n_steps: int) -> list:
-    """Positions after 1..n_steps steps of constant turn rate ``u``."""
+def path_of(sim, x: float, y: float, psi: float, plan) -> list:
+    """Positions after each step of the turn rates ``plan``."""
     pos, heading = np.array([x, y]), np.array(psi)
     out = []
-    for _ in range(n_steps):
+    for u in plan:
         pos, heading, _ = unicycle_step(pos, heading, sim.speed, np.array(u), sim.dt,
                                         sim.cfg.uav.turn_rate_max_rad_s, sim.grid.width,
                                         sim.grid.height, sim.cfg.uav.boundary)
@@ -60,11 +60,11 @@ def look_counts(sim, path: list, team: int) -> np.ndarray:
     return counts
 
 
-def greedy_reference(sim, horizon: int, n_turns: int):
+def greedy_reference(sim, horizon: int, n_turns: int, paths: str = "constant"):
     """``(turn_rates (B, N), gains (B, N, U))`` of every agent, planned team by team, agents in
     index order, each counting its lower-index teammates' chosen paths."""
-    cand = candidate_turn_rates(n_turns, sim.cfg.uav.turn_rate_max_rad_s)
-    horizon = max(1, min(horizon, sim.n_steps - sim.k))
+    h = max(1, min(horizon, sim.n_steps - sim.k))  # the look-ahead stops at t_f
+    cand = candidate_plans(n_turns, horizon, sim.cfg.uav.turn_rate_max_rad_s, paths)[:, :h]
     scale = look_scale(sim)
     B, N = sim.batch, sim.n_agents
     u = np.zeros((B, N))
@@ -76,7 +76,7 @@ def greedy_reference(sim, horizon: int, n_turns: int):
                 qmap = sim.log_odds[b, sim.map_of_agent[j]]
                 counts_of = []
                 for c, uc in enumerate(cand):
-                    path = path_of(sim, *sim.pos[b, j], sim.heading[b, j], uc, horizon)
+                    path = path_of(sim, *sim.pos[b, j], sim.heading[b, j], uc)
                     own = look_counts(sim, path, t)
                     counts_of.append(own)
                     g = 0.0
@@ -92,7 +92,7 @@ def greedy_reference(sim, horizon: int, n_turns: int):
                     if gains[b, j, c] > gains[b, j, best] * (1 + np.sign(gains[b, j, best])
                                                              * TIE_RTOL):
                         best = c
-                u[b, j] = cand[best]
+                u[b, j] = cand[best, 0]
                 prev += counts_of[best]
     return u, gains
 
@@ -102,11 +102,11 @@ class ReferenceGreedyPolicy(Policy):
 
     name = "greedy-reference"
 
-    def __init__(self, horizon: int = 4, n_turns: int = 5):
-        self.horizon, self.n_turns = horizon, n_turns
+    def __init__(self, horizon: int = 4, n_turns: int = 5, paths: str = "constant"):
+        self.horizon, self.n_turns, self.paths = horizon, n_turns, paths
 
     def act(self, sim, obs: Optional[np.ndarray] = None) -> np.ndarray:
-        u, gains = greedy_reference(sim, self.horizon, self.n_turns)
+        u, gains = greedy_reference(sim, self.horizon, self.n_turns, self.paths)
         lost = (gains == 0.0).all(axis=-1)
         if lost.any():
             _, centroid = sim.voronoi_moments()

@@ -12,7 +12,7 @@ import pytest
 
 from baselines import POLICY_NAMES, make_policy
 from baselines import _greedy_kernels as kern
-from baselines.greedy import GreedyPolicy, candidate_turn_rates
+from baselines.greedy import GreedyPolicy, candidate_plans, candidate_turn_rates
 from csc_env.config import load_config
 from csc_env.core import Simulation
 from csc_env.mission import run_missions
@@ -66,7 +66,14 @@ def test_candidates_straightest_first():
     np.testing.assert_allclose(candidate_turn_rates(3, 0.3), [0.0, -0.3, 0.3])
 
 
-@pytest.mark.parametrize("kwargs, field", [({"horizon": 0}, "horizon"), ({"n_turns": 4}, "n_turns"),
+def test_turn_straight_plans():
+    np.testing.assert_allclose(candidate_plans(3, 3, 0.3, "turn-straight"),
+                               [[0, 0, 0], [-0.3, -0.3, -0.3], [0.3, 0.3, 0.3],
+                                [-0.3, 0, 0], [0.3, 0, 0], [-0.3, -0.3, 0], [0.3, 0.3, 0]])
+    np.testing.assert_allclose(candidate_plans(3, 2, 0.3), [[0, 0], [-0.3, -0.3], [0.3, 0.3]])
+
+
+@pytest.mark.parametrize("kwargs, field", [({"paths": "spiral"}, "paths"), ({"horizon": 0}, "horizon"), ({"n_turns": 4}, "n_turns"),
                                            ({"n_turns": 0}, "n_turns"),
                                            ({"fallback": "x"}, "fallback")])
 def test_bad_arguments(kwargs, field):
@@ -152,19 +159,21 @@ def randomise(sim, rng):
     {"uav.boundary": "none"},
     {"mission.design.team_sizes": [4, 3, 1, 2]},
 ])
-@pytest.mark.parametrize("horizon, n_turns", [(4, 5), (1, 3), (7, 9)])
-def test_actions_equal_twin_on_random_maps(overrides, horizon, n_turns):
+@pytest.mark.parametrize("horizon, n_turns, paths", [(4, 5, "constant"), (1, 3, "constant"),
+                                                     (7, 9, "constant"),
+                                                     (5, 3, "turn-straight")])
+def test_actions_equal_twin_on_random_maps(overrides, horizon, n_turns, paths):
     cfg = small(**overrides)
-    rng = np.random.default_rng(hash((horizon, n_turns, str(overrides))) % 2**32)
+    rng = np.random.default_rng([horizon, n_turns, len(paths), len(str(overrides))])
     for segregated in (True, False):
         sim = Simulation(cfg, batch=2, segregated=segregated)
         sim.reset(world_seeds=[3, 4])
         for _ in range(3):
             randomise(sim, rng)
             sim.k = int(rng.integers(0, sim.n_steps))
-            pol = GreedyPolicy(horizon, n_turns)
+            pol = GreedyPolicy(horizon, n_turns, paths=paths)
             u = pol.act(sim)
-            u_ref, g_ref = greedy_reference(sim, horizon, n_turns)
+            u_ref, g_ref = greedy_reference(sim, horizon, n_turns, paths)
             np.testing.assert_allclose(pol.last_gains, g_ref, rtol=1e-9, atol=1e-12)
             lost = (g_ref == 0.0).all(axis=-1)
             np.testing.assert_array_equal(u[~lost], u_ref[~lost])
@@ -180,14 +189,15 @@ def test_horizon_truncated_at_the_end_of_the_mission():
     np.testing.assert_array_equal(a.last_gains, b.last_gains)
 
 
-@pytest.mark.parametrize("overrides, segregated", [({}, True), ({}, False),
-                                                   ({"fusion.mode": "none"}, True),
-                                                   ({"mission.duration_s": 25.0}, True)])
-def test_missions_equal_twin(overrides, segregated):
+@pytest.mark.parametrize("overrides, segregated, kwargs", [
+    ({}, True, {}), ({}, False, {}), ({"fusion.mode": "none"}, True, {}),
+    ({"mission.duration_s": 25.0}, True, {"horizon": 6, "paths": "turn-straight"})])
+def test_missions_equal_twin(overrides, segregated, kwargs):
     cfg = small(**overrides)
     seeds = [11, 12]
-    fast = run_missions(cfg, GreedyPolicy(), world_seeds=seeds, segregated=segregated)
-    slow = run_missions(cfg, ReferenceGreedyPolicy(), world_seeds=seeds, segregated=segregated)
+    fast = run_missions(cfg, GreedyPolicy(**kwargs), world_seeds=seeds, segregated=segregated)
+    slow = run_missions(cfg, ReferenceGreedyPolicy(**kwargs), world_seeds=seeds,
+                        segregated=segregated)
     np.testing.assert_array_equal(fast.paths, slow.paths)
     for m_fast, m_slow in zip(fast.metrics, slow.metrics):
         assert m_fast.f2 == m_slow.f2
