@@ -107,7 +107,7 @@ class GreedyPolicy(Policy):
     name = "greedy"
     uses_observations = False
 
-    def __init__(self, horizon: int = 4, n_turns: int = 5, fallback: str = "centroid",
+    def __init__(self, horizon: int = 6, n_turns: int = 5, fallback: str = "centroid",
                  paths: str = "constant"):
         if int(horizon) != horizon or horizon < 1:
             raise ValueError(f"greedy: horizon must be an integer >= 1, got {horizon}")

@@ -102,7 +102,7 @@ class ReferenceGreedyPolicy(Policy):
 
     name = "greedy-reference"
 
-    def __init__(self, horizon: int = 4, n_turns: int = 5, paths: str = "constant"):
+    def __init__(self, horizon: int = 6, n_turns: int = 5, paths: str = "constant"):
         self.horizon, self.n_turns, self.paths = horizon, n_turns, paths
 
     def act(self, sim, obs: Optional[np.ndarray] = None) -> np.ndarray:
