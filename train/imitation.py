@@ -1,0 +1,249 @@
+"""Behaviour cloning (with DAgger rounds) of a scripted teacher into an SB3 PPO checkpoint.
+
+The teacher (default ``greedy``, :class:`baselines.greedy.GreedyPolicy`) flies missions on
+training worlds (``csc_env.core.episode_seeds``, all ``>= 2**31``: never the evaluation worlds
+0..29 nor the tuning worlds 1000..1029). Every agent-step records the agent's observation exactly
+as :class:`train.sb3_policy.SB3Policy` builds it (the training config's ``env.obs_window`` /
+``env.obs_coarse`` on whatever region is flown, normalised by the flown config's speed bound) and
+the teacher's turn rate normalised to the action space ``[-1, 1]``. The actor of a PPO model built
+from the training config (same network as ``csc train`` builds: ``net_arch``, ``shared_trunk``,
+``activation``) is fitted by MSE of its mean action to those targets (Adam, CPU).
+
+DAgger (Ross et al. 2011): after the first round, each further round flies the current student and
+labels the states it visits with the teacher's action, so the student learns to recover from its
+own mistakes rather than only from the teacher's states.
+
+The result is a PPO ``.zip`` with ``model.csc_observation`` recorded like ``csc train`` does, so
+``ppo:PATH`` flies it anywhere and ``PPO.load(PATH, env=...)`` can fine-tune it. The critic is
+left untrained. Next to it, ``PATH.json`` holds the arguments, data sizes and losses.
+
+Example::
+
+    from train.imitation import BCArgs, train_bc
+    train_bc(BCArgs(config="configs/ppo_small.yaml", episodes=64, out="/tmp/bc/bc_small.zip"))
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Optional, Sequence
+
+import numpy as np
+import torch
+
+from csc_env.config import ConfigError, CSCConfig, load_config
+from csc_env.core import Simulation, episode_seeds
+from csc_env.io import write_json
+
+from .config import TrainConfig, load_train_config
+from .sb3_policy import OBSERVATION_KEYS, SB3Policy
+
+__all__ = ["BCArgs", "train_bc", "collect", "fit_actor", "new_model"]
+
+
+@dataclass
+class BCArgs:
+    """Arguments of a behaviour-cloning run."""
+
+    config: str = "configs/ppo_small.yaml"
+    """training config YAML: the network, the observation settings, the default env config"""
+    data_configs: Sequence[str] = ()
+    """env configs the teacher flies on (default: the training config's env config)"""
+    teacher: str = "greedy"
+    """policy spec of the teacher (baselines.make_policy)"""
+    episodes: int = 64
+    """teacher missions per data config in the first round"""
+    dagger_rounds: int = 2
+    """further rounds flown by the student and labelled by the teacher"""
+    dagger_episodes: Optional[int] = None
+    """missions per data config per DAgger round (default: episodes // 2)"""
+    copies: int = 16
+    """missions flown together (one batch of the core)"""
+    keep_fraction: Sequence[float] = ()
+    """per data config, fraction of agent-steps kept (default 1; thin out big missions)"""
+    epochs: int = 8
+    """passes over the aggregated data after each round"""
+    batch_size: int = 512
+    learning_rate: float = 1e-3
+    seed: int = 1
+    """stream seed of the training worlds, the subsampling and torch"""
+    torch_threads: int = 1
+    out: str = "runs/bc/bc.zip"
+    """checkpoint path (a PATH.json with the run's record is written beside it)"""
+    progress: bool = True
+    log: list = field(default_factory=list, repr=False)
+    """filled by train_bc: one dict per round"""
+
+
+def new_model(tc: TrainConfig, seed: int):
+    """An untrained PPO model exactly as ``csc train`` builds it for ``tc`` (and its VecEnv)."""
+    from stable_baselines3 import PPO
+
+    from .policies import policy_kwargs
+    from .ppo import _LinearSchedule, make_vec_env
+
+    venv, _ = make_vec_env(tc, seed=seed)
+    p = tc.ppo
+    lr = p.learning_rate if p.lr_schedule == "constant" else _LinearSchedule(p.learning_rate)
+    model = PPO(
+        "MlpPolicy", venv, learning_rate=lr, n_steps=p.n_steps,
+        batch_size=p.batch_size, n_epochs=p.n_epochs,
+        gamma=p.gamma, gae_lambda=p.gae_lambda, clip_range=p.clip_range, ent_coef=p.ent_coef,
+        vf_coef=p.vf_coef, max_grad_norm=p.max_grad_norm, target_kl=p.target_kl,
+        normalize_advantage=p.normalize_advantage, seed=seed, device="cpu", verbose=0,
+        policy_kwargs=policy_kwargs(p.net_arch, p.activation, p.log_std_init, p.shared_trunk))
+    env_cfg = tc.load_env_config()
+    model.csc_observation = {k: int(getattr(env_cfg.env, k)) for k in OBSERVATION_KEYS}
+    return model, venv
+
+
+def collect(cfg: CSCConfig, observation: dict, teacher, world_seeds: Sequence[int],
+            sensor_seeds: Sequence[int], student=None, keep: float = 1.0,
+            rng: Optional[np.random.Generator] = None):
+    """Fly one batch of missions and record ``(observations, teacher actions)``.
+
+    Args:
+        cfg: the env config flown.
+        observation: ``{"obs_window": K, "obs_coarse": G}``, the student's observation settings.
+        teacher: a scripted policy (labels every visited state).
+        world_seeds, sensor_seeds: one per mission.
+        student: an :class:`SB3Policy` to fly instead of the teacher (DAgger), or ``None``.
+        keep: fraction of agent-steps recorded (drawn with ``rng``).
+
+    Returns:
+        ``(X (n, D) float32, y (n,) float32 in [-1, 1], f2 list of the flown missions)``.
+    """
+    from csc_env.observation import ObservationBuilder
+
+    sim = Simulation(cfg, batch=len(world_seeds), record=False)
+    sim.reset(world_seeds=list(world_seeds), sensor_seeds=list(sensor_seeds))
+    teacher.reset(sim, seed=0)
+    # the builder SB3Policy.observation_builder makes for this policy on this config
+    builder = ObservationBuilder(sim, cfg.env.model_copy(update=observation),
+                                 speed_max=cfg.bounds.speed_m_s[1])
+    umax = float(cfg.uav.turn_rate_max_rad_s)
+    xs, ys = [], []
+    while not sim.done:
+        obs = builder.build()
+        u_teacher = teacher.act(sim)
+        u = u_teacher if student is None else student.act(sim, obs)
+        mask = np.ones(u.shape, dtype=bool) if keep >= 1.0 else rng.random(u.shape) < keep
+        xs.append(np.asarray(obs[mask], dtype=np.float32))
+        ys.append(np.asarray(u_teacher[mask] / umax, dtype=np.float32))
+        sim.step(u)
+    f2 = [sim.metrics(b).f2 for b in range(sim.batch)]
+    return np.concatenate(xs), np.concatenate(ys), f2
+
+
+def _actor_mean(policy, x: torch.Tensor) -> torch.Tensor:
+    features = policy.extract_features(x, policy.pi_features_extractor)
+    return policy.action_net(policy.mlp_extractor.forward_actor(features)).squeeze(-1)
+
+
+def fit_actor(policy, X: np.ndarray, y: np.ndarray, epochs: int, batch_size: int,
+              learning_rate: float, seed: int, progress: bool = False) -> list[float]:
+    """Fit the actor's mean action to ``y`` by MSE (Adam); returns the mean loss of each epoch.
+
+    Only the actor's layers move (the shared trunk, ``policy_net``, ``action_net``); the critic's
+    own layers and ``log_std`` stay as they are.
+    """
+    params = list(policy.pi_features_extractor.parameters()) \
+        + list(policy.mlp_extractor.policy_net.parameters()) + list(policy.action_net.parameters())
+    params = list({id(p): p for p in params}.values())
+    opt = torch.optim.Adam(params, lr=learning_rate)
+    gen = torch.Generator().manual_seed(int(seed))
+    Xt, yt = torch.as_tensor(X), torch.as_tensor(y)
+    n = len(Xt)
+    policy.set_training_mode(True)
+    losses = []
+    epochs_iter = range(epochs)
+    if progress:
+        from tqdm.auto import tqdm
+
+        epochs_iter = tqdm(epochs_iter, desc="fit", unit="epoch", leave=False)
+    for _ in epochs_iter:
+        perm = torch.randperm(n, generator=gen)
+        total = 0.0
+        for i in range(0, n, batch_size):
+            idx = perm[i:i + batch_size]
+            loss = torch.nn.functional.mse_loss(_actor_mean(policy, Xt[idx]), yt[idx])
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            total += float(loss.detach()) * len(idx)
+        losses.append(total / n)
+    policy.set_training_mode(False)
+    return losses
+
+
+def train_bc(args: BCArgs):
+    """Behaviour cloning + DAgger of ``args.teacher``; writes ``args.out``; returns the model.
+
+    Raises:
+        ConfigError: bad training or data config, or bad arguments (naming the field).
+    """
+    from baselines import make_policy
+
+    from .ppo import _save_model, set_torch_determinism
+
+    for name in ("episodes", "copies", "epochs", "batch_size"):
+        if int(getattr(args, name)) < 1:
+            raise ConfigError(f"bc.{name} must be >= 1, got {getattr(args, name)}")
+    if args.dagger_rounds < 0:
+        raise ConfigError(f"bc.dagger_rounds must be >= 0, got {args.dagger_rounds}")
+    if not args.learning_rate > 0:
+        raise ConfigError(f"bc.learning_rate must be > 0, got {args.learning_rate}")
+    tc = load_train_config(args.config)
+    data_cfgs = [load_config(c) for c in args.data_configs] if args.data_configs \
+        else [tc.load_env_config()]
+    keep = list(args.keep_fraction) or [1.0] * len(data_cfgs)
+    if len(keep) != len(data_cfgs) or not all(0.0 < k <= 1.0 for k in keep):
+        raise ConfigError(f"bc.keep_fraction must hold one value in (0, 1] per data config "
+                          f"({len(data_cfgs)}), got {list(args.keep_fraction)}")
+    set_torch_determinism(args.torch_threads, True)
+    torch.manual_seed(int(args.seed))
+    model, venv = new_model(tc, args.seed)
+    venv.close()
+    observation = dict(model.csc_observation)
+    rng = np.random.default_rng(int(args.seed))
+    X_all, y_all = [], []
+    episode = 0
+    t0 = time.perf_counter()
+    args.log = []
+    rounds = 1 + int(args.dagger_rounds)
+    dagger_eps = args.dagger_episodes or max(1, args.episodes // 2)
+    for r in range(rounds):
+        student = None if r == 0 else SB3Policy(model, name="bc")
+        n_eps = args.episodes if r == 0 else dagger_eps
+        f2_flown = []
+        for cfg, kf in zip(data_cfgs, keep):
+            teacher = make_policy(args.teacher, cfg)
+            for start in range(0, n_eps, args.copies):
+                seeds = [episode_seeds(args.seed, episode + e) for e in
+                         range(min(args.copies, n_eps - start))]
+                episode += len(seeds)
+                X, y, f2 = collect(cfg, observation, teacher, [w for w, _ in seeds],
+                                   [z for _, z in seeds], student=student, keep=kf, rng=rng)
+                X_all.append(X)
+                y_all.append(y)
+                f2_flown += f2
+        X, y = np.concatenate(X_all), np.concatenate(y_all)
+        losses = fit_actor(model.policy, X, y, args.epochs, args.batch_size,
+                           args.learning_rate, args.seed + r, args.progress)
+        rec = {"round": r, "flown_by": "teacher" if r == 0 else "student",
+               "missions": len(f2_flown), "f2_flown_mean": float(np.mean(f2_flown)),
+               "samples": int(len(y)), "loss_first": losses[0], "loss_last": losses[-1],
+               "target_var": float(y.var()), "wall_time_s": round(time.perf_counter() - t0, 1)}
+        args.log.append(rec)
+        if args.progress:
+            print(f"bc round {r}: {rec}", flush=True)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    _save_model(model, out)
+    record = {k: v for k, v in asdict(args).items() if k != "log"}
+    record.update(rounds=args.log, observation=observation,
+                  wall_time_s=round(time.perf_counter() - t0, 1))
+    write_json(out.with_suffix(".json"), record)
+    return model
