@@ -1,0 +1,112 @@
+"""Behaviour cloning of the greedy planner (train/imitation.py), on tiny budgets."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from baselines import make_policy
+from csc_env.config import ConfigError, load_config
+from csc_env.core import STREAM_SEED_FLOOR, Simulation, episode_seeds
+from train.imitation import BCArgs, collect, fit_actor, new_model, train_bc
+from train.config import load_train_config
+from train.sb3_policy import SB3Policy
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("bc") / "bc.zip"
+    args = BCArgs(config="configs/ppo_small.yaml", episodes=4, copies=2, dagger_rounds=1,
+                  dagger_episodes=2, epochs=3, out=str(out), progress=False)
+    model = train_bc(args)
+    return args, model, out
+
+
+def test_recorded_observations_are_the_policys_own(tiny_run):
+    # the observation recorded for the student is exactly what SB3Policy builds when it flies
+    # the same state, and the label is the teacher's turn rate over psi_dot_max
+    _, model, _ = tiny_run
+    cfg = load_config("configs/small.yaml")
+    student = SB3Policy(model)
+    seeds = [episode_seeds(1, e) for e in range(2)]
+    X, y, _ = collect(cfg, model.csc_observation, make_policy("greedy", cfg),
+                      [w for w, _ in seeds], [z for _, z in seeds])
+    sim = Simulation(cfg, batch=2, record=False)
+    sim.reset(world_seeds=[w for w, _ in seeds], sensor_seeds=[z for _, z in seeds])
+    obs0 = student.observation_builder(sim).build()
+    u0 = make_policy("greedy", cfg).act(sim)
+    n0 = sim.batch * sim.n_agents
+    assert X.shape == (sim.n_steps * n0, student.obs_size)
+    np.testing.assert_array_equal(X[:n0], obs0.reshape(n0, -1).astype(np.float32))
+    np.testing.assert_array_equal(y[:n0], (u0 / 0.3).reshape(-1).astype(np.float32))
+    assert set(np.unique(y)) <= {-1.0, -0.5, 0.0, 0.5, 1.0}  # 5 turn rates (or a fallback)
+
+
+def test_training_worlds_are_held_out():
+    for e in range(50):
+        w, _ = episode_seeds(1, e)
+        assert w >= STREAM_SEED_FLOOR  # never 0..29 nor 1000..1029
+
+
+def test_fit_lowers_the_loss_and_learns_a_rule():
+    # a rule the actor can represent: target = sign of the first observation entry; after
+    # fitting, the MSE is far below the targets' variance (a constant predictor's MSE)
+    tc = load_train_config("configs/ppo_small.yaml")
+    torch.manual_seed(0)
+    model, venv = new_model(tc, seed=0)
+    venv.close()
+    rng = np.random.default_rng(0)
+    D = model.policy.observation_space.shape[0]
+    X = rng.uniform(-1, 1, (4000, D)).astype(np.float32)
+    y = np.sign(X[:, 0]).astype(np.float32) * 0.5
+    losses = fit_actor(model.policy, X, y, epochs=15, batch_size=256, learning_rate=3e-3, seed=0)
+    assert losses[-1] < 0.2 * y.var()
+    assert losses[-1] < losses[0]
+
+
+def test_checkpoint_flies_as_ppo_policy_and_records_observation(tiny_run):
+    args, _, out = tiny_run
+    cfg = load_config("configs/small.yaml")
+    pol = make_policy(f"ppo:{out}", cfg)
+    assert pol.observation == {"obs_window": 11, "obs_coarse": 8}  # from ppo_small.yaml
+    from csc_env.mission import run_missions
+
+    res = run_missions(cfg, pol, world_seeds=[0], record_paths=False)
+    assert 0.0 < res.metrics[0].f2 < 1.0
+    rec = json.loads(out.with_suffix(".json").read_text())
+    assert [r["flown_by"] for r in rec["rounds"]] == ["teacher", "student"]
+    assert rec["rounds"][0]["samples"] == 4 * 60 * 8
+    assert rec["rounds"][1]["samples"] == 6 * 60 * 8  # aggregated (DAgger)
+    # the paper region too (observation size does not depend on the grid)
+    paper = load_config("configs/paper.yaml", overrides={"mission.duration_s": 3.0})
+    assert 0.0 <= run_missions(paper, make_policy(f"ppo:{out}", paper),
+                               world_seeds=[0], record_paths=False).metrics[0].f2 < 1.0
+
+
+def test_ppo_fine_tunes_the_checkpoint(tiny_run):
+    from stable_baselines3 import PPO
+
+    from train.ppo import make_vec_env
+
+    _, _, out = tiny_run
+    tc = load_train_config("configs/ppo_small.yaml", overrides={"n_copies": 2,
+                                                               "ppo.batch_size": 480})
+    venv, _ = make_vec_env(tc, seed=3)
+    model = PPO.load(str(out), env=venv, device="cpu", batch_size=480)
+    before = [p.detach().clone() for p in model.policy.action_net.parameters()]
+    # two rollouts of 2 copies x 8 UAVs x 60 steps (the linear lr schedule is 0 after the last)
+    model.learn(total_timesteps=2 * 2 * 8 * 60)
+    after = list(model.policy.action_net.parameters())
+    assert any(not torch.equal(a, b) for a, b in zip(after, before))
+    assert model.csc_observation == {"obs_window": 11, "obs_coarse": 8}
+    venv.close()
+
+
+@pytest.mark.parametrize("kwargs, field", [({"episodes": 0}, "episodes"),
+                                           ({"dagger_rounds": -1}, "dagger_rounds"),
+                                           ({"learning_rate": 0.0}, "learning_rate"),
+                                           ({"keep_fraction": (0.0,)}, "keep_fraction")])
+def test_bad_arguments(kwargs, field, tmp_path):
+    with pytest.raises(ConfigError, match=field):
+        train_bc(BCArgs(out=str(tmp_path / "x.zip"), progress=False, **kwargs))
