@@ -9,7 +9,7 @@ and the gradient controller's time in the same run (the ratio is what survives a
 Usage::
 
     python benchmarks/bench_greedy.py                       # paper.yaml, 5 repeats
-    python benchmarks/bench_greedy.py --horizon 6 --n-turns 7 --no-segregation
+    python benchmarks/bench_greedy.py --horizon 4 --n-turns 7 --no-segregation
 """
 
 from __future__ import annotations
@@ -47,8 +47,9 @@ def fly(cfg, policy, segregated, seed):
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--config", default="configs/paper.yaml")
-    ap.add_argument("--horizon", type=int, default=4)
-    ap.add_argument("--n-turns", type=int, default=5)
+    ap.add_argument("--horizon", type=int, default=6, help="look-ahead steps (policy default 6)")
+    ap.add_argument("--n-turns", type=int, default=5, help="turn rates tried (policy default 5)")
+    ap.add_argument("--paths", default="constant", help="constant | turn-straight")
     ap.add_argument("--repeats", type=int, default=5, help="missions flown per policy")
     ap.add_argument("--no-segregation", action="store_true")
     args = ap.parse_args(argv)
@@ -59,10 +60,10 @@ def main(argv=None) -> int:
 
     cfg = load_config(args.config)
     seg = not args.no_segregation
-    policies = {"greedy": GreedyPolicy(args.horizon, args.n_turns),
+    policies = {"greedy": GreedyPolicy(args.horizon, args.n_turns, paths=args.paths),
                 "gradient": make_policy("gradient", cfg)}
     print(f"{args.config}, segregated={seg}, greedy horizon={args.horizon} "
-          f"n_turns={args.n_turns}, one core, median of {args.repeats} missions")
+          f"n_turns={args.n_turns} paths={args.paths}, one core, median of {args.repeats} missions")
     rows = {}
     for name, pol in policies.items():
         fly(cfg, pol, seg, 10_000)  # warm-up: compile or load the kernels
