@@ -201,3 +201,13 @@ def test_missions_equal_twin(overrides, segregated, kwargs):
     np.testing.assert_array_equal(fast.paths, slow.paths)
     for m_fast, m_slow in zip(fast.metrics, slow.metrics):
         assert m_fast.f2 == m_slow.f2
+
+
+def test_missions_are_batch_invariant():
+    # a mission flown alone or inside a batch is the same mission (scratch state per copy)
+    cfg = small()
+    batch = run_missions(cfg, GreedyPolicy(), world_seeds=[0, 1, 2], record_paths=True)
+    alone = run_missions(cfg, GreedyPolicy(), world_seeds=[2], sensor_seeds=[2],
+                         record_paths=True)
+    np.testing.assert_array_equal(batch.paths[2], alone.paths[0])
+    assert batch.metrics[2].f2 == alone.metrics[0].f2
