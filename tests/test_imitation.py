@@ -9,7 +9,7 @@ import torch
 from baselines import make_policy
 from csc_env.config import ConfigError, load_config
 from csc_env.core import STREAM_SEED_FLOOR, Simulation, episode_seeds
-from train.imitation import BCArgs, collect, fit_actor, new_model, train_bc
+from train.imitation import BCArgs, action_targets, collect, fit_actor, new_model, train_bc
 from train.config import load_train_config
 from train.sb3_policy import SB3Policy
 
@@ -110,3 +110,40 @@ def test_ppo_fine_tunes_the_checkpoint(tiny_run):
 def test_bad_arguments(kwargs, field, tmp_path):
     with pytest.raises(ConfigError, match=field):
         train_bc(BCArgs(out=str(tmp_path / "x.zip"), progress=False, **kwargs))
+
+
+def test_discrete_targets_by_hand():
+    from gymnasium import spaces
+
+    y = np.array([-1.0, -0.5, 0.0, 0.5, 1.0, 0.3, -0.8], dtype=np.float32)
+    # 5 rates -1, -0.5, 0, 0.5, 1: nearest index; 0.3 -> 0.5 (index 3), -0.8 -> -1 (index 0)
+    np.testing.assert_array_equal(action_targets(y, spaces.Discrete(5)), [0, 1, 2, 3, 4, 3, 0])
+    np.testing.assert_array_equal(action_targets(y, spaces.Box(-1, 1, (1,))), y)
+
+
+def test_discrete_head_learns_a_rule_and_flies(tmp_path):
+    # cross-entropy on a categorical head: target index 4 (u = +1) where the first input is
+    # positive, 0 (u = -1) elsewhere; the argmax then reproduces the rule on most samples
+    tc = load_train_config("configs/ppo_small.yaml",
+                           overrides={"env_overrides": {"env.obs_window": 11,
+                                                        "env.action_mode": "discrete"}})
+    torch.manual_seed(0)
+    model, venv = new_model(tc, seed=0)
+    venv.close()
+    rng = np.random.default_rng(0)
+    D = model.policy.observation_space.shape[0]
+    X = rng.uniform(-1, 1, (4000, D)).astype(np.float32)
+    y = np.where(X[:, 0] > 0, 1.0, -1.0).astype(np.float32)
+    losses = fit_actor(model.policy, X, y, epochs=15, batch_size=256, learning_rate=3e-3, seed=0)
+    assert losses[-1] < 0.3 * losses[0]
+    pred = model.policy.predict(X[:500], deterministic=True)[0]
+    assert np.mean(pred == np.where(X[:500, 0] > 0, 4, 0)) > 0.9
+    # end to end with the discrete override: the checkpoint flies through ppo:PATH
+    out = tmp_path / "bc_d.zip"
+    train_bc(BCArgs(episodes=2, copies=2, dagger_rounds=0, epochs=1, out=str(out),
+                    progress=False, env_overrides={"env.action_mode": "discrete"}))
+    cfg = load_config("configs/small.yaml")
+    pol = make_policy(f"ppo:{out}", cfg)
+    from csc_env.mission import run_missions
+
+    assert 0.0 < run_missions(cfg, pol, world_seeds=[0], record_paths=False).metrics[0].f2 < 1.0

@@ -7,7 +7,9 @@ as :class:`train.sb3_policy.SB3Policy` builds it (the training config's ``env.ob
 ``env.obs_coarse`` on whatever region is flown, normalised by the flown config's speed bound) and
 the teacher's turn rate normalised to the action space ``[-1, 1]``. The actor of a PPO model built
 from the training config (same network as ``csc train`` builds: ``net_arch``, ``shared_trunk``,
-``activation``) is fitted by MSE of its mean action to those targets (Adam, CPU).
+``activation``) is fitted to those targets (Adam, CPU): MSE of its mean action, or, with a
+discrete action space (``env.action_mode: discrete``), cross-entropy against the nearest of the
+evenly spaced turn rates (greedy's 5 turn rates are exactly the 5 discrete actions).
 
 DAgger (Ross et al. 2011): after the first round, each further round flies the current student and
 labels the states it visits with the teacher's action, so the student learns to recover from its
@@ -32,6 +34,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 import torch
+from gymnasium import spaces
 
 from csc_env.config import ConfigError, CSCConfig, load_config
 from csc_env.core import Simulation, episode_seeds
@@ -49,6 +52,9 @@ class BCArgs:
 
     config: str = "configs/ppo_small.yaml"
     """training config YAML: the network, the observation settings, the default env config"""
+    env_overrides: dict = field(default_factory=dict)
+    """dotted env overrides added to the training config's (e.g. {"env.action_mode": "discrete",
+    "env.n_discrete_actions": 5} for a categorical head on greedy's 5 turn rates)"""
     data_configs: Sequence[str] = ()
     """env configs the teacher flies on (default: the training config's env config)"""
     teacher: str = "greedy"
@@ -137,24 +143,39 @@ def collect(cfg: CSCConfig, observation: dict, teacher, world_seeds: Sequence[in
     return np.concatenate(xs), np.concatenate(ys), f2
 
 
-def _actor_mean(policy, x: torch.Tensor) -> torch.Tensor:
+def _actor_out(policy, x: torch.Tensor) -> torch.Tensor:
+    """The mean action ``(n,)`` (continuous) or the logits ``(n, n_actions)`` (discrete)."""
     features = policy.extract_features(x, policy.pi_features_extractor)
-    return policy.action_net(policy.mlp_extractor.forward_actor(features)).squeeze(-1)
+    out = policy.action_net(policy.mlp_extractor.forward_actor(features))
+    return out if isinstance(policy.action_space, spaces.Discrete) else out.squeeze(-1)
+
+
+def action_targets(y: np.ndarray, action_space) -> np.ndarray:
+    """Normalised turn rates ``y`` as training targets: themselves (continuous) or the index of
+    the nearest of the ``n`` evenly spaced discrete rates ``-1 + 2 j / (n - 1)``."""
+    if isinstance(action_space, spaces.Discrete):
+        n = int(action_space.n)
+        return np.rint((np.clip(y, -1, 1) + 1.0) * (n - 1) / 2.0).astype(np.int64)
+    return y
 
 
 def fit_actor(policy, X: np.ndarray, y: np.ndarray, epochs: int, batch_size: int,
               learning_rate: float, seed: int, progress: bool = False) -> list[float]:
-    """Fit the actor's mean action to ``y`` by MSE (Adam); returns the mean loss of each epoch.
+    """Fit the actor to the teacher's normalised turn rates ``y`` (Adam); returns the mean loss
+    of each epoch.
 
-    Only the actor's layers move (the shared trunk, ``policy_net``, ``action_net``); the critic's
-    own layers and ``log_std`` stay as they are.
+    Continuous actions: MSE of the mean action. Discrete actions: cross-entropy of the logits
+    against the nearest discrete rate (:func:`action_targets`). Only the actor's layers move (the
+    shared trunk, ``policy_net``, ``action_net``); the critic's own layers and ``log_std`` stay.
     """
     params = list(policy.pi_features_extractor.parameters()) \
         + list(policy.mlp_extractor.policy_net.parameters()) + list(policy.action_net.parameters())
     params = list({id(p): p for p in params}.values())
     opt = torch.optim.Adam(params, lr=learning_rate)
     gen = torch.Generator().manual_seed(int(seed))
-    Xt, yt = torch.as_tensor(X), torch.as_tensor(y)
+    discrete = isinstance(policy.action_space, spaces.Discrete)
+    loss_fn = torch.nn.functional.cross_entropy if discrete else torch.nn.functional.mse_loss
+    Xt, yt = torch.as_tensor(X), torch.as_tensor(action_targets(y, policy.action_space))
     n = len(Xt)
     policy.set_training_mode(True)
     losses = []
@@ -168,7 +189,7 @@ def fit_actor(policy, X: np.ndarray, y: np.ndarray, epochs: int, batch_size: int
         total = 0.0
         for i in range(0, n, batch_size):
             idx = perm[i:i + batch_size]
-            loss = torch.nn.functional.mse_loss(_actor_mean(policy, Xt[idx]), yt[idx])
+            loss = loss_fn(_actor_out(policy, Xt[idx]), yt[idx])
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -196,6 +217,9 @@ def train_bc(args: BCArgs):
     if not args.learning_rate > 0:
         raise ConfigError(f"bc.learning_rate must be > 0, got {args.learning_rate}")
     tc = load_train_config(args.config)
+    if args.env_overrides:
+        tc = tc.model_copy(update={"env_overrides": {**tc.env_overrides, **args.env_overrides}})
+        tc.load_env_config()  # a bad override fails here, naming the field
     data_cfgs = [load_config(c) for c in args.data_configs] if args.data_configs \
         else [tc.load_env_config()]
     keep = list(args.keep_fraction) or [1.0] * len(data_cfgs)
