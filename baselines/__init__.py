@@ -2,7 +2,8 @@
 
 ``make_policy(spec, cfg)`` builds one from a name: ``gradient`` (the paper's controller, solver
 from ``cfg.controller``), ``gradient-exact``, ``gradient-iter``, ``lawnmower``, ``random``,
-``greedy`` (expected-information-gain planner), or ``ppo:PATH`` (a stable-baselines3 PPO checkpoint).
+``greedy`` (expected-information-gain planner), or ``ppo:PATH`` (a stable-baselines3 PPO
+checkpoint).
 """
 
 from __future__ import annotations

@@ -44,7 +44,8 @@ from .gradient import exact_turn_rate
 __all__ = ["GreedyPolicy", "candidate_turn_rates", "candidate_plans", "look_scale", "PATH_SHAPES"]
 
 #: Candidate path families: ``constant`` (each turn rate held over the look-ahead) and
-#: ``turn-straight`` (those, plus each non-zero rate held for 1 .. horizon - 1 steps, then straight).
+#: ``turn-straight`` (those, plus each non-zero rate held for 1 .. horizon - 1 steps, then
+#: straight).
 PATH_SHAPES = ("constant", "turn-straight")
 
 
@@ -66,8 +67,9 @@ def candidate_plans(n_turns: int, horizon: int, turn_rate_max: float,
                     shape: str = "constant") -> np.ndarray:
     """``(U, horizon)`` candidate turn-rate sequences, in the order ties are broken in.
 
-    ``constant``: the ``n_turns`` rates of :func:`candidate_turn_rates`, each held; ``turn-straight``
-    adds, for ``m = 1 .. horizon - 1`` and each non-zero rate, ``m`` steps of it then straight.
+    ``constant``: the ``n_turns`` rates of :func:`candidate_turn_rates`, each held;
+    ``turn-straight`` adds, for ``m = 1 .. horizon - 1`` and each non-zero rate, ``m`` steps of
+    it then straight.
     """
     if shape not in PATH_SHAPES:
         raise ValueError(f"greedy: paths must be one of {', '.join(PATH_SHAPES)}, got {shape!r}")

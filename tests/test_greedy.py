@@ -73,7 +73,9 @@ def test_turn_straight_plans():
     np.testing.assert_allclose(candidate_plans(3, 2, 0.3), [[0, 0], [-0.3, -0.3], [0.3, 0.3]])
 
 
-@pytest.mark.parametrize("kwargs, field", [({"paths": "spiral"}, "paths"), ({"horizon": 0}, "horizon"), ({"n_turns": 4}, "n_turns"),
+@pytest.mark.parametrize("kwargs, field", [({"paths": "spiral"}, "paths"),
+                                           ({"horizon": 0}, "horizon"),
+                                           ({"n_turns": 4}, "n_turns"),
                                            ({"n_turns": 0}, "n_turns"),
                                            ({"fallback": "x"}, "fallback")])
 def test_bad_arguments(kwargs, field):
