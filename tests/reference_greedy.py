@@ -33,6 +33,22 @@ def expected_uncertainty(log_odds: float, n: int, scale: float, p: float, q: flo
     return total
 
 
+def expected_uncertainty_cells(log_odds: np.ndarray, n: np.ndarray, scale: float, p: float,
+                               q: float, k_phi: float) -> np.ndarray:
+    """:func:`expected_uncertainty` of many cells at once (``log_odds``, ``n``: ``(m,)``)."""
+    from scipy.special import comb
+
+    n = np.asarray(n, dtype=np.int64)[:, None]
+    k = np.arange(int(n.max(initial=0)) + 1)[None, :]
+    ok = k <= n
+    nk = np.where(ok, n - k, 0)
+    prob = (1.0 / (1.0 + np.exp(log_odds)))[:, None]
+    w = comb(n, k) * (prob * p ** k * (1 - p) ** nk + (1 - prob) * q ** k * (1 - q) ** nk)
+    hit, miss = math.log(q / p), math.log((1 - q) / (1 - p))
+    phi = np.exp(-k_phi * np.abs(log_odds[:, None] + scale * (k * hit + nk * miss)))
+    return np.where(ok, w * phi, 0.0).sum(axis=1)
+
+
 def path_of(sim, x: float, y: float, psi: float, plan) -> list:
     """Positions after each step of the turn rates ``plan``."""
     pos, heading = np.array([x, y]), np.array(psi)
@@ -79,14 +95,12 @@ def greedy_reference(sim, horizon: int, n_turns: int, paths: str = "constant"):
                     path = path_of(sim, *sim.pos[b, j], sim.heading[b, j], uc)
                     own = look_counts(sim, path, t)
                     counts_of.append(own)
-                    g = 0.0
-                    for iy, ix in zip(*np.nonzero(own)):
-                        e0 = expected_uncertainty(qmap[iy, ix], prev[iy, ix], scale[t],
-                                                  sim.p, sim.q, sim.k_phi)
-                        e1 = expected_uncertainty(qmap[iy, ix], prev[iy, ix] + own[iy, ix],
-                                                  scale[t], sim.p, sim.q, sim.k_phi)
-                        g += e0 - e1
-                    gains[b, j, c] = g
+                    cells = own > 0
+                    e0 = expected_uncertainty_cells(qmap[cells], prev[cells], scale[t], sim.p,
+                                                    sim.q, sim.k_phi)
+                    e1 = expected_uncertainty_cells(qmap[cells], prev[cells] + own[cells],
+                                                    scale[t], sim.p, sim.q, sim.k_phi)
+                    gains[b, j, c] = float((e0 - e1).sum())
                 best = 0  # ties (within TIE_RTOL of the best so far) to the earlier candidate
                 for c in range(1, len(cand)):
                     if gains[b, j, c] > gains[b, j, best] * (1 + np.sign(gains[b, j, best])

@@ -17,7 +17,8 @@ from csc_env.config import load_config
 from csc_env.core import Simulation
 from csc_env.mission import run_missions
 
-from reference_greedy import ReferenceGreedyPolicy, expected_uncertainty, greedy_reference
+from reference_greedy import (ReferenceGreedyPolicy, expected_uncertainty,
+                              expected_uncertainty_cells, greedy_reference)
 
 HIT, MISS = math.log(0.1 / 0.9), math.log(0.9 / 0.1)
 
@@ -55,8 +56,13 @@ def test_expected_uncertainty_by_hand():
 @pytest.mark.parametrize("log_odds", [-4.0, -0.3, 0.0, 0.5, 6.0])
 def test_expected_uncertainty_equals_twin(n, log_odds):
     for s in (1.0, 1 / 16):
+        ref = expected_uncertainty(log_odds, n, s, 0.9, 0.1, 0.75)
         assert kern.expected_uncertainty(log_odds, n, s, HIT, MISS, 0.9, 0.1, 0.75) == \
-            pytest.approx(expected_uncertainty(log_odds, n, s, 0.9, 0.1, 0.75), rel=1e-10)
+            pytest.approx(ref, rel=1e-10)
+        # the twin's vectorised form (used by greedy_reference) agrees with its scalar form
+        vec = expected_uncertainty_cells(np.array([log_odds, 0.0]), np.array([n, 0]), s,
+                                         0.9, 0.1, 0.75)
+        assert vec[0] == pytest.approx(ref, rel=1e-12) and vec[1] == 1.0
 
 
 # ------------------------------------------------------------------ candidates, arguments
