@@ -2,7 +2,7 @@
 
 They register themselves with :mod:`csc_env.policy` (module :mod:`baselines.registry`, found
 through the ``csc_env.policies`` entry point): ``gradient`` (the paper's controller, solver from
-``cfg.controller``), ``gradient-exact``, ``gradient-iter``, ``lawnmower``, ``random``. Learned
+``cfg.controller``), ``gradient-exact``, ``gradient-iter``, ``greedy``, ``lawnmower``, ``random``. Learned
 policies (``ppo:PATH``) register from :mod:`train`. ``make_policy`` and ``POLICY_NAMES`` here are
 aliases of the registry's.
 """

@@ -39,6 +39,12 @@ def _random(arg, cfg):
     return RandomPolicy()
 
 
+def _greedy(arg, cfg):
+    from .greedy import GreedyPolicy
+
+    return GreedyPolicy()
+
+
 register_policy("gradient", _gradient,
                 help="the paper's Voronoi gradient controller, solver from cfg.controller")
 register_policy("gradient-exact", _gradient_exact,
@@ -49,3 +55,6 @@ register_policy("gradient-iter", _gradient_iter,
                      "(cfg.controller.gradient_iterations / gradient_step)")
 register_policy("lawnmower", _lawnmower, help="boustrophedon sweep of each agent's strip")
 register_policy("random", _random, help="i.i.d. uniform turn rates, keyed per copy")
+register_policy("greedy", _greedy,
+                help="myopic expected-information-gain planner: each UAV picks the turn rate whose "
+                     "6-step look-ahead removes the most expected uncertainty from its team's map")

@@ -190,7 +190,7 @@ def run_experiment(cfg: CSCConfig, settings: Sequence[Setting], world_seeds: Seq
     bar = tqdm(total=len(settings) * len(seeds), desc="missions", unit="mission",
                disable=not progress)
     keyed: list = []
-    with TaskPool(workers) as pool:  # results come back in task order
+    with TaskPool(workers, warm_config=cfg) as pool:  # results come back in task order
         for i, r in enumerate(pool.imap(_task, tasks)):
             keyed.extend((i // len(chunks), row["world_seed"], row) for row in r)
             bar.update(len(r))

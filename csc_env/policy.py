@@ -112,7 +112,8 @@ class SimView:
     Arrays are read-only (``flags.writeable = False``); small state (positions, headings) is a
     copy, maps are non-writable views of the live maps. Exposed: ``cfg``, ``batch``, ``n_agents``,
     ``n_teams``, ``n_steps``, ``k``, ``dt``, ``speed``, ``footprint_radius``, ``grid``,
-    ``layout``, ``shared``, ``n_maps``, ``map_of_agent``, ``team_members``, ``world_seeds``,
+    ``layout``, ``shared``, ``fusion``, the sensor model ``p``, ``q``, ``inc_hit``, ``inc_miss``,
+    ``k_phi``, ``n_maps``, ``map_of_agent``, ``team_members``, ``world_seeds``,
     ``sensor_seeds`` (to key a policy's own randomness per copy), ``pos``, ``heading``,
     ``looks``, ``reflections``, ``log_odds``, ``phi``, ``log_odds0`` and ``phi0`` (the prior),
     ``team_uncertainty()``, ``team_log_odds()``, ``voronoi_moments()``, ``voronoi_owner()``,
@@ -139,6 +140,13 @@ class SimView:
     speed = property(lambda self: float(_BACKING[self].speed))
     footprint_radius = property(lambda self: float(_BACKING[self].footprint_radius))
     shared = property(lambda self: bool(_BACKING[self].shared))
+    fusion = property(lambda self: str(_BACKING[self].fusion))
+    # the sensor model (eq. 1-6): detection / false-alarm probabilities, look increments, k_phi
+    p = property(lambda self: float(_BACKING[self].p))
+    q = property(lambda self: float(_BACKING[self].q))
+    inc_hit = property(lambda self: float(_BACKING[self].inc_hit))
+    inc_miss = property(lambda self: float(_BACKING[self].inc_miss))
+    k_phi = property(lambda self: float(_BACKING[self].k_phi))
     grid = property(lambda self: _BACKING[self].grid)
     layout = property(lambda self: _BACKING[self].layout)
     world_seeds = property(lambda self: tuple(_BACKING[self].world_seeds))

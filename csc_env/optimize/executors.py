@@ -53,11 +53,12 @@ class TaskPool:
     process when ``workers == 1``); ``fn`` must be a module-level function (picklable).
     """
 
-    def __init__(self, workers: int = 1, initializer=None, initargs=()):
+    def __init__(self, workers: int = 1, initializer=None, initargs=(), warm_config=None):
         if workers < 1:
             raise ValueError(f"workers must be >= 1, got {workers}")
         self.workers = int(workers)
         self._init = (initializer, tuple(initargs))
+        self._warm = warm_config  # a CSCConfig whose kernels are compiled before the pool starts
         self._pool: Optional[ProcessPoolExecutor] = None
         if self.workers == 1 and initializer is not None:
             initializer(*initargs)
@@ -66,6 +67,11 @@ class TaskPool:
         if self._pool is None:
             pin_threads()
             from ..procs import pool_initializer
+
+            if self._warm is not None:  # compile once here; the workers then load numba's cache
+                from ..core import warmup
+
+                warmup(self._warm)
 
             init, args = self._init
             # workers die with this process, whatever kills it (csc_env.procs)
@@ -176,7 +182,8 @@ class ProcessExecutor(SerialExecutor):
             return super().evaluate(X, world_seeds)
         if self._pool is None:
             self._pool = TaskPool(self.workers, initializer=_pool_init,
-                                  initargs=(self.cfg_dict, self.policy_spec))
+                                  initargs=(self.cfg_dict, self.policy_spec),
+                                  warm_config=load_config(self.cfg_dict))
         seeds = [int(s) for s in world_seeds]
         return list(self._pool.imap(_pool_task, [(x.tolist(), seeds) for x in X]))
 
