@@ -11,7 +11,7 @@ import math
 import numpy as np
 from numba import njit
 
-from csc_env.core.kernels import _bbox
+from csc_env.core.sensing import _index_range as _bbox  # cell range of a footprint (eq. 1)
 
 __all__ = ["expected_uncertainty", "plan_footprint_path", "greedy_turn_rates", "TIE_RTOL"]
 

@@ -9,6 +9,7 @@ import torch
 from baselines import make_policy
 from csc_env.config import ConfigError, load_config
 from csc_env.core import STREAM_SEED_FLOOR, Simulation, episode_seeds
+from csc_env.mission import observation_builder_for
 from train.imitation import BCArgs, action_targets, collect, fit_actor, new_model, train_bc
 from train.config import load_train_config
 from train.sb3_policy import SB3Policy
@@ -34,7 +35,7 @@ def test_recorded_observations_are_the_policys_own(tiny_run):
                       [w for w, _ in seeds], [z for _, z in seeds])
     sim = Simulation(cfg, batch=2, record=False)
     sim.reset(world_seeds=[w for w, _ in seeds], sensor_seeds=[z for _, z in seeds])
-    obs0 = student.observation_builder(sim).build()
+    obs0 = observation_builder_for(sim, student.observation_settings(cfg)).build()
     u0 = make_policy("greedy", cfg).act(sim)
     n0 = sim.batch * sim.n_agents
     assert X.shape == (sim.n_steps * n0, student.obs_size)

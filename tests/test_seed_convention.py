@@ -18,11 +18,28 @@ SMALL = str(ROOT / "configs" / "small.yaml")
 CHECKPOINT = ROOT / "train" / "checkpoints" / "ppo_small.zip"
 
 
-def _specs():
+def _names():
+    return [n.partition(":")[0] for n in policy_names()]
+
+
+def _spec(name, checkpoints):
+    """``name``, or ``name:PATH`` with a checkpoint of that kind (tests/conftest.py)."""
+    takes_arg = any(n.startswith(f"{name}:") for n in policy_names())
+    if not takes_arg:
+        return name
+    if name not in checkpoints:
+        pytest.skip(f"no {name} checkpoint: its extra is not installed")
+    return f"{name}:{checkpoints[name]}"
+
+
+@pytest.fixture(scope="module")
+def all_specs(policy_checkpoints):
     out = []
-    for n in policy_names():
-        name, _, arg = n.partition(":")
-        out.append(f"{name}:{CHECKPOINT}" if arg else name)
+    for name in _names():
+        takes_arg = any(n.startswith(f"{name}:") for n in policy_names())
+        if takes_arg and name not in policy_checkpoints:
+            continue
+        out.append(_spec(name, policy_checkpoints))
     return out
 
 
@@ -31,8 +48,9 @@ def cfg():
     return load_config(SMALL, overrides={"mission.duration_s": 12.0})
 
 
-@pytest.mark.parametrize("spec", _specs())
-def test_world_alone_equals_world_in_a_batch_and_in_two_workers(cfg, spec):
+@pytest.mark.parametrize("name", _names())
+def test_world_alone_equals_world_in_a_batch_and_in_two_workers(cfg, name, policy_checkpoints):
+    spec = _spec(name, policy_checkpoints)
     alone = run_missions(cfg, make_policy(spec, cfg), world_seeds=[2], record_paths=False)
     batch = run_missions(cfg, make_policy(spec, cfg), world_seeds=[0, 1, 2], record_paths=False)
     assert batch.sensor_seeds[2] == alone.sensor_seeds[0] == cfg.sensor_seed + 2
@@ -44,8 +62,8 @@ def test_world_alone_equals_world_in_a_batch_and_in_two_workers(cfg, spec):
     assert [r["f2"] for r in rows] == [m.f2 for m in batch.metrics]
 
 
-def test_cli_commands_fly_the_same_missions(cfg, tmp_path):
-    specs = _specs()
+def test_cli_commands_fly_the_same_missions(cfg, tmp_path, all_specs):
+    specs = all_specs
     sets = ["--set", "mission.duration_s=12.0"]
     assert main(["evaluate", "--config", SMALL, "--policies", ",".join(specs), "--worlds", "3",
                  "--workers", "2", "--out", str(tmp_path / "e"), "--quiet"] + sets) == 0

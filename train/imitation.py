@@ -41,7 +41,7 @@ from csc_env.core import Simulation, episode_seeds
 from csc_env.io import write_json
 
 from .config import TrainConfig, load_train_config
-from .sb3_policy import OBSERVATION_KEYS, SB3Policy
+from .sb3_policy import SB3Policy, observation_record
 
 __all__ = ["BCArgs", "train_bc", "collect", "fit_actor", "new_model"]
 
@@ -100,14 +100,14 @@ def new_model(tc: TrainConfig, seed: int):
         vf_coef=p.vf_coef, max_grad_norm=p.max_grad_norm, target_kl=p.target_kl,
         normalize_advantage=p.normalize_advantage, seed=seed, device="cpu", verbose=0,
         policy_kwargs=policy_kwargs(p.net_arch, p.activation, p.log_std_init, p.shared_trunk))
-    env_cfg = tc.load_env_config()
-    model.csc_observation = {k: int(getattr(env_cfg.env, k)) for k in OBSERVATION_KEYS}
+    # window sizes and normalisation constants, recorded as csc train records them
+    model.csc_observation, model.csc_normalisation = observation_record(tc.load_env_config())
     return model, venv
 
 
 def collect(cfg: CSCConfig, observation: dict, teacher, world_seeds: Sequence[int],
             sensor_seeds: Sequence[int], student=None, keep: float = 1.0,
-            rng: Optional[np.random.Generator] = None):
+            rng: Optional[np.random.Generator] = None, speed_max: Optional[float] = None):
     """Fly one batch of missions and record ``(observations, teacher actions)``.
 
     Args:
@@ -117,6 +117,8 @@ def collect(cfg: CSCConfig, observation: dict, teacher, world_seeds: Sequence[in
         world_seeds, sensor_seeds: one per mission.
         student: an :class:`SB3Policy` to fly instead of the teacher (DAgger), or ``None``.
         keep: fraction of agent-steps recorded (drawn with ``rng``).
+        speed_max: the speed normalising ``v`` (the student's ``csc_normalisation``; default the
+            flown config's bound).
 
     Returns:
         ``(X (n, D) float32, y (n,) float32 in [-1, 1], f2 list of the flown missions)``.
@@ -126,9 +128,10 @@ def collect(cfg: CSCConfig, observation: dict, teacher, world_seeds: Sequence[in
     sim = Simulation(cfg, batch=len(world_seeds), record=False)
     sim.reset(world_seeds=list(world_seeds), sensor_seeds=list(sensor_seeds))
     teacher.reset(sim, seed=0)
-    # the builder SB3Policy.observation_builder makes for this policy on this config
-    builder = ObservationBuilder(sim, cfg.env.model_copy(update=observation),
-                                 speed_max=cfg.bounds.speed_m_s[1])
+    # the builder the mission runner makes for the student on this config
+    # (SB3Policy.observation_settings: its windows and its normalisation constants)
+    speed_max = float(cfg.bounds.speed_m_s[1] if speed_max is None else speed_max)
+    builder = ObservationBuilder(sim, cfg.env.model_copy(update=observation), speed_max=speed_max)
     umax = float(cfg.uav.turn_rate_max_rad_s)
     xs, ys = [], []
     while not sim.done:
@@ -249,7 +252,8 @@ def train_bc(args: BCArgs):
                          range(min(args.copies, n_eps - start))]
                 episode += len(seeds)
                 X, y, f2 = collect(cfg, observation, teacher, [w for w, _ in seeds],
-                                   [z for _, z in seeds], student=student, keep=kf, rng=rng)
+                                   [z for _, z in seeds], student=student, keep=kf, rng=rng,
+                                   speed_max=model.csc_normalisation["speed_max"])
                 X_all.append(X)
                 y_all.append(y)
                 f2_flown += f2
