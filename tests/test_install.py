@@ -44,7 +44,7 @@ def test_base_install_has_no_torch_sb3_supersuit_tensorboard_or_ray():
     extras = proj["optional-dependencies"]
     assert _names(extras["rl"]) >= {"torch", "stable-baselines3", "supersuit", "tensorboard"}
     assert _names(extras["ray"]) == {"ray"}
-    assert "csc-env[rl,ray]" in extras["dev"]
+    assert "csc-env[rl,ray,marl,rllib]" in extras["dev"]  # CI tests every extra
     assert _names(extras["dev"]) >= {"pytest", "pytest-timeout", "hypothesis", "build"}
 
 
@@ -137,7 +137,7 @@ def test_a_file_wins_over_a_preset_of_the_same_name(tmp_path, monkeypatch):
 def test_unknown_config_lists_the_presets(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     for bad in ("papr", "configs/papr.yaml", "elsewhere/paper.yaml"):
-        with pytest.raises(ConfigError, match=r"config file not found: .*presets: paper, paper_nsga2"):
+        with pytest.raises(ConfigError, match=r"config file not found: .*presets: .*paper, paper_nsga2"):
             load_config(bad)
 
 
