@@ -113,23 +113,33 @@ def world_seeds(args, hi: Optional[int] = None) -> list:
 
 
 def check_out(path: "str | Path", flag: str = "--out") -> Path:
-    """An output folder that can be written: not a regular file, parent creatable, writable.
+    """An output folder that can be written: not a file, not inside a file, writable.
 
-    Nothing is created. Raises :class:`ConfigError` with one line otherwise.
+    Probed for real (:func:`csc_env.runs.check_out_dir`: the folder is created and a file
+    written in it, so it holds for root and read-only mounts too); folders this check created
+    are removed again, so a command refused later leaves nothing behind. Raises a one-line
+    :class:`ConfigError` naming ``flag`` otherwise.
     """
+    from .runs import check_out_dir
+
     p = Path(path)
-    if p.exists() and not p.is_dir():
-        raise ConfigError(f"{flag} {p}: exists and is not a folder")
+    if str(path).strip() == "":
+        raise ConfigError(f"{flag}: give a folder, not an empty string")
+    missing = []
     probe = p
-    while not probe.exists():
-        parent = probe.parent
-        if parent == probe:
+    while not probe.exists() and not probe.is_symlink():
+        missing.append(probe)
+        if probe.parent == probe:
             break
-        probe = parent
-    if not probe.is_dir():
-        raise ConfigError(f"{flag} {p}: {probe} is not a folder, cannot create {p}")
-    if not os.access(probe, os.W_OK | os.X_OK):
-        raise ConfigError(f"{flag} {p}: {probe} is not writable")
+        probe = probe.parent
+    try:
+        check_out_dir(p, flag=flag, create=True)
+    finally:
+        for d in missing:  # innermost first
+            try:
+                d.rmdir()
+            except OSError:
+                break
     return p
 
 

@@ -27,6 +27,31 @@ __all__ = ["register", "simulate", "compare", "evaluate"]
 
 FUSIONS = ("consensus", "sum", "none")
 
+#: What each results command writes into its --out (a new run of the same kind replaces them).
+SIMULATE_FILES = ("metrics.json", "paths.png", "uncertainty.png", "uncertainty.csv", "mission.gif")
+COMPARE_FILES = ("per_world.csv", "compare.csv", "compare.md", "compare.json", "ratios.csv",
+                 "compare.png")
+EVALUATE_FILES = ("per_world.csv", "summary.csv", "summary.md", "summary.json", "evaluate.png")
+REUSE_HELP = ("a folder holding results of the same command is replaced (its old files go "
+              "first); one holding another kind of run, or in use by a live run, is refused")
+
+
+def _owned(out: Path, kind: str, files) -> "object":
+    """Lock ``out`` for this run and delete the previous results of the same kind (see
+    :func:`csc_env.runs.open_results_folder`)."""
+    from .runs import open_results_folder
+
+    return open_results_folder(out, kind, files)
+
+
+def _finish(run, out: Path, files) -> None:
+    """Seal the run: its final files (paths under ``out`` or names in it) in ``manifest.json``."""
+    names = []
+    for f in files:
+        f = Path(f)
+        names.append(str(f.relative_to(out)) if f.is_relative_to(out) and f != out else str(f))
+    run.finish(names)
+
 
 def _load(args, extra=None):
     from .config import load_config
@@ -63,12 +88,6 @@ def _fusions(text: str) -> list:
 # ----------------------------------------------------------------------------- simulate
 def simulate(args) -> int:
     """``csc simulate``: one mission, metrics table, ``metrics.json`` and figures."""
-    from .experiment import mission_row, run_info
-    from .io import write_json
-    from .mission import run_missions
-    from .paper import PAPER_F2, is_table4_point
-    from .plots import write_mission_figures
-
     out = check_out(args.out)
     extra = {"fusion.mode": _fusions(args.fusion)[0]} if args.fusion else {}
     if args.fusion and len(_fusions(args.fusion)) != 1:
@@ -80,6 +99,19 @@ def simulate(args) -> int:
     check_range("--world-seed", world_seed, 0)
     check_range("--policy-seed", args.policy_seed, 0)
     check_range("--gif-every", args.gif_every, 1)
+    from .procs import sigterm_raises
+
+    with sigterm_raises(), _owned(out, "simulate", SIMULATE_FILES) as run:
+        return _simulate(args, cfg, policy, segregated, world_seed, out, run)
+
+
+def _simulate(args, cfg, policy, segregated, world_seed, out, run) -> int:
+    from .experiment import mission_row, run_info
+    from .io import write_json
+    from .mission import run_missions
+    from .paper import PAPER_F2, is_table4_point
+    from .plots import write_mission_figures
+
     frames: list = []
 
     def keep_frame(sim):
@@ -107,6 +139,7 @@ def simulate(args) -> int:
     label = (f"{args.policy}, {'segregated' if segregated else 'not segregated'}, "
              f"fusion {cfg.fusion.mode}, {res.sim.n_agents} UAVs")
     files = [] if args.no_figures else write_mission_figures(res, out, title=label, gif=args.gif)
+    _finish(run, out, [out / "metrics.json", *files])
     _print_mission_table(doc, m, res, label, files, out, quiet=args.quiet)
     return 0
 
@@ -168,11 +201,7 @@ def _write_experiment(out: Path, stem: str, rows, summary, doc: dict, md: str, *
 
 def compare(args) -> int:
     """``csc compare``: the config's design point over many worlds, segregated vs. not."""
-    import time
-
-    from .experiment import (Setting, markdown_table, paired_ratios, ratios_markdown, run_experiment,
-                             run_info, summarise, write_csv)
-    from .paper import PAPER_F2, is_table4_point, paper_f2_text
+    from .experiment import Setting
 
     out = check_out(args.out)
     cfg = _load(args)
@@ -185,6 +214,19 @@ def compare(args) -> int:
     for p in policies:
         _check_policy(p, cfg, "--policies")
     settings = [Setting(p, f, seg) for p in policies for f in fusions for seg in (True, False)]
+    from .procs import sigterm_raises
+
+    with sigterm_raises(), _owned(out, "compare", COMPARE_FILES) as run:
+        return _compare(args, cfg, seeds, policies, fusions, settings, out, run)
+
+
+def _compare(args, cfg, seeds, policies, fusions, settings, out, run) -> int:
+    import time
+
+    from .experiment import (markdown_table, paired_ratios, ratios_markdown, run_experiment,
+                             run_info, summarise, write_csv)
+    from .paper import PAPER_F2, is_table4_point, paper_f2_text
+
     t0 = time.perf_counter()
     rows = run_experiment(cfg, settings, seeds, policy_seed=args.policy_seed, workers=args.workers,
                           batch=args.batch, progress=progress_enabled(args),
@@ -214,6 +256,7 @@ def compare(args) -> int:
                                                 f"(mean, sd, min-max); ★ paper"})
     write_csv(out / "ratios.csv", ratios)
     files.insert(2, out / "ratios.csv")
+    _finish(run, out, files)
     _print_compare(summary, ratios, wall, files, quiet=args.quiet)
     return 0
 
@@ -247,7 +290,6 @@ def _print_compare(summary, ratios, wall, files, quiet=False):
 def evaluate(args) -> int:
     """``csc evaluate``: every policy on the same held-out worlds; table, files and plot."""
     from .core.simulation import STREAM_SEED_FLOOR
-    from .experiment import EVALUATE_TABLE, markdown_table, run_info
 
     out = check_out(args.out or Path("results") / f"evaluate_{Path(args.config).stem}")
     cfg = _load(args)
@@ -255,7 +297,16 @@ def evaluate(args) -> int:
     check_range("--workers", args.workers, 1)
     check_range("--policy-seed", args.policy_seed, 0)
     specs = _split(args.policies, "--policies")
-    from .experiment import evaluate_policies, write_evaluation
+    for p in specs:
+        _check_policy(p, cfg, "--policies")
+    from .procs import sigterm_raises
+
+    with sigterm_raises(), _owned(out, "evaluate", EVALUATE_FILES) as run:
+        return _evaluate(args, cfg, seeds, specs, out, run)
+
+
+def _evaluate(args, cfg, seeds, specs, out, run) -> int:
+    from .experiment import EVALUATE_TABLE, evaluate_policies, markdown_table, run_info, write_evaluation
 
     res = evaluate_policies(cfg, specs, worlds=len(seeds), first_world_seed=seeds[0],
                             progress=progress_enabled(args), workers=args.workers,
@@ -264,6 +315,7 @@ def evaluate(args) -> int:
              f"{cfg.region.nx}x{cfg.region.ny} cells, {cfg.mission.n_steps} steps")
     write_evaluation(res, out, title, info={"config": str(args.config),
                                          "overrides": parse_overrides(args.set), **run_info()})
+    _finish(run, out, EVALUATE_FILES)
     print(markdown_table(res["summary"], **EVALUATE_TABLE), end="")
     if not args.quiet:
         print(f"wrote {out}/summary.md, summary.csv, per_world.csv, summary.json, evaluate.png")

@@ -47,7 +47,7 @@ from .config import ConfigError
 from .io import write_json
 
 __all__ = ["RunFolder", "RunLockedError", "FinishedRun", "open_finished_run", "check_out_dir",
-           "read_status", "sha256_file", "LOCK_FILE", "STATUS_FILE", "MANIFEST_FILE"]
+           "open_results_folder", "check_run_kind", "read_status", "sha256_file", "LOCK_FILE", "STATUS_FILE", "MANIFEST_FILE"]
 
 LOCK_FILE = "lock.json"
 STATUS_FILE = "status.json"
@@ -403,6 +403,44 @@ class RunFolder:
             self.release()
 
 
+def check_run_kind(path: "str | Path", kind: str, flag: str = "--out") -> None:
+    """Refuse a folder that holds another kind of csc run (e.g. ``simulate`` into an optimize run).
+
+    Raises:
+        ConfigError: ``path/status.json`` records a run of another kind (or is damaged).
+    """
+    st = read_status(path)
+    if st is None:
+        return
+    other = st.get("kind")
+    if other != kind:
+        what = f"a csc {other} run" if other else "a run with a damaged status.json"
+        raise ConfigError(f"{flag} {path}: the folder holds {what}, not {kind} results; "
+                          f"choose another folder")
+
+
+def open_results_folder(path: "str | Path", kind: str, outputs: Sequence[str], *,
+                        flag: str = "--out") -> RunFolder:
+    """Own ``path`` for a results command (simulate, compare, evaluate, report) and start it.
+
+    The reuse policy of these commands: a new run into a folder holding results of the same
+    kind *replaces* them (the old run's manifest files and every file matching ``outputs`` are
+    deleted first, so nothing of the previous run stays beside the new results); a folder
+    holding another kind of run is refused, and so is one a live run holds
+    (:class:`RunLockedError`). Use it as ``with open_results_folder(...) as run: ...;
+    run.finish(files)``.
+    """
+    run = RunFolder(path, kind=kind, outputs=outputs)
+    run.acquire()
+    try:
+        check_run_kind(run.path, kind, flag)
+        run.open_fresh(reuse=True)
+    except BaseException:
+        run._abandon()
+        raise
+    return run
+
+
 def _inside(folder: Path, name: str) -> bool:
     try:
         return (folder / name).resolve().is_relative_to(folder.resolve()) and not Path(name).is_absolute()
@@ -441,8 +479,9 @@ def open_finished_run(path: "str | Path", *, kind: Optional[str] = None, verify:
         raise ConfigError(f"{p}: no such run folder")
     st = read_status(p)
     if st is None:
-        raise ConfigError(f"{p}: no {STATUS_FILE} (not a run folder, or one from before csc-env "
-                          f"recorded run status)")
+        what = f"a finished csc {kind} run" if kind else "a finished csc run"
+        raise ConfigError(f"{p}: not {what} (no {STATUS_FILE}: not a run folder, or one from "
+                          f"before csc-env recorded run status)")
     state = st.get("state")
     holder = _holder(p)
     if state == "running" or (holder is not None and state != "finished"):

@@ -52,14 +52,17 @@ def _cmd_report(args: argparse.Namespace) -> int:
     from ..config import ConfigError, load_config
     from .report import default_out, report
 
+    from ..runs import open_finished_run
+
     run = Path(args.run_dir)
-    if not run.is_dir():
-        raise ConfigError(f"{run}: no such run folder")
     if args.agents is not None:
         check_range("--agents", args.agents, 1)
     out = check_out(args.out if args.out else default_out(run, args.agents))
-    config = args.config or run / "config.yaml"
-    cfg = load_config(config, overrides=parse_overrides(args.set)) if Path(config).is_file() else None
+    # refuse an unfinished, failed, interrupted, killed or stale run before anything else
+    open_finished_run(run, kind="optimize", needs=("pareto.json", "config.yaml"))
+    overrides = parse_overrides(args.set)
+    cfg = load_config(args.config or run / "config.yaml", overrides=overrides) \
+        if (args.config or overrides) else None
     res = report(run, agents=args.agents, out_dir=out, gif=args.gif, cfg=cfg)
     p = res["point"]
     s, n = res["segregated"]["over_reeval_seeds"], res["not_segregated"]["over_reeval_seeds"]

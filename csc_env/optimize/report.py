@@ -21,7 +21,10 @@ from ..config import ConfigError, load_config
 from ..io import write_json, write_text
 from .problem import VARIABLE_NAMES, evaluate_design, reeval_seeds, search_seeds, validate_design_vector
 
-__all__ = ["pick_point", "report", "default_out"]
+__all__ = ["pick_point", "report", "default_out", "REPORT_FILES"]
+
+#: What a report writes into its folder (a new report into the same folder replaces them).
+REPORT_FILES = ("report.json", "report.md", "segregated_*", "not_segregated_*")
 
 
 def pick_point(points: list[dict], agents: Optional[int] = None) -> dict:
@@ -63,21 +66,34 @@ def report(run_dir: "str | Path", agents: Optional[int] = None, out_dir: "str | 
     Returns:
         The metrics dict also written to ``report.json`` (``result["out"]``: the folder).
     """
-    from ..mission import run_missions
     from ..policy import make_policy
+    from ..procs import sigterm_raises
+    from ..runs import open_finished_run, open_results_folder
 
     run = Path(run_dir)
-    pj = run / "pareto.json"
-    if not pj.is_file():
-        raise ConfigError(f"{run}: no pareto.json (not a finished csc optimize run)")
-    cfg = load_config(run / "config.yaml") if cfg is None else cfg
-    points = json.loads(pj.read_text())["points"]
+    # only a whole, finished run: not a running, killed, failed, interrupted or stale one
+    finished = open_finished_run(run, kind="optimize", needs=("pareto.json", "config.yaml"))
+    cfg = load_config(finished.file("config.yaml")) if cfg is None else cfg
+    try:
+        points = json.loads(finished.file("pareto.json").read_text())["points"]
+        if not isinstance(points, list):
+            raise TypeError
+    except (ValueError, KeyError, TypeError):
+        raise ConfigError(f"{run}: pareto.json is damaged (no list of points)") from None
     point = pick_point(points, agents)
     x = [point[n] for n in VARIABLE_NAMES]
     design = validate_design_vector(x, cfg, check_bounds=False)
     out = Path(out_dir) if out_dir is not None else default_out(run, agents)
-    out.mkdir(parents=True, exist_ok=True)
     policy = make_policy(cfg.optimizer.policy, cfg)
+    with sigterm_raises(), open_results_folder(out, "report", REPORT_FILES) as owned:
+        result = _fly(run, cfg, policy, point, x, design, out, agents, gif)
+        owned.finish(["report.json", "report.md", *(str(Path(f).relative_to(out)) for f in result["figures"])])
+    return result
+
+
+def _fly(run: Path, cfg, policy, point: dict, x: list, design, out: Path, agents, gif: bool) -> dict:
+    from ..mission import run_missions
+
     fig_seed = search_seeds(cfg)[0]
     seeds = reeval_seeds(cfg)
     from ..plots import write_mission_figures
