@@ -386,6 +386,25 @@ def _format_error(err: ValidationError) -> str:
     return "invalid csc-env config:\n  " + "\n  ".join(lines)
 
 
+def read_yaml_file(path: "str | Path", what: str = "config") -> Any:
+    """The parsed YAML of ``path``, or a one-line :class:`ConfigError` naming it (a folder, an
+    unreadable or binary file, malformed YAML)."""
+    path = Path(path)
+    if path.is_dir():
+        raise ConfigError(f"{what} {path}: is a folder, not a YAML file")
+    try:
+        text = path.read_text()
+    except UnicodeDecodeError:
+        raise ConfigError(f"{what} {path}: not a text (YAML) file") from None
+    except OSError as exc:
+        raise ConfigError(f"{what} {path}: cannot read it ({exc.strerror or exc})") from None
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        first = " ".join(str(exc).split())
+        raise ConfigError(f"malformed YAML in {path}: {first}") from None
+
+
 def _set_dotted(tree: dict, dotted: str, value: Any) -> None:
     parts = dotted.split(".")
     node = tree
@@ -444,10 +463,7 @@ def load_config(
         from .presets import resolve_config  # a path, or a shipped preset's name ("paper")
 
         path = resolve_config(source)
-        try:
-            loaded = yaml.safe_load(path.read_text())
-        except yaml.YAMLError as exc:
-            raise ConfigError(f"malformed YAML in {path}: {exc}") from None
+        loaded = read_yaml_file(path)
         if loaded is None:
             loaded = {}
         if not isinstance(loaded, dict):

@@ -4,8 +4,8 @@
   value pools mixing valid and bad values (the computations they start are kept tiny);
 * the cases of issue 9 through a subprocess, one by one.
 
-Cases whose fix needs the phase-2 wiring into the rewritten CLIs are marked
-``xfail(strict=True, reason="phase 2: ...")``: they fail today and flip to passing then.
+The cases that needed the phase-2 wiring into the rewritten CLIs (run folders and
+``check_out`` in every subcommand, the ``ppo:`` loader's checks, ``csc train --name``) pass now.
 """
 
 from __future__ import annotations
@@ -112,9 +112,6 @@ def test_fuzz_optimize_and_report(argv):
     _check(argv)
 
 
-# the classes phase 2 fixes in the rewritten CLIs: these examples fail today
-@pytest.mark.xfail(strict=True, reason="phase 2: simulate/compare/evaluate check --out (csc_env.runs."
-                                       "check_out_dir) and their own arguments before any work")
 @FUZZ
 @example(argv=["simulate", "--config", SMALL, "--no-figures", "--quiet", "--out", str(A_FILE)])
 @example(argv=["evaluate", "--config", SMALL, "--worlds", "0"])
@@ -142,43 +139,36 @@ def _damaged_zips(folder: Path) -> dict[str, Path]:
     return made
 
 
-PHASE2_OUT = pytest.mark.xfail(strict=True, reason="phase 2: check_out_dir(--out) in this subcommand")
-PHASE2_EVAL = pytest.mark.xfail(strict=True, reason="phase 2: csc evaluate's own argument errors as ConfigError")
-PHASE2_PPO = pytest.mark.xfail(strict=True, reason="phase 2: train/sb3_policy.py turns a damaged ppo: zip "
-                                                   "into a ConfigError")
-PHASE2_TRAIN = pytest.mark.xfail(strict=True, reason="phase 2: csc train --name inside --runs-dir")
 
 CASES = [
     # (id, argv with {file} {tmp} placeholders, words in the error line)
     pytest.param("simulate_out_file", ["simulate", "--config", SMALL, "--no-figures", "--quiet", "--out", "{file}"],
-                 "is an existing file", marks=PHASE2_OUT),
+                 "is an existing file"),
     pytest.param("simulate_out_unwritable", ["simulate", "--config", SMALL, "--no-figures", "--quiet", "--out",
-                                             "/proc/csc_out"], "/proc/csc_out", marks=PHASE2_OUT),
+                                             "/proc/csc_out"], "/proc/csc_out"),
     pytest.param("compare_out_file", ["compare", "--config", SMALL, "--worlds", "1", "--no-figures", "--quiet",
-                                      "--out", "{file}"], "is an existing file", marks=PHASE2_OUT),
+                                      "--out", "{file}"], "is an existing file"),
     pytest.param("optimize_out_file", ["optimize", "--config", TINY, "--out", "{file}", "--no-progress"],
                  "is an existing file, not a folder"),
     pytest.param("optimize_out_unwritable", ["optimize", "--config", TINY, "--out", "/proc/csc_out", "--no-progress"],
                  "--out /proc/csc_out: cannot create the folder"),
     pytest.param("evaluate_worlds_0", ["evaluate", "--config", SMALL, "--worlds", "0", "--out", "{tmp}/e"],
-                 "--worlds", marks=PHASE2_EVAL),
+                 "--worlds"),
     pytest.param("evaluate_first_world", ["evaluate", "--config", SMALL, "--first-world", "-1", "--out", "{tmp}/e"],
-                 "--first-world", marks=PHASE2_EVAL),
+                 "--first-world"),
     pytest.param("evaluate_bogus", ["evaluate", "--config", SMALL, "--policies", "bogus", "--out", "{tmp}/e"],
-                 "bogus", marks=PHASE2_EVAL),
+                 "bogus"),
     pytest.param("evaluate_ppo_empty", ["evaluate", "--config", SMALL, "--policies", "ppo:", "--out", "{tmp}/e"],
-                 "ppo", marks=PHASE2_EVAL),
+                 "ppo"),
     pytest.param("simulate_ppo_no_data", ["simulate", "--config", SMALL, "--policy", "ppo:{no_data}", "--out",
-                                          "{tmp}/s", "--no-figures", "--quiet"], "no_data.zip", marks=PHASE2_PPO),
+                                          "{tmp}/s", "--no-figures", "--quiet"], "no_data.zip"),
     pytest.param("simulate_ppo_half_policy", ["simulate", "--config", SMALL, "--policy", "ppo:{half_policy}", "--out",
-                                              "{tmp}/s", "--no-figures", "--quiet"], "half_policy.zip",
-                 marks=PHASE2_PPO),
+                                              "{tmp}/s", "--no-figures", "--quiet"], "half_policy.zip"),
     pytest.param("evaluate_ppo_broken_json", ["evaluate", "--config", SMALL, "--policies", "ppo:{broken_json}",
-                                              "--worlds", "1", "--out", "{tmp}/e"], "broken_json.zip",
-                 marks=PHASE2_PPO),
+                                              "--worlds", "1", "--out", "{tmp}/e"], "broken_json.zip"),
     pytest.param("train_name_escapes", ["train", "--config", str(ROOT / "configs" / "ppo_small.yaml"), "--name",
                                         "../escape", "--runs-dir", "{tmp}/runs", "--total-steps", "1"],
-                 "--name", marks=PHASE2_TRAIN),
+                 "--name"),
     pytest.param("set_true_for_int", ["simulate", "--config", SMALL, "--set", "mission.design.n_cx=true",
                                       "--out", "{tmp}/s", "--no-figures", "--quiet"],
                  "mission.design.n_cx: must be an integer, not a boolean"),
@@ -217,7 +207,6 @@ def test_issue_case_is_one_line_exit_2(tmp_path, case, argv, words):
     assert len(lines) == 1 and words in lines[0], r.stderr
 
 
-@pytest.mark.xfail(strict=True, reason="phase 2: csc report reads the run through csc_env.runs.open_finished_run")
 def test_report_says_why_it_refuses_a_killed_run(tmp_path):
     from csc_env.runs import RunFolder
 

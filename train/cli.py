@@ -20,12 +20,19 @@ def _train(args) -> int:
     require_rl("csc train")
     from csc_env.cli_args import dataclass_from_args
 
-    from .ppo import Args, train
+    from csc_env.config import ConfigError
+
+    from .ppo import Args, check_run_name, train
 
     if args.total_steps is not None:
         check_range("--total-steps", args.total_steps, 1)
     if args.seed is not None:
         check_range("--seed", args.seed, 0)
+    if args.resume is not None and args.config is not None:
+        raise ConfigError(f"--resume continues a run with its own saved config.yaml; --config "
+                          f"{args.config} cannot change it (start a new run with --name instead)")
+    if args.name is not None:
+        check_run_name(args.name)
     if args.out is not None:
         check_out(args.out)
     else:
@@ -47,7 +54,10 @@ def register(sub) -> None:
     t = sub.add_parser("train", help="train parameter-sharing PPO (stable-baselines3)",
                        description="Train a PPO policy shared by all UAVs; writes runs/<name>/ "
                                    "(or --out). Needs csc-env[rl].")
-    add_common(t, config="configs/ppo_small.yaml", out=None, config_help="training config YAML",
-               out_help="run folder (default: RUNS_DIR/NAME)")
+    add_common(t, config=None, out=None,
+               config_help="training config YAML (default: configs/ppo_small.yaml; not with "
+                           "--resume, which keeps the run's own)",
+               out_help="run folder (default: RUNS_DIR/NAME); a folder holding another run is "
+                        "refused: continue it with --resume or choose another")
     add_dataclass_arguments(t, Args, skip=("config", "out", "progress", "overrides", "log"))
     t.set_defaults(func=_train)

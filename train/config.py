@@ -3,7 +3,9 @@
 The YAML names the env config (``env_config``, a path relative to the YAML file), optional
 dotted overrides of it, the size of the batched adapter, the PPO hyperparameters and the
 periodic evaluation on held-out worlds. Unknown keys and out-of-range values raise
-:class:`csc_env.config.ConfigError` naming the field, like the env config.
+:class:`csc_env.config.ConfigError` naming the field, like the env config; integer and boolean
+fields are strict (``true`` is not ``1``, ``1`` is not ``true``) and floats must be finite
+(the ``Int`` / ``Bool`` / ``Float`` types of :mod:`csc_env.config`).
 """
 
 from __future__ import annotations
@@ -12,10 +14,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Dict, List, Mapping, Optional
 
-import yaml
 from pydantic import Field, ValidationError, model_validator
 
-from csc_env.config import ConfigError, CSCConfig, FrozenModel, _format_error, load_config
+from csc_env.config import (Bool, ConfigError, CSCConfig, Float, FrozenModel, Int, _format_error,
+                            load_config, read_yaml_file)
 from csc_env.core.simulation import STREAM_SEED_FLOOR
 
 __all__ = ["PPOHyper", "EvalSettings", "TrainConfig", "load_train_config", "Args"]
@@ -24,25 +26,25 @@ __all__ = ["PPOHyper", "EvalSettings", "TrainConfig", "load_train_config", "Args
 class PPOHyper(FrozenModel):
     """Hyperparameters passed to ``stable_baselines3.PPO`` (names as in SB3)."""
 
-    learning_rate: float = Field(3e-4, gt=0, le=1)
+    learning_rate: Float = Field(3e-4, gt=0, le=1)
     lr_schedule: str = Field("constant", pattern="^(constant|linear)$",
                              description="linear: learning_rate * (1 - timesteps / total_timesteps)")
-    n_steps: int = Field(60, ge=1, le=100_000, description="steps per env (agent) per rollout")
-    batch_size: int = Field(1920, ge=2, description="minibatch size (agent-steps)")
-    n_epochs: int = Field(5, ge=1, le=100)
-    gamma: float = Field(0.99, gt=0, le=1)
-    gae_lambda: float = Field(0.95, ge=0, le=1)
-    clip_range: float = Field(0.2, gt=0, le=1)
-    ent_coef: float = Field(0.0, ge=0, le=1)
-    vf_coef: float = Field(0.5, ge=0, le=10)
-    max_grad_norm: float = Field(0.5, gt=0, le=100)
-    target_kl: Optional[float] = Field(None, gt=0)
-    normalize_advantage: bool = True
-    log_std_init: float = Field(0.0, ge=-10, le=5, description="initial log std of the Gaussian action")
-    net_arch: List[int] = Field([64, 64], min_length=1, description="hidden layers (pi and vf)")
+    n_steps: Int = Field(60, ge=1, le=100_000, description="steps per env (agent) per rollout")
+    batch_size: Int = Field(1920, ge=2, description="minibatch size (agent-steps)")
+    n_epochs: Int = Field(5, ge=1, le=100)
+    gamma: Float = Field(0.99, gt=0, le=1)
+    gae_lambda: Float = Field(0.95, ge=0, le=1)
+    clip_range: Float = Field(0.2, gt=0, le=1)
+    ent_coef: Float = Field(0.0, ge=0, le=1)
+    vf_coef: Float = Field(0.5, ge=0, le=10)
+    max_grad_norm: Float = Field(0.5, gt=0, le=100)
+    target_kl: Optional[Float] = Field(None, gt=0)
+    normalize_advantage: Bool = True
+    log_std_init: Float = Field(0.0, ge=-10, le=5, description="initial log std of the Gaussian action")
+    net_arch: List[Int] = Field([64, 64], min_length=1, description="hidden layers (pi and vf)")
     activation: str = Field("tanh", pattern="^(tanh|relu)$")
-    shared_trunk: int = Field(1, ge=0, description="first hidden layers shared by actor and critic (0: none)")
-    reward_scale: float = Field(1.0, gt=0, description="rewards times this before PPO sees them")
+    shared_trunk: Int = Field(1, ge=0, description="first hidden layers shared by actor and critic (0: none)")
+    reward_scale: Float = Field(1.0, gt=0, description="rewards times this before PPO sees them")
 
     @model_validator(mode="after")
     def _layers(self) -> "PPOHyper":
@@ -64,9 +66,9 @@ class EvalSettings(FrozenModel):
     as best is reported on worlds it was not selected on.
     """
 
-    every_steps: int = Field(200_000, ge=1, description="agent-steps between evaluations")
-    worlds: int = Field(8, ge=1, le=10_000)
-    first_world_seed: int = Field(10_000, ge=0)
+    every_steps: Int = Field(200_000, ge=1, description="agent-steps between evaluations")
+    worlds: Int = Field(8, ge=1, le=10_000)
+    first_world_seed: Int = Field(10_000, ge=0)
 
     @model_validator(mode="after")
     def _held_out(self) -> "EvalSettings":
@@ -83,12 +85,12 @@ class TrainConfig(FrozenModel):
     env_overrides: Dict[str, Any] = Field(default_factory=dict, description="dotted env overrides")
     adapter: str = Field("batched", pattern="^(batched|supersuit)$",
                          description="batched: train.vec_env.CSCVecEnv; supersuit: SuperSuit path")
-    n_copies: int = Field(16, ge=1, le=4096, description="missions stepped together (B)")
-    total_timesteps: int = Field(2_000_000, ge=1, description="agent-steps (SB3 timesteps)")
-    seed: int = Field(0, ge=0)
-    checkpoint_every_steps: int = Field(500_000, ge=1)
-    torch_threads: int = Field(1, ge=1, le=64)
-    deterministic_torch: bool = Field(True, description="torch.use_deterministic_algorithms")
+    n_copies: Int = Field(16, ge=1, le=4096, description="missions stepped together (B)")
+    total_timesteps: Int = Field(2_000_000, ge=1, description="agent-steps (SB3 timesteps)")
+    seed: Int = Field(0, ge=0)
+    checkpoint_every_steps: Int = Field(500_000, ge=1)
+    torch_threads: Int = Field(1, ge=1, le=64)
+    deterministic_torch: Bool = Field(True, description="torch.use_deterministic_algorithms")
     ppo: PPOHyper = Field(default_factory=PPOHyper)
     eval: EvalSettings = Field(default_factory=EvalSettings)
     source_dir: str = Field(".", description="directory env_config is relative to (set by the loader)")
@@ -117,19 +119,22 @@ def load_train_config(source: "str | Path | Mapping[str, Any]",
         from csc_env.presets import resolve_config  # a path, or a shipped preset ("ppo_small")
 
         path = resolve_config(source)
-        try:
-            tree = yaml.safe_load(path.read_text()) or {}
-        except yaml.YAMLError as exc:
-            raise ConfigError(f"malformed YAML in {path}: {exc}") from None
+        tree = read_yaml_file(path, "training config")
+        tree = {} if tree is None else tree
         if not isinstance(tree, dict):
-            raise ConfigError(f"{path}: top level must be a mapping")
+            raise ConfigError(f"{path}: top level must be a mapping, got {type(tree).__name__}")
         if "source_dir" not in tree:
             tree["source_dir"] = str(path.parent)
     for key, value in (overrides or {}).items():
         node = tree
-        parts = key.split(".")
+        parts = str(key).split(".")
+        if not all(parts):
+            raise ConfigError(f"--set {key}: empty part in the dotted key")
         for p in parts[:-1]:
-            node = node.setdefault(p, {})
+            child = node.setdefault(p, {})
+            if not isinstance(child, dict):
+                raise ConfigError(f"--set {key}: {p!r} is a value, not a section of the training config")
+            node = child
         node[parts[-1]] = value
     try:
         tc = TrainConfig.model_validate(tree)

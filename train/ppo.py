@@ -214,18 +214,94 @@ def _write_state(run: Path, state: dict, elapsed: float) -> None:
     write_json(run / "state.json", out)
 
 
+#: Files a training run writes into its folder (a fresh run refuses a folder holding any of them).
+RUN_FILES = ("config.yaml", "state.json", "progress*.csv", "evaluations.csv", "best.zip",
+             "final.zip", "checkpoints", "tb")
+#: ``state.json`` keys a resume needs, with their types.
+STATE_KEYS = {"timesteps": int, "wall_time_s": (int, float), "stream_seed": int}
+DEFAULT_CONFIG = Args.config
+
+
+def check_run_name(name: str) -> str:
+    """``--name`` is one plain folder name inside ``--runs-dir`` (no separator, ``..`` or root)."""
+    text = str(name)
+    if (not text.strip() or text in (".", "..") or "/" in text or os.sep in text
+            or (os.altsep and os.altsep in text) or Path(text).is_absolute() or "\0" in text):
+        raise ConfigError(f"--name {text!r}: must be a plain folder name inside --runs-dir "
+                          "(no '/', '..' or absolute path; use --out for a folder elsewhere)")
+    return text
+
+
 def _resolve_run(args: Args) -> Path:
     if args.resume is not None:
-        p = Path(args.resume)
+        from csc_env.runs import check_run_kind
+
+        text = str(args.resume)
+        if not text.strip():
+            raise ConfigError("--resume: give a run folder or a run name under --runs-dir")
+        p = Path(text)
         if not p.is_dir():
-            p = Path(args.runs_dir) / args.resume
-        if not (p / "state.json").is_file() or not (p / "checkpoints" / "last.zip").is_file():
-            raise ConfigError(f"--resume {args.resume}: no run with state.json and "
-                              f"checkpoints/last.zip found at {p}")
+            q = Path(args.runs_dir) / text
+            if not q.is_dir():
+                raise ConfigError(f"--resume {text}: no run folder at {p}"
+                                  + (f" or {q}" if q != p else ""))
+            p = q
+        check_run_kind(p, "train", "--resume")
+        missing = [n for n in ("state.json", "checkpoints/last.zip", "config.yaml") if not (p / n).is_file()]
+        if missing:
+            raise ConfigError(f"--resume {text}: no run with state.json and checkpoints/last.zip "
+                              f"found at {p} (missing {', '.join(missing)})")
         return p
     if args.out is not None:
         return Path(args.out)
-    return Path(args.runs_dir) / args.name
+    return Path(args.runs_dir) / check_run_name(args.name)
+
+
+def _load_resume(run: Path) -> tuple:
+    """``(TrainConfig, state)`` of the run in ``run``, every file checked before any training.
+
+    Raises:
+        ConfigError: one line naming the damaged file: ``config.yaml`` (not YAML, not a
+            mapping, no valid ``train`` section), ``state.json`` (not JSON, a key missing or of
+            the wrong type) or ``checkpoints/last.zip`` (not a readable SB3 zip).
+    """
+    from pydantic import ValidationError
+
+    from csc_env.config import _format_error, read_yaml_file
+
+    from .sb3_policy import check_checkpoint_file
+
+    cfg_file = run / "config.yaml"
+    saved = read_yaml_file(cfg_file, "--resume: run config")
+    if not isinstance(saved, dict) or not isinstance(saved.get("train"), dict):
+        raise ConfigError(f"--resume: {cfg_file} is damaged (no 'train' section)")
+    try:
+        tc = TrainConfig.model_validate(saved["train"])
+    except ValidationError as err:
+        raise ConfigError(f"--resume: {cfg_file} is damaged: "
+                          + _format_error(err).replace("csc-env config", "training config")) from None
+    state_file = run / "state.json"
+    try:
+        state = json.loads(state_file.read_text())
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"--resume: {state_file} is damaged (not JSON: {str(exc).splitlines()[0]})") from None
+    except OSError as exc:
+        raise ConfigError(f"--resume: cannot read {state_file} ({exc.strerror or exc})") from None
+    if not isinstance(state, dict):
+        raise ConfigError(f"--resume: {state_file} is damaged (not a JSON object)")
+    for key, types in STATE_KEYS.items():
+        v = state.get(key)
+        if key not in state:
+            raise ConfigError(f"--resume: {state_file} is damaged (no {key!r})")
+        if isinstance(v, bool) or not isinstance(v, types) or (isinstance(v, (int, float)) and not
+                                                              (np.isfinite(v) and v >= 0)):
+            raise ConfigError(f"--resume: {state_file} is damaged ({key!r} = {v!r} is not a "
+                              "non-negative number)")
+    nxt = state.get("next_episode")
+    if nxt is not None and (isinstance(nxt, bool) or not isinstance(nxt, int) or nxt < 0):
+        raise ConfigError(f"--resume: {state_file} is damaged ('next_episode' = {nxt!r})")
+    check_checkpoint_file(run / "checkpoints" / "last.zip")
+    return tc, state
 
 
 def train(args: Args):
@@ -233,23 +309,25 @@ def train(args: Args):
 
     Raises:
         ConfigError: bad config, or a resume target that is not a run folder, or a new run
-            whose folder already holds a run.
+            whose folder already holds a run; every file of a resumed run is checked first.
     """
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.logger import Logger, make_output_format
-
     log = args.log or print
     if args.resume is not None:
         if args.seed is not None or args.adapter is not None or args.overrides:
             raise ConfigError("--resume continues a run with its own config; --seed, --adapter "
                               "and --set cannot change it (start a new run with --name instead)")
+        if args.config not in (None, DEFAULT_CONFIG):
+            raise ConfigError(f"--resume continues a run with its own saved config.yaml; --config "
+                              f"{args.config} cannot change it (start a new run with --name instead)")
+        if args.name is not None or args.out is not None:
+            raise ConfigError("--resume continues the run in its own folder; drop --name/--out")
         run = _resolve_run(args)
-        saved = yaml.safe_load((run / "config.yaml").read_text())
-        tc = TrainConfig.model_validate(saved["train"])
+        tc, state = _load_resume(run)
         if args.total_steps is not None:
             tc = tc.model_copy(update={"total_timesteps": int(args.total_steps)})
-        state = json.loads((run / "state.json").read_text())
     else:
+        if args.name is not None and args.out is None:
+            check_run_name(args.name)
         over = dict(args.overrides or {})
         if args.total_steps is not None:
             over["total_timesteps"] = int(args.total_steps)
@@ -257,8 +335,9 @@ def train(args: Args):
             over["seed"] = int(args.seed)
         if args.adapter is not None:
             over["adapter"] = args.adapter
-        tc = load_train_config(args.config, overrides=over)
-        name = args.name or f"ppo_{Path(args.config).stem}_s{tc.seed}"
+        config = DEFAULT_CONFIG if args.config is None else args.config
+        tc = load_train_config(config, overrides=over)
+        name = args.name or f"ppo_{Path(config).stem}_s{tc.seed}"
         run = Path(args.out) if args.out is not None else Path(args.runs_dir) / name
         if (run / "state.json").exists():
             raise ConfigError(f"run folder {run} already holds a run; use --resume {run} "
@@ -267,7 +346,36 @@ def train(args: Args):
             log("note: the supersuit adapter cannot resume its world stream: a --resume of this "
                 "run replays the worlds from the start of the stream (use adapter: batched)")
         state = {"timesteps": 0, "wall_time_s": 0.0}
+    from csc_env.procs import sigterm_raises
+    from csc_env.runs import RunFolder
+
     env_cfg = tc.load_env_config()
+    # the folder is owned for the run's whole life: a second run into it fails at once; a fresh
+    # run refuses a folder holding another run's files; a resume drops the sealed finals first
+    folder = RunFolder(run, kind="train", outputs=RUN_FILES)
+    with sigterm_raises():
+        if args.resume is None:
+            folder.open(fresh=True)
+        else:
+            folder.acquire()
+            try:  # the last run's final.zip and manifest go now; its state and best model stay
+                folder.begin_resume(extra_finals=("final.zip",),
+                                    keep=("config.yaml", "state.json", "evaluations.csv", "best.zip"))
+            except BaseException:
+                folder._abandon()
+                raise
+        with folder:
+            model = _train(args, run, tc, state, env_cfg, log)
+            folder.finish([f for f in ("config.yaml", "state.json", "evaluations.csv", "best.zip",
+                                       "final.zip") if (run / f).is_file()],
+                          timesteps=int(model.num_timesteps))
+    return model
+
+
+def _train(args: Args, run: Path, tc: TrainConfig, state: dict, env_cfg, log):
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.logger import Logger, make_output_format
+
     rollout = tc.ppo.n_steps * tc.n_copies * env_cfg.n_agents
     whole = -(-tc.total_timesteps // rollout) * rollout
     if whole != tc.total_timesteps:
@@ -286,7 +394,15 @@ def train(args: Args):
     venv, base = make_vec_env(tc, seed=tc.seed)
     p = tc.ppo
     if args.resume is not None:
-        model = PPO.load(str(run / "checkpoints" / "last.zip"), env=venv, device="cpu")
+        last = run / "checkpoints" / "last.zip"
+        try:
+            model = PPO.load(str(last), env=venv, device="cpu")
+        except (KeyboardInterrupt, MemoryError):
+            raise
+        except Exception as exc:  # SB3/torch raise anything on damaged contents
+            first = (str(exc).strip().splitlines() or ["damaged contents"])[0].split(". ")[0]
+            raise ConfigError(f"--resume: {last} cannot be loaded ({type(exc).__name__}: "
+                              f"{first[:200]})") from None
         # continue the training stream where the checkpoint left it (a partial episode is lost)
         base.seed(state["stream_seed"])
         if getattr(base, "resumes_stream", True) and state.get("next_episode") is not None:

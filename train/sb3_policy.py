@@ -53,6 +53,56 @@ def _run_folder_speed_max(path: Path) -> Optional[float]:
     return None
 
 
+def check_checkpoint_file(path: Path) -> None:
+    """A one-line :class:`ConfigError` naming ``path`` unless it looks like an SB3 checkpoint.
+
+    Checked before SB3 reads it: a readable zip (not truncated) holding ``data`` (JSON of the
+    algorithm's attributes, parsed here) and ``policy.pth``.
+    """
+    import json
+    import zipfile
+
+    if path.is_dir():
+        raise ConfigError(f"policy checkpoint {path}: is a folder, not a .zip file")
+    if not path.is_file():
+        raise ConfigError(f"policy checkpoint not found: {path}")
+    try:
+        with zipfile.ZipFile(path) as z:
+            names = set(z.namelist())
+            missing = [n for n in ("data", "policy.pth") if n not in names]
+            if missing:
+                raise ConfigError(f"policy checkpoint {path}: not a stable-baselines3 checkpoint "
+                                  f"(the zip has no {' or '.join(missing)})")
+            bad = z.testzip()
+            if bad is not None:
+                raise ConfigError(f"policy checkpoint {path}: damaged zip ({bad} fails its CRC check)")
+            try:
+                data = json.loads(z.read("data"))
+                if not isinstance(data, dict):
+                    raise ValueError("not a JSON object")
+            except (ValueError, UnicodeDecodeError) as exc:
+                raise ConfigError(f"policy checkpoint {path}: its data entry is not valid JSON "
+                                  f"({str(exc).splitlines()[0]})") from None
+    except ConfigError:
+        raise
+    except PermissionError as exc:
+        raise ConfigError(f"policy checkpoint {path}: cannot read it ({exc.strerror})") from None
+    except (zipfile.BadZipFile, OSError, EOFError, ValueError, NotImplementedError) as exc:
+        raise ConfigError(f"policy checkpoint {path}: not a readable .zip "
+                          f"({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else 'damaged'})") from None
+
+
+def _check_run_folder(path: Path) -> None:
+    """A checkpoint inside a ``csc train`` run folder is only read from a finished run."""
+    from csc_env.runs import open_finished_run, read_status
+
+    for folder in (path.parent, path.parent.parent):
+        st = read_status(folder)
+        if st is not None and st.get("kind") == "train":
+            open_finished_run(folder, kind="train", verify=False)
+            return
+
+
 class SB3Policy(Policy):
     """Deterministic actions of an SB3 policy network for all agents of all copies at once.
 
@@ -107,18 +157,27 @@ class SB3Policy(Policy):
             name: label (default ``ppo:<file stem>``).
 
         Raises:
-            ConfigError: missing file, or the observation size of ``cfg.env`` differs from the
+            ConfigError: missing, damaged or foreign file (one line naming it), a checkpoint of
+                an unfinished ``csc train`` run, or the observation size of ``cfg.env`` differs from the
                 network's input.
         """
         from stable_baselines3 import PPO
 
         path = Path(path)
-        if not path.is_file():
-            raise ConfigError(f"policy checkpoint not found: {path}")
+        check_checkpoint_file(path)
+        _check_run_folder(path)
         # one thread: matmul reduction order, hence every learned action, is then the same on
         # every machine and run (with 2 threads f2 can differ in the 6th digit)
         torch.set_num_threads(1)
-        model = PPO.load(str(path), device="cpu")
+        try:
+            model = PPO.load(str(path), device="cpu")
+        except (KeyboardInterrupt, MemoryError):
+            raise
+        except Exception as exc:  # SB3/torch raise anything on damaged contents
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else "damaged contents"
+            first = first.split(". ")[0]  # torch's messages run on for several sentences
+            raise ConfigError(f"policy checkpoint {path}: cannot be loaded as a PPO checkpoint "
+                              f"({type(exc).__name__}: {first[:200]})") from None
         pol = cls(model, name=name or f"ppo:{path.stem}", speed_max=_run_folder_speed_max(path))
         if cfg is not None:
             from csc_env.observation import N_STATE, N_WINDOW_CHANNELS
