@@ -100,12 +100,13 @@ def sigterm_raises():
 
 
 def clean_stale_temporaries(folder: "str | Path") -> list[Path]:
-    """Remove ``.<name>.<random>.tmp`` files (:func:`csc_env.io.atomic_write`) in ``folder``.
+    """Remove ``.<name>.<random>.tmp`` files (:func:`csc_env.io.atomic_write`) in ``folder`` and
+    its sub-folders (``checkpoints/`` of a training run).
 
     Only call this while owning the folder: a live writer's temporary looks the same.
     """
     gone = []
-    for p in Path(folder).glob(".*.tmp"):
+    for p in Path(folder).rglob(".*.tmp"):
         try:
             if p.is_file():
                 p.unlink()

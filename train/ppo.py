@@ -300,8 +300,24 @@ def _load_resume(run: Path) -> tuple:
     nxt = state.get("next_episode")
     if nxt is not None and (isinstance(nxt, bool) or not isinstance(nxt, int) or nxt < 0):
         raise ConfigError(f"--resume: {state_file} is damaged ('next_episode' = {nxt!r})")
-    check_checkpoint_file(run / "checkpoints" / "last.zip")
+    last = run / "checkpoints" / "last.zip"
+    check_checkpoint_file(last)
+    _load_last(last)  # the whole checkpoint, before the folder is touched
     return tc, state
+
+
+def _load_last(last: Path, **kw):
+    """``PPO.load(last)``, or a one-line :class:`ConfigError` naming the file."""
+    from stable_baselines3 import PPO
+
+    try:
+        return PPO.load(str(last), device="cpu", **kw)
+    except (KeyboardInterrupt, MemoryError):
+        raise
+    except Exception as exc:  # SB3/torch raise anything on damaged contents
+        first = (str(exc).strip().splitlines() or ["damaged contents"])[0].split(". ")[0]
+        raise ConfigError(f"--resume: {last} cannot be loaded ({type(exc).__name__}: "
+                          f"{first[:200]})") from None
 
 
 def train(args: Args):
@@ -394,15 +410,7 @@ def _train(args: Args, run: Path, tc: TrainConfig, state: dict, env_cfg, log):
     venv, base = make_vec_env(tc, seed=tc.seed)
     p = tc.ppo
     if args.resume is not None:
-        last = run / "checkpoints" / "last.zip"
-        try:
-            model = PPO.load(str(last), env=venv, device="cpu")
-        except (KeyboardInterrupt, MemoryError):
-            raise
-        except Exception as exc:  # SB3/torch raise anything on damaged contents
-            first = (str(exc).strip().splitlines() or ["damaged contents"])[0].split(". ")[0]
-            raise ConfigError(f"--resume: {last} cannot be loaded ({type(exc).__name__}: "
-                              f"{first[:200]})") from None
+        model = _load_last(run / "checkpoints" / "last.zip", env=venv)
         # continue the training stream where the checkpoint left it (a partial episode is lost)
         base.seed(state["stream_seed"])
         if getattr(base, "resumes_stream", True) and state.get("next_episode") is not None:
