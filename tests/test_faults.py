@@ -507,3 +507,78 @@ def test_killed_extension_leaves_no_stale_finals_and_report_refuses(tmp_path):
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
     assert not list(out.glob("report_*"))
+
+
+# ---------------------------------------------------------------------------- compare: workers, signals, status
+def _wait_children(proc: subprocess.Popen, n: int, timeout: float = 180) -> list[int]:
+    deadline = time.time() + timeout
+    while time.time() < deadline and proc.poll() is None:
+        kids = _session(proc.pid)
+        if len(kids) >= n:
+            return kids
+        time.sleep(0.05)
+    raise AssertionError(f"fewer than {n} children: {proc.poll()} {proc.stderr.read()}")
+
+
+COMPARE = ("compare", "--config", str(ROOT / "configs" / "small.yaml"), "--worlds", "40", "--policies",
+           "gradient", "--fusion", "consensus", "--batch", "1", "--no-figures", "--quiet")
+
+
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM, signal.SIGINT], ids=["SIGKILL", "SIGTERM", "SIGINT"])
+def test_killing_csc_compare_with_workers_leaves_no_process_and_a_true_status(tmp_path, sig):
+    out = tmp_path / "cmp"
+    proc = _csc(*COMPARE, "--workers", "2", "--out", str(out))
+    before = _wait_children(proc, 2)
+    time.sleep(0.5)
+    before = sorted(set(before) | set(_session(proc.pid)))
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=60)
+    left = before
+    deadline = time.time() + 5.0
+    while time.time() < deadline and left:
+        time.sleep(0.1)
+        left = [p for p in before if _alive(p)]
+    assert left == [], f"still alive after 5 s: {left}"
+    assert _session(proc.pid) == [] and _temporaries(out) == []
+    assert not (out / "compare.json").exists()
+    if sig == signal.SIGKILL:
+        with pytest.raises(ConfigError, match="the run was killed while running"):
+            open_finished_run(out)
+    else:
+        assert proc.returncode == 130 and "Traceback" not in err, err
+        assert err.strip().splitlines()[-1] == "csc compare: interrupted"
+        assert read_status(out)["state"] == "interrupted"
+    # the folder is reusable by a new compare, which replaces the remains
+    from csc_env.cli import main
+
+    assert main([*COMPARE[:4], "1", *COMPARE[5:], "--out", str(out)]) == 0
+    assert open_finished_run(out, kind="compare").status["state"] == "finished"
+
+
+def test_compare_with_1000_workers_starts_no_more_than_the_cap(tmp_path):
+    from csc_env.procs import usable_cpus
+
+    out = tmp_path / "cmp"
+    proc = _csc(*COMPARE[:4], "2", *COMPARE[5:], "--workers", "1000", "--out", str(out))
+    most = 0
+    while proc.poll() is None:
+        most = max(most, len(_session(proc.pid)))
+        time.sleep(0.05)
+    assert proc.returncode == 0, proc.stderr.read()
+    # 2 worlds x 2 (seg., not) = 4 tasks, capped at the CPUs; plus the resource tracker
+    assert most <= min(4, usable_cpus()) + 1, most
+
+
+def test_second_compare_into_a_live_folder_fails_at_once_naming_the_holder(tmp_path):
+    out = tmp_path / "cmp"
+    first = _csc(*COMPARE, "--workers", "1", "--out", str(out))
+    deadline = time.time() + 120
+    while time.time() < deadline and (read_status(out) or {}).get("state") != "running":
+        time.sleep(0.05)
+    r = subprocess.run([sys.executable, "-m", "csc_env.cli", *COMPARE, "--out", str(out)], cwd=ROOT,
+                       env=ENV, capture_output=True, text=True, timeout=120)
+    first.kill()
+    first.communicate(timeout=60)
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    line, = r.stderr.strip().splitlines()
+    assert "is in use by another run" in line and f"PID {first.pid}" in line, line
