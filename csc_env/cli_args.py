@@ -28,6 +28,10 @@ __all__ = ["add_common", "add_workers", "add_worlds", "add_policy_seed", "parse_
 #: Default of ``--workers`` in every sub-command (capped at the tasks and CPUs when run).
 DEFAULT_WORKERS = 1
 
+#: Upper bounds of ``--worlds`` and of any seed flag (a seed must fit numpy's 64-bit seeds).
+MAX_WORLDS = 1_000_000
+MAX_SEED = 2 ** 62
+
 #: Flags every results-producing sub-command has.
 SHARED_FLAGS = ("--config", "--set", "--out", "--quiet")
 
@@ -104,8 +108,8 @@ def check_range(flag: str, value: int, lo: int = 0, hi: Optional[int] = None) ->
 
 def world_seeds(args, hi: Optional[int] = None) -> list:
     """The world seeds of ``--worlds`` / ``--first-world`` (validated)."""
-    check_range("--worlds", args.worlds, 1)
-    check_range("--first-world", args.first_world, 0)
+    check_range("--worlds", args.worlds, 1, MAX_WORLDS)
+    check_range("--first-world", args.first_world, 0, MAX_SEED)
     if hi is not None and args.first_world + args.worlds > hi:
         raise ConfigError(f"world seeds {args.first_world}..{args.first_world + args.worlds - 1} "
                           f"must lie in [0, {hi})")

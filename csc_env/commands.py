@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .cli_args import (add_common, add_policy_seed, add_workers, add_worlds, check_out,
+from .cli_args import (MAX_SEED, add_common, add_policy_seed, add_workers, add_worlds, check_out,
                        check_range, parse_overrides, progress_enabled, world_seeds)
 from .config import ConfigError
 
@@ -96,8 +96,8 @@ def simulate(args) -> int:
     policy = _check_policy(args.policy, cfg)
     segregated = False if args.no_segregation else cfg.mission.segregated
     world_seed = cfg.world_seed if args.world_seed is None else args.world_seed
-    check_range("--world-seed", world_seed, 0)
-    check_range("--policy-seed", args.policy_seed, 0)
+    check_range("--world-seed", world_seed, 0, MAX_SEED)
+    check_range("--policy-seed", args.policy_seed, 0, MAX_SEED)
     check_range("--gif-every", args.gif_every, 1)
     from .procs import sigterm_raises
 
@@ -208,7 +208,7 @@ def compare(args) -> int:
     seeds = world_seeds(args)
     check_range("--workers", args.workers, 1)
     check_range("--batch", args.batch, 1)
-    check_range("--policy-seed", args.policy_seed, 0)
+    check_range("--policy-seed", args.policy_seed, 0, MAX_SEED)
     policies = _split(args.policies, "--policies")
     fusions = _fusions(args.fusion)
     for p in policies:
@@ -291,11 +291,12 @@ def evaluate(args) -> int:
     """``csc evaluate``: every policy on the same held-out worlds; table, files and plot."""
     from .core.simulation import STREAM_SEED_FLOOR
 
-    out = check_out(args.out or Path("results") / f"evaluate_{Path(args.config).stem}")
+    out = check_out(args.out if args.out is not None else
+                    Path("results") / f"evaluate_{Path(args.config).stem}")
     cfg = _load(args)
     seeds = world_seeds(args, hi=STREAM_SEED_FLOOR)
     check_range("--workers", args.workers, 1)
-    check_range("--policy-seed", args.policy_seed, 0)
+    check_range("--policy-seed", args.policy_seed, 0, MAX_SEED)
     specs = _split(args.policies, "--policies")
     for p in specs:
         _check_policy(p, cfg, "--policies")

@@ -99,20 +99,24 @@ def sigterm_raises():
         signal.signal(signal.SIGTERM, old)
 
 
-def clean_stale_temporaries(folder: "str | Path") -> list[Path]:
+def clean_stale_temporaries(folder: "str | Path", subfolders: "tuple[str, ...]" = ()) -> list[Path]:
     """Remove ``.<name>.<random>.tmp`` files (:func:`csc_env.io.atomic_write`) in ``folder`` and
-    its sub-folders (``checkpoints/`` of a training run).
+    in the named ``subfolders`` of it (e.g. ``checkpoints`` of a training run); never deeper.
 
     Only call this while owning the folder: a live writer's temporary looks the same.
     """
     gone = []
-    for p in Path(folder).rglob(".*.tmp"):
-        try:
-            if p.is_file():
-                p.unlink()
-                gone.append(p)
-        except FileNotFoundError:
-            pass
+    root = Path(folder)
+    for d in (root, *(root / s for s in subfolders)):
+        if not d.is_dir() or d.is_symlink() and d != root:
+            continue
+        for p in d.glob(".*.tmp"):
+            try:
+                if p.is_file() and not p.is_symlink():
+                    p.unlink()
+                    gone.append(p)
+            except OSError:
+                pass
     return gone
 
 

@@ -164,11 +164,12 @@ class RunFolder:
     """
 
     def __init__(self, path: "str | Path", *, kind: str = "run", command: Optional[str] = None,
-                 outputs: Sequence[str] = ()):
+                 outputs: Sequence[str] = (), temp_dirs: Sequence[str] = ()):
         self.path = Path(path)
         self.kind = kind
         self.command = command if command is not None else " ".join([Path(sys.argv[0]).name, *sys.argv[1:]])
         self.outputs = tuple(outputs)
+        self.temp_dirs = tuple(temp_dirs)  # sub-folders where a killed run may leave temporaries
         self._fd: Optional[int] = None
         self._created = False  # the folder did not exist before acquire()
         self._opened = False   # this process has written the run's status
@@ -203,11 +204,16 @@ class RunFolder:
         self.started_at = _now()
         rec = {"pid": os.getpid(), "host": socket.gethostname(), "started_at": self.started_at,
                "command": self.command, "kind": self.kind}
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, (json.dumps(rec) + "\n").encode(), 0)
-        from .procs import clean_stale_temporaries
+        try:
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, (json.dumps(rec) + "\n").encode(), 0)
+            from .procs import clean_stale_temporaries
 
-        clean_stale_temporaries(self.path)  # ours now: no live writer can own a temporary here
+            # ours now: no live writer can own a temporary here
+            clean_stale_temporaries(self.path, self.temp_dirs)
+        except BaseException:
+            self.release()
+            raise
         return self
 
     def release(self) -> None:
@@ -271,8 +277,8 @@ class RunFolder:
             st = read_status(self.path)
             what = f"a {st.get('state', 'damaged')} run" if st is not None else "another run's files"
             raise ConfigError(f"{self.path} already holds {what} ({', '.join(old[:4])}"
-                              f"{', ...' if len(old) > 4 else ''}); resume it, choose another "
-                              f"folder, or ask to overwrite it")
+                              f"{', ...' if len(old) > 4 else ''}); resume it or choose another "
+                              f"folder")
         gone = self.clear_old_run()
         self.set_status("running")
         return gone
@@ -495,7 +501,7 @@ def open_finished_run(path: "str | Path", *, kind: Optional[str] = None, verify:
     if state != "finished":
         raise ConfigError(f"{p}: {STATUS_FILE} is damaged or has an unknown state {state!r}")
     if kind is not None and st.get("kind") != kind:
-        raise ConfigError(f"{p}: a {st.get('kind')!r} run, not a {kind!r} run")
+        raise ConfigError(f"{p}: a csc {st.get('kind')} run, not a csc {kind} run")
     try:
         files = json.loads((p / MANIFEST_FILE).read_text())["files"]
         if not isinstance(files, dict):

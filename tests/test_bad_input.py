@@ -415,3 +415,162 @@ def test_bad_targets_file_fails_at_load_naming_the_file(tmp_path):
     np.save(path, np.array([[0, 0], [0, 99]]))
     with pytest.raises(ConfigError, match=r"prior.targets_path \(.*t.npy\): targets: a cell index lies outside"):
         load_config(SMALL, overrides={"prior.targets_path": str(path)})
+
+
+# ----------------------------------------------------------------------- the CLI, as a fault injector
+# Every subcommand, every flag given a wrong type, a negative, zero, huge, NaN or empty value;
+# config paths that are folders, binary, a list, a scalar; --set with unknown keys, dotted paths
+# into scalars, non-YAML; output folders that are files, inside a file or unwritable; resume
+# targets that are missing, empty or of another kind. Each must end with exit 2 and one line
+# "csc <command>: ..." (or argparse's usage error) naming the culprit, never a traceback.
+# The cases run in one subprocess (a fresh interpreter, as a user's) to keep the budget small.
+_ROOT = Path(__file__).resolve().parents[1]
+_TINY = str(_ROOT / "configs" / "tiny_nsga2.yaml")
+_PPO = str(_ROOT / "configs" / "ppo_small.yaml")
+_BASE = {
+    "simulate": ["simulate", "--config", SMALL, "--no-figures", "--quiet", "--out", "o_sim"],
+    "compare": ["compare", "--config", SMALL, "--worlds", "1", "--no-figures", "--quiet", "--policies",
+                "random", "--fusion", "sum", "--out", "o_cmp"],
+    "evaluate": ["evaluate", "--config", SMALL, "--worlds", "1", "--quiet", "--policies", "random",
+                 "--out", "o_ev"],
+    "optimize": ["optimize", "--config", _TINY, "--executor", "serial", "--no-progress", "--out", "o_opt"],
+    "train": ["train", "--config", _PPO, "--quiet", "--out", "o_tr"],
+}
+_INT_FLAGS = {"simulate": ["--world-seed", "--policy-seed", "--gif-every"],
+              "compare": ["--worlds", "--first-world", "--workers", "--batch", "--policy-seed"],
+              "evaluate": ["--worlds", "--first-world", "--workers", "--policy-seed"],
+              "optimize": ["--workers", "--generations", "--population", "--seed"],
+              "train": ["--total-steps", "--seed"]}
+# flags with an upper bound (seeds, counts of worlds, steps, generations)
+_BOUNDED = {"--world-seed", "--policy-seed", "--worlds", "--first-world", "--generations",
+            "--population", "--total-steps"}
+# (value, the words of the error line); each int flag refuses every one of them
+_BAD_INTS = [("x", "invalid int value"), ("", "invalid int value"), ("nan", "invalid int value"),
+             ("1.5", "invalid int value"), ("-1", ">= "), ("99999999999999999999", "<= ")]
+_BAD_CONFIGS = [("adir", "adir"), ("bin.yaml", "not a text (YAML) file"),
+                ("list.yaml", "top level must be a mapping"), ("scalar.yaml", "top level must be a mapping"),
+                ("unknown.yaml", "nonsense: unknown key"), ("", "config file not found"),
+                ("nosuch.yaml", "config file not found: nosuch.yaml")]
+_BAD_SETS = [("nokey", "expected KEY=VALUE"), ("=1", "expected KEY=VALUE"),
+             ("mission.duration_s.x=1", "'duration_s' is not a section"),
+             ("mission.duration_s=[1", "cannot parse value"),
+             ("mission.duration_s=.nan", "mission.duration_s: must be a finite number"),
+             ("mission.duration_s=-1", "mission.duration_s"),
+             ("mission=3", "mission"), ("nonsense.key=1", "nonsense: unknown key"),
+             ("mission.design.n_cx=true", "mission.design.n_cx: must be an integer, not a boolean"),
+             ("mission.segregated=1", "mission.segregated: must be true or false")]
+_BAD_OUTS = [("afile", "is an existing file"), ("afile/sub", "afile is a file"),
+             ("/proc/csc_out", "/proc/csc_out: cannot create the folder"), ("", "--out")]
+_TRAIN_SETS = [("ppo.n_steps.x=1", "'n_steps' is a value"), ("nonsense=1", "nonsense"),
+               ("n_copies=true", "n_copies: must be an integer, not a boolean"),
+               ("ppo.gamma=.nan", "ppo.gamma: must be a finite number")]
+
+
+def _cli_cases():
+    cases = []
+    for cmd, base in _BASE.items():
+        for flag in _INT_FLAGS[cmd]:
+            for value, words in _BAD_INTS:
+                if value.startswith("999") and flag not in _BOUNDED:
+                    continue  # accepted: --workers is capped, a huge --batch or --gif-every harmless
+                if cmd == "optimize" and flag != "--workers" and value.lstrip("-").isdigit():
+                    words = f"optimizer.{flag[2:]}"  # these flags set config fields: named so
+                    cases.append((f"{cmd} {flag}={value!r}", [*base, flag, value], [words]))
+                    continue
+                cases.append((f"{cmd} {flag}={value!r}", [*base, flag, value], [flag, words]))
+        for value, words in _BAD_CONFIGS:
+            cases.append((f"{cmd} --config={value!r}", [*base, "--config", value], [words]))
+        for value, words in (_BAD_SETS if cmd != "train" else _TRAIN_SETS):
+            cases.append((f"{cmd} --set {value!r}", [*base, "--set", value], [words]))
+        for value, words in _BAD_OUTS:
+            cases.append((f"{cmd} --out={value!r}", [*base, "--out", value], [words]))
+    for cmd, flag in (("simulate", "--policy"), ("compare", "--policies"), ("evaluate", "--policies"),
+                      ("optimize", "--policy")):
+        for value, words in [("", "give at least one value" if flag == "--policies" else "policy"),
+                             ("ppo:", "needs an argument"), ("ppo:adir", "adir: is a folder"),
+                             ("ppo:afile", "afile: not a readable .zip"), ("bogus", "unknown policy 'bogus'"),
+                             ("gradient:3", "takes no argument")]:
+            cases.append((f"{cmd} {flag}={value!r}", [*_BASE[cmd], flag, value], [words]))
+    for target, words in [("nowhere", "nowhere"), ("afile", "afile"), ("adir", "adir"),
+                          ("o_done", "simulate")]:
+        cases.append((f"report {target}", ["report", target], [words]))
+        cases.append((f"optimize --resume {target}", ["optimize", "--resume", target, "--no-progress"], [words]))
+        cases.append((f"train --resume {target}", ["train", "--resume", target], [words]))
+    cases += [
+        ("simulate --fusion two", [*_BASE["simulate"], "--fusion", "sum,consensus"], ["give one fusion mode"]),
+        ("compare --fusion empty", [*_BASE["compare"], "--fusion", ""], ["--fusion: give at least one value"]),
+        ("compare --fusion avg", [*_BASE["compare"], "--fusion", "avg"], ["unknown fusion mode 'avg'"]),
+        ("evaluate worlds past 2**31", [*_BASE["evaluate"], "--first-world", str(2 ** 31 - 1), "--worlds", "2"],
+         ["must lie in [0, 2147483648)"]),
+        ("simulate into another kind's folder", [*_BASE["simulate"], "--out", "o_optrun"],
+         ["holds a csc optimize run, not simulate results"]),
+        ("train --resume with --config", ["train", "--resume", "o_done", "--config", _PPO], ["--config"]),
+        ("train --name escaping", ["train", "--config", _PPO, "--name", "../x"], ["--name '../x'"]),
+        ("optimize ray unreachable", [*_BASE["optimize"], "--executor", "ray", "--address", "127.0.0.1:1"],
+         ["127.0.0.1:1"]),
+    ]
+    return cases
+
+
+_RUNNER = r'''
+import contextlib, io, json, sys
+from csc_env.cli import main
+
+def run(argv):
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        try:
+            rc = main(argv)
+        except SystemExit as e:
+            rc = e.code if isinstance(e.code, int) else 2
+        except BaseException as e:
+            import traceback
+            traceback.print_exc(file=err)
+            rc = "exception"
+    return rc, err.getvalue()
+
+if __name__ == "__main__":
+    print(json.dumps([run(argv) for argv in json.load(sys.stdin)]))
+'''
+
+
+def test_every_subcommand_refuses_bad_values_with_one_line(tmp_path):
+    import json
+    import os
+    import subprocess
+    import sys
+
+    pytest.importorskip("stable_baselines3")
+    from csc_env.runs import RunFolder
+
+    (tmp_path / "afile").write_text("not a folder")
+    (tmp_path / "adir").mkdir()
+    (tmp_path / "bin.yaml").write_bytes(b"\x00\xff\xfe\x81" * 10)
+    (tmp_path / "list.yaml").write_text("- 1\n- 2\n")
+    (tmp_path / "scalar.yaml").write_text("42\n")
+    (tmp_path / "unknown.yaml").write_text("nonsense: 1\n")
+    for name, kind in (("o_done", "simulate"), ("o_optrun", "optimize")):
+        with RunFolder(tmp_path / name, kind=kind).open(fresh=True) as run:
+            (tmp_path / name / "x.json").write_text("{}")
+            run.finish(["x.json"])
+    (tmp_path / "runner.py").write_text(_RUNNER)
+    cases = _cli_cases()
+    env = dict(os.environ, PYTHONPATH=str(_ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""),
+               OMP_NUM_THREADS="1")
+    r = subprocess.run([sys.executable, str(tmp_path / "runner.py")], input=json.dumps([c[1] for c in cases]),
+                       cwd=tmp_path, env=env, capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr[-3000:]
+    results = json.loads(r.stdout.strip().splitlines()[-1])
+    bad = []
+    for (case, argv, words), (rc, err) in zip(cases, results):
+        lines = [ln for ln in err.strip().splitlines() if ln.strip()]
+        last = lines[-1] if lines else ""
+        own = [ln for ln in lines if ln.startswith("csc ")]
+        ok = (rc == 2 and "Traceback" not in err and all(w in last for w in words)
+              and (last.startswith("csc ") and len(own) == 1 or "error: argument" in last))
+        if not ok:
+            bad.append((case, rc, err.strip()[-400:]))
+    assert not bad, "\n".join(map(str, bad))
+    assert not (tmp_path / "x").exists()  # --name ../x wrote nothing outside --runs-dir
+    for out in ("o_sim", "o_cmp", "o_ev", "o_opt", "o_tr"):  # refused runs leave no folder
+        assert not (tmp_path / out).exists(), out

@@ -13,6 +13,9 @@ from csc_env.cli_args import (add_common, add_dataclass_arguments, check_out, ch
 
 __all__ = ["register"]
 
+#: Upper bound of ``--total-steps`` (10^12 agent-steps: years of training here).
+MAX_TOTAL_STEPS = 10 ** 12
+
 
 def _train(args) -> int:
     from .registry import require_rl
@@ -25,9 +28,9 @@ def _train(args) -> int:
     from .ppo import Args, check_run_name, train
 
     if args.total_steps is not None:
-        check_range("--total-steps", args.total_steps, 1)
+        check_range("--total-steps", args.total_steps, 1, MAX_TOTAL_STEPS)
     if args.seed is not None:
-        check_range("--seed", args.seed, 0)
+        check_range("--seed", args.seed, 0, 2 ** 32 - 1)  # torch/numpy seeds
     if args.resume is not None and args.config is not None:
         raise ConfigError(f"--resume continues a run with its own saved config.yaml; --config "
                           f"{args.config} cannot change it (start a new run with --name instead)")

@@ -368,7 +368,7 @@ def train(args: Args):
     env_cfg = tc.load_env_config()
     # the folder is owned for the run's whole life: a second run into it fails at once; a fresh
     # run refuses a folder holding another run's files; a resume drops the sealed finals first
-    folder = RunFolder(run, kind="train", outputs=RUN_FILES)
+    folder = RunFolder(run, kind="train", outputs=RUN_FILES, temp_dirs=("checkpoints",))
     with sigterm_raises():
         if args.resume is None:
             folder.open(fresh=True)

@@ -25,25 +25,28 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
         if getattr(args, flag) is not None:
             overrides[key] = getattr(args, flag)
     check_range("--workers", args.workers, 1)
-    if args.resume:
+    if args.out is not None:
+        check_out(args.out)  # before anything else ("" is refused, not read as ".")
+    if args.resume is not None:
         if overrides:
             raise ConfigError("--resume keeps the run's own settings: drop --set/--population/"
                               "--seed/--policy (--generations may extend the run)")
-        if args.out and Path(args.out) != Path(args.resume):
+        if args.out is not None and Path(args.out) != Path(args.resume):
             raise ConfigError("--resume writes into the resumed run's folder: drop --out")
-        cfg = load_config(args.config) if args.config else None
+        cfg = load_config(args.config) if args.config is not None else None
         out = check_out(args.resume, "--resume")
     else:
         if args.generations is not None:
             overrides["optimizer.generations"] = args.generations
-        if not args.config:
+        if args.config is None:
             raise ConfigError("--config is required for a new run (or --resume DIR)")
         cfg = load_config(args.config, overrides=overrides)
-        out = Path(args.out) if args.out else Path("runs") / "optimize" / (
+        out = Path(args.out) if args.out is not None else Path("runs") / "optimize" / (
             f"{Path(args.config).stem}-seed{cfg.optimizer.seed}-{time.strftime('%Y%m%d-%H%M%S')}")
         check_out(out)
     optimize(cfg, out, executor=args.executor, workers=args.workers, address=args.address,
-             resume=bool(args.resume), generations=args.generations if args.resume else None,
+             resume=args.resume is not None,
+             generations=args.generations if args.resume is not None else None,
              progress=not args.quiet)
     return 0
 

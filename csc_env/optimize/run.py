@@ -222,8 +222,14 @@ def _owned_folder(out: Path, cfg: Optional[CSCConfig], *, resume: bool, generati
                               "optimizer.generations in the config of a fresh run")
         if cfg is None:
             raise ConfigError("optimize: a config is needed for a fresh run")
-    elif not (out / CONFIG_FILE).is_file():
-        raise ConfigError(f"--resume {out}: no {CONFIG_FILE} there")
+    else:
+        from ..runs import check_run_kind
+
+        if not out.is_dir():
+            raise ConfigError(f"--resume {out}: no such run folder")
+        check_run_kind(out, "optimize", "--resume")  # not another command's folder
+        if not (out / CONFIG_FILE).is_file():
+            raise ConfigError(f"--resume {out}: no {CONFIG_FILE} there")
     run = RunFolder(out, kind="optimize", outputs=RUN_FILES)
     run.acquire()  # checks --out, takes the lock, removes a killed run's temporaries
     return run
