@@ -501,7 +501,7 @@ def open_finished_run(path: "str | Path", *, kind: Optional[str] = None, verify:
     if state != "finished":
         raise ConfigError(f"{p}: {STATUS_FILE} is damaged or has an unknown state {state!r}")
     if kind is not None and st.get("kind") != kind:
-        raise ConfigError(f"{p}: a csc {st.get('kind')} run, not a csc {kind} run")
+        raise ConfigError(f"{p}: a {st.get('kind')!r} run, not a {kind!r} run")
     try:
         files = json.loads((p / MANIFEST_FILE).read_text())["files"]
         if not isinstance(files, dict):

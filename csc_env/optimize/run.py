@@ -226,7 +226,7 @@ def _owned_folder(out: Path, cfg: Optional[CSCConfig], *, resume: bool, generati
         from ..runs import check_run_kind
 
         if not out.is_dir():
-            raise ConfigError(f"--resume {out}: no such run folder")
+            raise ConfigError(f"--resume {out}: no such run folder (no {CONFIG_FILE} there)")
         check_run_kind(out, "optimize", "--resume")  # not another command's folder
         if not (out / CONFIG_FILE).is_file():
             raise ConfigError(f"--resume {out}: no {CONFIG_FILE} there")
