@@ -70,6 +70,23 @@ COMMANDS = {
 }
 
 
+TRAIN_YAML = SCRATCH / "tiny_train.yaml"  # one 320-step rollout, one evaluation world
+TRAIN_YAML.write_text(
+    f"env_config: {SMALL}\nenv_overrides: {{mission.duration_s: 20.0}}\nn_copies: 2\n"
+    "total_timesteps: 320\nseed: 3\ncheckpoint_every_steps: 320\n"
+    "ppo: {n_steps: 20, batch_size: 160, n_epochs: 1, net_arch: [8]}\n"
+    "eval: {every_steps: 320, worlds: 1, first_world_seed: 500}\n")
+TRAIN_SETS = ["n_copies=true", "ppo.gamma=.nan", "ppo.n_steps.x=1", "nonsense=1", "seed=-1",
+              "eval.worlds=0", "ppo.net_arch=[]", "adapter=x"]
+COMMANDS["train"] = ({"--total-steps": ["0", "-1", "x", "", "1e9", "99999999999999999999"],
+                      "--seed": ["-1", "x", "nan", "99999999999999999999", "4"],
+                      "--name": ["ok", "../x", "", "/abs", "a/b", ".."],
+                      "--resume": [str(SCRATCH), str(A_FILE), MISSING, "ok", ""],
+                      "--set": TRAIN_SETS, "--out": OUTS, "--config": [str(TRAIN_YAML), MISSING, str(A_FILE), SMALL],
+                      "--adapter": ["batched", "x"]},
+                     ["--config", str(TRAIN_YAML), "--quiet", "--runs-dir", str(SCRATCH / "runs")])
+
+
 def _argv(cmd: str) -> st.SearchStrategy:
     spec, base = COMMANDS[cmd]
     return _flags(spec).map(lambda extra: [cmd, *base, *extra])
@@ -118,6 +135,17 @@ def test_fuzz_optimize_and_report(argv):
 @given(argv=st.one_of(_argv("simulate"), _argv("compare"), _argv("evaluate")))
 def test_fuzz_simulate_compare_evaluate(argv):
     _check(argv)
+
+
+@settings(max_examples=25, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+@example(argv=["train", "--config", str(TRAIN_YAML), "--name", "../x", "--runs-dir", str(SCRATCH / "runs")])
+@example(argv=["train", "--resume", str(A_FILE)])
+@given(argv=_argv("train"))
+def test_fuzz_train(argv):
+    pytest.importorskip("stable_baselines3")
+    _check(argv)
+    assert not (SCRATCH / "x").exists() and not Path("/abs").exists()
 
 
 # ---------------------------------------------------------------------------- issue 9, case by case
