@@ -333,7 +333,8 @@ def register(sub) -> None:
                        description="Fly one mission and write metrics.json, the figures of the "
                                    "paper's Figs. 6 and 7 (paths.png, uncertainty.png with its "
                                    "numbers in uncertainty.csv) and an animation with --gif.")
-    add_common(s, config="configs/paper.yaml", out="results/simulate")
+    add_common(s, config="configs/paper.yaml", out="results/simulate",
+               out_help=f"output folder; {REUSE_HELP}")
     s.add_argument("--policy", default="gradient",
                    help=f"controller: {names} (default: %(default)s)")
     s.add_argument("--no-segregation", action="store_true",
@@ -353,7 +354,8 @@ def register(sub) -> None:
                                    "FIRST..FIRST+W-1, segregated and not, for each fusion mode and "
                                    "policy; write compare.csv/.md/.json, ratios.csv, "
                                    "per_world.csv, compare.png.")
-    add_common(c, config="configs/paper.yaml", out="results/compare")
+    add_common(c, config="configs/paper.yaml", out="results/compare",
+               out_help=f"output folder; {REUSE_HELP}")
     add_worlds(c)
     c.add_argument("--policies", default="gradient,lawnmower,random",
                    help=f"comma-separated policies among {names} (default: %(default)s)")
@@ -373,7 +375,7 @@ def register(sub) -> None:
                                    "and constraints (per_world.csv, summary.csv/.md/.json, "
                                    "evaluate.png).")
     add_common(e, config="configs/small.yaml", out=None,
-               out_help="output folder (default: results/evaluate_<config>)")
+               out_help=f"output folder (default: results/evaluate_<config>); {REUSE_HELP}")
     add_worlds(e)
     e.add_argument("--policies",
                    default="ppo:train/checkpoints/ppo_small.zip,gradient,lawnmower,random",

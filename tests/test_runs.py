@@ -252,3 +252,61 @@ def test_read_only_filesystem_is_not_writable():
         pytest.skip("no /sys")
     with pytest.raises(ConfigError, match=r"--out /sys/kernel(/csc)?: (folder is not writable|cannot create)"):
         check_out_dir("/sys/kernel")
+
+
+# ---------------------------------------------------------------------------- results commands own their --out
+def _csc_run(*argv, cwd):
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[1]
+    env = dict(os.environ, PYTHONPATH=str(root) + os.pathsep + os.environ.get("PYTHONPATH", ""),
+               OMP_NUM_THREADS="1")
+    return subprocess.run([sys.executable, "-m", "csc_env.cli", *map(str, argv)], cwd=cwd, env=env,
+                          capture_output=True, text=True, timeout=300)
+
+
+def test_simulate_no_figures_into_an_old_folder_leaves_only_the_new_results(tmp_path):
+    small = Path(__file__).resolve().parents[1] / "configs" / "small.yaml"
+    out = tmp_path / "sim"
+    fly = ["simulate", "--config", small, "--quiet", "--set", "mission.duration_s=10", "--out", out]
+    r = _csc_run(*fly, "--world-seed", 1, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert {"paths.png", "uncertainty.png", "uncertainty.csv", "metrics.json"} <= {p.name for p in out.iterdir()}
+    (out / "notes.txt").write_text("mine")  # not a result file: left alone
+    r = _csc_run(*fly, "--world-seed", 2, "--no-figures", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert sorted(p.name for p in out.iterdir()) == ["lock.json", "manifest.json", "metrics.json",
+                                                    "notes.txt", "status.json"]
+    assert json.loads((out / "metrics.json").read_text())["world_seed"] == 2
+    run = open_finished_run(out, kind="simulate")
+    assert set(run.files) == {"metrics.json"}
+
+
+def test_simulate_into_a_folder_from_before_run_folders_clears_its_figures(tmp_path):
+    small = Path(__file__).resolve().parents[1] / "configs" / "small.yaml"
+    out = tmp_path / "old"
+    out.mkdir()
+    for name in ("paths.png", "uncertainty.png", "uncertainty.csv", "metrics.json", "mission.gif"):
+        (out / name).write_text("old world")
+    r = _csc_run("simulate", "--config", small, "--quiet", "--no-figures", "--set", "mission.duration_s=10",
+                 "--out", out, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert not any((out / n).exists() for n in ("paths.png", "uncertainty.png", "uncertainty.csv", "mission.gif"))
+    assert json.loads((out / "metrics.json").read_text())["policy"] == "gradient"
+
+
+def test_a_results_command_refuses_another_kind_of_run_folder(tmp_path):
+    small = Path(__file__).resolve().parents[1] / "configs" / "small.yaml"
+    with RunFolder(tmp_path / "opt", kind="optimize").open(fresh=True) as run:
+        (tmp_path / "opt" / "pareto.json").write_text("{}")
+        run.finish(["pareto.json"])
+    before = sorted(p.name for p in (tmp_path / "opt").iterdir())
+    for cmd in (["simulate", "--no-figures"], ["compare", "--worlds", "1", "--no-figures"],
+                ["evaluate", "--worlds", "1", "--policies", "random"]):
+        r = _csc_run(*cmd, "--config", small, "--quiet", "--out", tmp_path / "opt", cwd=tmp_path)
+        assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+        line, = r.stderr.strip().splitlines()
+        assert "holds a csc optimize run, not" in line, line
+    assert sorted(p.name for p in (tmp_path / "opt").iterdir()) == before
+    open_finished_run(tmp_path / "opt", kind="optimize")  # untouched: still whole

@@ -83,7 +83,8 @@ def register(sub) -> None:
                        description="NSGA-II over the eight design variables (docs/model.md §8, docs/optimize.md), with "
                                    "a checkpoint every generation and a results folder.")
     add_common(p, config=None, out=None, config_help="YAML config, e.g. configs/paper_nsga2.yaml",
-               out_help="output folder (default: runs/optimize/<config>-seed<S>-<time>)")
+               out_help="output folder (default: runs/optimize/<config>-seed<S>-<time>); a "
+                        "folder holding a run is refused: continue it with --resume")
     add_workers(p, what="evaluation processes (or CPUs of a local Ray instance)")
     p.add_argument("--executor", choices=("process", "ray", "serial"), default="process",
                    help=EXECUTOR_HELP)
@@ -102,7 +103,7 @@ def register(sub) -> None:
     r.add_argument("run_dir", help="folder of a finished csc optimize run")
     add_common(r, config=None, out=None, config_help="config to fly (default: RUN_DIR/config.yaml)",
                out_help="output folder (default: RUN_DIR/report_<N>agents for --agents N, "
-                        "else RUN_DIR/report_best)")
+                        "else RUN_DIR/report_best); a previous report there is replaced")
     r.add_argument("--agents", type=int, help="agent budget N: the front design with the most agents <= N "
                                               "(default: the design with the best f2)")
     r.add_argument("--gif", action="store_true", help="also write an animation")
