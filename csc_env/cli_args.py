@@ -136,6 +136,8 @@ def check_out(path: "str | Path", flag: str = "--out") -> Path:
         if probe.parent == probe:
             break
         probe = probe.parent
+    if missing and probe.exists() and not probe.is_dir():
+        raise ConfigError(f"{flag} {p}: {probe} is not a folder, cannot create {p}")
     try:
         check_out_dir(p, flag=flag, create=True)
     finally:

@@ -459,7 +459,7 @@ _BAD_SETS = [("nokey", "expected KEY=VALUE"), ("=1", "expected KEY=VALUE"),
              ("mission=3", "mission"), ("nonsense.key=1", "nonsense: unknown key"),
              ("mission.design.n_cx=true", "mission.design.n_cx: must be an integer, not a boolean"),
              ("mission.segregated=1", "mission.segregated: must be true or false")]
-_BAD_OUTS = [("afile", "is an existing file"), ("afile/sub", "afile is a file"),
+_BAD_OUTS = [("afile", "is an existing file"), ("afile/sub", "afile is not a folder"),
              ("/proc/csc_out", "/proc/csc_out: cannot create the folder"), ("", "--out")]
 _TRAIN_SETS = [("ppo.n_steps.x=1", "'n_steps' is a value"), ("nonsense=1", "nonsense"),
                ("n_copies=true", "n_copies: must be an integer, not a boolean"),

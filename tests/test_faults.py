@@ -571,7 +571,7 @@ def test_compare_with_1000_workers_starts_no_more_than_the_cap(tmp_path):
 
 def test_second_compare_into_a_live_folder_fails_at_once_naming_the_holder(tmp_path):
     out = tmp_path / "cmp"
-    first = _csc(*COMPARE, "--workers", "1", "--out", str(out))
+    first = _csc(*COMPARE[:4], "5000", *COMPARE[5:], "--workers", "1", "--out", str(out))  # long: killed below
     deadline = time.time() + 120
     while time.time() < deadline and (read_status(out) or {}).get("state") != "running":
         time.sleep(0.05)

@@ -301,7 +301,10 @@ def _load_resume(run: Path) -> tuple:
     if nxt is not None and (isinstance(nxt, bool) or not isinstance(nxt, int) or nxt < 0):
         raise ConfigError(f"--resume: {state_file} is damaged ('next_episode' = {nxt!r})")
     last = run / "checkpoints" / "last.zip"
-    check_checkpoint_file(last)
+    try:
+        check_checkpoint_file(last)
+    except ConfigError as exc:
+        raise ConfigError(f"--resume: {exc}") from None
     _load_last(last)  # the whole checkpoint, before the folder is touched
     return tc, state
 
