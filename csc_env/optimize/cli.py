@@ -52,7 +52,7 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from ..config import ConfigError, load_config
+    from ..config import load_config
     from .report import default_out, report
 
     from ..runs import open_finished_run
