@@ -28,6 +28,10 @@ __all__ = ["add_common", "add_workers", "add_worlds", "add_policy_seed", "parse_
 #: Default of ``--workers`` in every sub-command (capped at the tasks and CPUs when run).
 DEFAULT_WORKERS = 1
 
+#: Upper bounds of ``--worlds`` and of any seed flag (a seed must fit numpy's 64-bit seeds).
+MAX_WORLDS = 1_000_000
+MAX_SEED = 2 ** 62
+
 #: Flags every results-producing sub-command has.
 SHARED_FLAGS = ("--config", "--set", "--out", "--quiet")
 
@@ -104,8 +108,8 @@ def check_range(flag: str, value: int, lo: int = 0, hi: Optional[int] = None) ->
 
 def world_seeds(args, hi: Optional[int] = None) -> list:
     """The world seeds of ``--worlds`` / ``--first-world`` (validated)."""
-    check_range("--worlds", args.worlds, 1)
-    check_range("--first-world", args.first_world, 0)
+    check_range("--worlds", args.worlds, 1, MAX_WORLDS)
+    check_range("--first-world", args.first_world, 0, MAX_SEED)
     if hi is not None and args.first_world + args.worlds > hi:
         raise ConfigError(f"world seeds {args.first_world}..{args.first_world + args.worlds - 1} "
                           f"must lie in [0, {hi})")
@@ -113,23 +117,35 @@ def world_seeds(args, hi: Optional[int] = None) -> list:
 
 
 def check_out(path: "str | Path", flag: str = "--out") -> Path:
-    """An output folder that can be written: not a regular file, parent creatable, writable.
+    """An output folder that can be written: not a file, not inside a file, writable.
 
-    Nothing is created. Raises :class:`ConfigError` with one line otherwise.
+    Probed for real (:func:`csc_env.runs.check_out_dir`: the folder is created and a file
+    written in it, so it holds for root and read-only mounts too); folders this check created
+    are removed again, so a command refused later leaves nothing behind. Raises a one-line
+    :class:`ConfigError` naming ``flag`` otherwise.
     """
+    from .runs import check_out_dir
+
     p = Path(path)
-    if p.exists() and not p.is_dir():
-        raise ConfigError(f"{flag} {p}: exists and is not a folder")
+    if str(path).strip() == "":
+        raise ConfigError(f"{flag}: give a folder, not an empty string")
+    missing = []
     probe = p
-    while not probe.exists():
-        parent = probe.parent
-        if parent == probe:
+    while not probe.exists() and not probe.is_symlink():
+        missing.append(probe)
+        if probe.parent == probe:
             break
-        probe = parent
-    if not probe.is_dir():
+        probe = probe.parent
+    if missing and probe.exists() and not probe.is_dir():
         raise ConfigError(f"{flag} {p}: {probe} is not a folder, cannot create {p}")
-    if not os.access(probe, os.W_OK | os.X_OK):
-        raise ConfigError(f"{flag} {p}: {probe} is not writable")
+    try:
+        check_out_dir(p, flag=flag, create=True)
+    finally:
+        for d in missing:  # innermost first
+            try:
+                d.rmdir()
+            except OSError:
+                break
     return p
 
 

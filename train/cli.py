@@ -15,6 +15,9 @@ from csc_env.cli_args import (add_common, add_dataclass_arguments, check_out, ch
 
 __all__ = ["register"]
 
+#: Upper bound of ``--total-steps`` (10^12 agent-steps: years of training here).
+MAX_TOTAL_STEPS = 10 ** 12
+
 
 def _train_marl(args, algo: str) -> int:
     """``--algo`` a BenchMARL algorithm or ``rllib-ppo``."""
@@ -59,9 +62,9 @@ def _train(args) -> int:
     from .config import DEFAULT_CONFIGS
 
     algo = args.algo
-    if args.config is None:  # each backend's own default run config
-        args.config = DEFAULT_CONFIGS[algo]
     if algo != "ppo":
+        if args.config is None:  # each backend's own default run config
+            args.config = DEFAULT_CONFIGS[algo]
         return _train_marl(args, algo)
     if args.address is not None or args.max_iters is not None:
         raise ConfigError("--address and --max-iters apply to --algo rllib-ppo and the BenchMARL "
@@ -71,12 +74,17 @@ def _train(args) -> int:
     require_rl("csc train")
     from csc_env.cli_args import dataclass_from_args
 
-    from .ppo import Args, train
+    from .ppo import Args, check_run_name, train
 
     if args.total_steps is not None:
-        check_range("--total-steps", args.total_steps, 1)
+        check_range("--total-steps", args.total_steps, 1, MAX_TOTAL_STEPS)
     if args.seed is not None:
-        check_range("--seed", args.seed, 0)
+        check_range("--seed", args.seed, 0, 2 ** 32 - 1)  # torch/numpy seeds
+    if args.resume is not None and args.config is not None:
+        raise ConfigError(f"--resume continues a run with its own saved config.yaml; --config "
+                          f"{args.config} cannot change it (start a new run with --name instead)")
+    if args.name is not None:
+        check_run_name(args.name)
     if args.out is not None:
         check_out(args.out)
     else:
@@ -101,8 +109,10 @@ def register(sub) -> None:
                                    "algorithms csc-env[marl], rllib-ppo csc-env[rllib].")
     add_common(t, config=None, out=None,
                config_help="training config (default by --algo: configs/ppo_small.yaml, "
-                           "configs/benchmarl_small.yaml, configs/rllib_small.yaml)",
-               out_help="run folder (default: RUNS_DIR/NAME; --algo ppo only)")
+                           "configs/benchmarl_small.yaml, configs/rllib_small.yaml; not with "
+                           "--resume, which keeps the run's own)",
+               out_help="run folder (default: RUNS_DIR/NAME; --algo ppo only); a folder holding "
+                        "another run is refused: continue it with --resume or choose another")
     add_dataclass_arguments(t, BackendArgs)
     add_dataclass_arguments(t, Args, skip=("config", "out", "progress", "overrides", "log"))
     t.set_defaults(func=_train)

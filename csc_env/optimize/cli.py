@@ -25,41 +25,47 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
         if getattr(args, flag) is not None:
             overrides[key] = getattr(args, flag)
     check_range("--workers", args.workers, 1)
-    if args.resume:
+    if args.out is not None:
+        check_out(args.out)  # before anything else ("" is refused, not read as ".")
+    if args.resume is not None:
         if overrides:
             raise ConfigError("--resume keeps the run's own settings: drop --set/--population/"
                               "--seed/--policy (--generations may extend the run)")
-        if args.out and Path(args.out) != Path(args.resume):
+        if args.out is not None and Path(args.out) != Path(args.resume):
             raise ConfigError("--resume writes into the resumed run's folder: drop --out")
-        cfg = load_config(args.config) if args.config else None
+        cfg = load_config(args.config) if args.config is not None else None
         out = check_out(args.resume, "--resume")
     else:
         if args.generations is not None:
             overrides["optimizer.generations"] = args.generations
-        if not args.config:
+        if args.config is None:
             raise ConfigError("--config is required for a new run (or --resume DIR)")
         cfg = load_config(args.config, overrides=overrides)
-        out = Path(args.out) if args.out else Path("runs") / "optimize" / (
+        out = Path(args.out) if args.out is not None else Path("runs") / "optimize" / (
             f"{Path(args.config).stem}-seed{cfg.optimizer.seed}-{time.strftime('%Y%m%d-%H%M%S')}")
         check_out(out)
     optimize(cfg, out, executor=args.executor, workers=args.workers, address=args.address,
-             resume=bool(args.resume), generations=args.generations if args.resume else None,
+             resume=args.resume is not None,
+             generations=args.generations if args.resume is not None else None,
              progress=not args.quiet)
     return 0
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from ..config import ConfigError, load_config
+    from ..config import load_config
     from .report import default_out, report
 
+    from ..runs import open_finished_run
+
     run = Path(args.run_dir)
-    if not run.is_dir():
-        raise ConfigError(f"{run}: no such run folder")
     if args.agents is not None:
         check_range("--agents", args.agents, 1)
     out = check_out(args.out if args.out else default_out(run, args.agents))
-    config = args.config or run / "config.yaml"
-    cfg = load_config(config, overrides=parse_overrides(args.set)) if Path(config).is_file() else None
+    # refuse an unfinished, failed, interrupted, killed or stale run before anything else
+    open_finished_run(run, kind="optimize", needs=("pareto.json", "config.yaml"))
+    overrides = parse_overrides(args.set)
+    cfg = load_config(args.config or run / "config.yaml", overrides=overrides) \
+        if (args.config or overrides) else None
     res = report(run, agents=args.agents, out_dir=out, gif=args.gif, cfg=cfg)
     p = res["point"]
     s, n = res["segregated"]["over_reeval_seeds"], res["not_segregated"]["over_reeval_seeds"]
@@ -77,7 +83,8 @@ def register(sub) -> None:
                        description="NSGA-II over the eight design variables (docs/model.md §8, docs/optimize.md), with "
                                    "a checkpoint every generation and a results folder.")
     add_common(p, config=None, out=None, config_help="YAML config, e.g. configs/paper_nsga2.yaml",
-               out_help="output folder (default: runs/optimize/<config>-seed<S>-<time>)")
+               out_help="output folder (default: runs/optimize/<config>-seed<S>-<time>); a "
+                        "folder holding a run is refused: continue it with --resume")
     add_workers(p, what="evaluation processes (or CPUs of a local Ray instance)")
     p.add_argument("--executor", choices=("process", "ray", "serial"), default="process",
                    help=EXECUTOR_HELP)
@@ -96,7 +103,7 @@ def register(sub) -> None:
     r.add_argument("run_dir", help="folder of a finished csc optimize run")
     add_common(r, config=None, out=None, config_help="config to fly (default: RUN_DIR/config.yaml)",
                out_help="output folder (default: RUN_DIR/report_<N>agents for --agents N, "
-                        "else RUN_DIR/report_best)")
+                        "else RUN_DIR/report_best); a previous report there is replaced")
     r.add_argument("--agents", type=int, help="agent budget N: the front design with the most agents <= N "
                                               "(default: the design with the best f2)")
     r.add_argument("--gif", action="store_true", help="also write an animation")
