@@ -129,6 +129,11 @@ def check_out(path: "str | Path", flag: str = "--out") -> Path:
     p = Path(path)
     if str(path).strip() == "":
         raise ConfigError(f"{flag}: give a folder, not an empty string")
+    if flag != "--runs-dir":  # an output folder becomes a run's own: its old results are replaced
+        r = p.expanduser().resolve()
+        if r == Path(r.anchor) or r == Path.home().resolve():
+            raise ConfigError(f"{flag} {p}: refusing to use {r} itself as a results folder; "
+                              f"name a folder inside it (e.g. {r / 'results'})")
     missing = []
     probe = p
     while not probe.exists() and not probe.is_symlink():

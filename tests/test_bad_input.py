@@ -574,3 +574,12 @@ def test_every_subcommand_refuses_bad_values_with_one_line(tmp_path):
     assert not (tmp_path / "x").exists()  # --name ../x wrote nothing outside --runs-dir
     for out in ("o_sim", "o_cmp", "o_ev", "o_opt", "o_tr"):  # refused runs leave no folder
         assert not (tmp_path / out).exists(), out
+
+
+@pytest.mark.parametrize("out", ["/", "~"])
+def test_a_filesystem_root_or_the_home_folder_is_no_results_folder(out, capsys):
+    from csc_env.cli import main
+
+    assert main(["simulate", "--config", "small", "--no-figures", "--out", out, "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "refusing to use" in err and "--out" in err
