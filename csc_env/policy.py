@@ -29,7 +29,8 @@ import numpy as np
 from .config import ConfigError, CSCConfig
 
 __all__ = ["Policy", "SimView", "register_policy", "make_policy", "policy_names", "policy_help",
-           "PolicyFactory", "POLICY_ENTRY_POINT_GROUP", "ObservationSettings"]
+           "PolicyFactory", "POLICY_ENTRY_POINT_GROUP", "ObservationSettings",
+           "check_observations"]
 
 #: Entry-point group whose modules register policies on import.
 POLICY_ENTRY_POINT_GROUP = "csc_env.policies"
@@ -86,6 +87,17 @@ class Policy(ABC):
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(name={self.name!r})"
+
+
+def check_observations(name: str, sim, obs, obs_size: int) -> tuple[int, int]:
+    """``(B, N)`` of ``sim`` after checking that a learned policy got observations
+    ``(B, N, obs_size)``; a :class:`ValueError` naming the policy otherwise."""
+    if obs is None:
+        raise ValueError(f"{name} needs observations (uses_observations = True)")
+    B, N = sim.batch, sim.n_agents
+    if obs.shape != (B, N, obs_size):
+        raise ValueError(f"obs: expected shape {(B, N, obs_size)}, got {obs.shape}")
+    return B, N
 
 
 # ----------------------------------------------------------------------------- read-only view

@@ -37,7 +37,7 @@ import yaml
 from pydantic import Field, ValidationError
 
 from csc_env.config import ConfigError, FrozenModel, _format_error
-from csc_env.policy import ObservationSettings, Policy, SimView
+from csc_env.policy import ObservationSettings, Policy, SimView, check_observations
 from csc_env.extras import require
 
 __all__ = ["BenchMARLArgs", "BenchMARLRunConfig", "load_benchmarl_config", "train_benchmarl",
@@ -286,11 +286,7 @@ class BenchMARLPolicy(Policy):
         from tensordict import TensorDict
         from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-        if obs is None:
-            raise ValueError(f"{self.name} needs observations (uses_observations = True)")
-        B, N = sim.batch, sim.n_agents
-        if obs.shape != (B, N, self.obs_size):
-            raise ValueError(f"obs: expected shape {(B, N, self.obs_size)}, got {obs.shape}")
+        B, N = check_observations(self.name, sim, obs, self.obs_size)
         x = torch.as_tensor(obs, dtype=torch.float32)
         n = self.n_agents or N
         if N != n:

@@ -37,7 +37,7 @@ import yaml
 from pydantic import Field, ValidationError
 
 from csc_env.config import ConfigError, FrozenModel, _format_error, config_to_dict, load_config
-from csc_env.policy import ObservationSettings, Policy, SimView
+from csc_env.policy import ObservationSettings, Policy, SimView, check_observations
 from csc_env.extras import require
 
 __all__ = ["RLlibArgs", "RLlibRunConfig", "RLlibResult", "load_rllib_config", "train_rllib",
@@ -346,11 +346,7 @@ class RLlibPolicy(Policy):
         """Turn rates ``(B, N)`` (rad/s) from observations ``(B, N, D)``."""
         import torch
 
-        if obs is None:
-            raise ValueError(f"{self.name} needs observations (uses_observations = True)")
-        B, N = sim.batch, sim.n_agents
-        if obs.shape != (B, N, self.obs_size):
-            raise ValueError(f"obs: expected shape {(B, N, self.obs_size)}, got {obs.shape}")
+        B, N = check_observations(self.name, sim, obs, self.obs_size)
         x = torch.as_tensor(obs.reshape(B * N, -1), dtype=torch.float32)
         with torch.no_grad():
             out = self.module.forward_inference({"obs": x})

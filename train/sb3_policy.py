@@ -16,7 +16,7 @@ import torch
 import yaml
 
 from csc_env.config import ConfigError
-from csc_env.policy import ObservationSettings, Policy, SimView
+from csc_env.policy import ObservationSettings, Policy, SimView, check_observations
 
 from .vec_env import action_to_unit
 
@@ -193,11 +193,7 @@ class SB3Policy(Policy):
 
     def act(self, sim: SimView, obs: Optional[np.ndarray] = None) -> np.ndarray:
         """Turn rates ``(B, N)`` (rad/s) from observations ``(B, N, D)``."""
-        if obs is None:
-            raise ValueError(f"{self.name} needs observations (uses_observations = True)")
-        B, N = sim.batch, sim.n_agents
-        if obs.shape != (B, N, self.obs_size):
-            raise ValueError(f"obs: expected shape {(B, N, self.obs_size)}, got {obs.shape}")
+        B, N = check_observations(self.name, sim, obs, self.obs_size)
         x = torch.as_tensor(obs.reshape(B * N, -1), dtype=torch.float32)
         with torch.no_grad():
             a = self.policy._predict(x, deterministic=True).cpu().numpy()
