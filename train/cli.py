@@ -53,14 +53,70 @@ def _train_marl(args, algo: str) -> int:
     return 0
 
 
+def _config_algo(source: str) -> "str | None":
+    """The top-level ``algo`` key of a run config (``configs/bc_*.yaml`` name theirs), or None."""
+    import yaml
+
+    from csc_env.config import ConfigError
+    from csc_env.presets import resolve_config
+
+    try:
+        tree = yaml.safe_load(resolve_config(source).read_text())
+    except (ConfigError, yaml.YAMLError, OSError):
+        return None  # the backend's loader reports it
+    return tree.get("algo") if isinstance(tree, dict) else None
+
+
+def _train_bc(args) -> int:
+    """``--algo bc``: behaviour cloning + DAgger (train/imitation.py), one run folder."""
+    from pathlib import Path
+
+    from csc_env.config import ConfigError
+
+    other = [f for f, v in (("--total-steps", args.total_steps), ("--resume", args.resume),
+                            ("--adapter", args.adapter), ("--max-iters", args.max_iters),
+                            ("--address", args.address)) if v is not None]
+    if other:
+        raise ConfigError(f"{', '.join(other)} do not apply to --algo bc; use --config, --seed, "
+                          "--set, --name, --runs-dir, --out")
+    from .registry import require_rl
+
+    require_rl("csc train --algo bc")
+    from .imitation import load_bc_config, train_bc_run
+
+    over = parse_overrides(args.set) or {}
+    if args.seed is not None:
+        check_range("--seed", args.seed, 0)
+        over["seed"] = int(args.seed)
+    bc = load_bc_config(args.config, overrides=over)
+    if args.out is not None:
+        check_out(args.out)
+        run = Path(args.out)
+    else:
+        check_out(args.runs_dir, "--runs-dir")
+        run = Path(args.runs_dir) / (args.name or f"bc_{Path(args.config).stem}_s{bc.seed}")
+    model = train_bc_run(bc, run, progress=not args.quiet)
+    print(f"csc train: behaviour cloning of {bc.teacher}, {bc.dagger_rounds} DAgger rounds; run "
+          f"folder {run} (final.zip, final.json, evaluations.csv); policy spec "
+          f"ppo:{model.csc_run_dir / 'final.zip'}")
+    return 0
+
+
 def _train(args) -> int:
     from csc_env.config import ConfigError
 
-    from .config import DEFAULT_CONFIGS
+    from .config import ALGOS, DEFAULT_CONFIGS
 
-    algo = args.algo
+    named = _config_algo(args.config) if args.config is not None else None
+    if named is not None and named not in ALGOS:
+        raise ConfigError(f"{args.config}: algo: unknown {named!r}; choose from {', '.join(ALGOS)}")
+    if args.algo is not None and named is not None and named != args.algo:
+        raise ConfigError(f"--algo {args.algo} contradicts {args.config}, which names algo: {named}")
+    algo = args.algo or named or "ppo"
     if args.config is None:  # each backend's own default run config
         args.config = DEFAULT_CONFIGS[algo]
+    if algo == "bc":
+        return _train_bc(args)
     if algo != "ppo":
         return _train_marl(args, algo)
     if args.address is not None or args.max_iters is not None:

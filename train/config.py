@@ -171,12 +171,14 @@ class Args:
     log: Optional[object] = field(default=None, metadata={"help": "callable for notes (default: print)"})
 
 
-#: ``csc train --algo`` values: SB3's PPO, BenchMARL's algorithms, RLlib's multi-agent PPO
+#: ``csc train --algo`` values: SB3's PPO, BenchMARL's algorithms, RLlib's multi-agent PPO,
+#: behaviour cloning of a scripted teacher (train/imitation.py)
 BENCHMARL_ALGOS = ("mappo", "ippo", "maddpg", "iddpg", "masac", "isac", "qmix", "vdn", "iql")
-ALGOS = ("ppo",) + BENCHMARL_ALGOS + ("rllib-ppo",)
+ALGOS = ("ppo",) + BENCHMARL_ALGOS + ("rllib-ppo", "bc")
 
 #: each backend's default run config
 DEFAULT_CONFIGS = {"ppo": "configs/ppo_small.yaml", "rllib-ppo": "configs/rllib_small.yaml",
+                   "bc": "configs/bc_small.yaml",
                    **{a: "configs/benchmarl_small.yaml" for a in BENCHMARL_ALGOS}}
 
 
@@ -184,10 +186,11 @@ DEFAULT_CONFIGS = {"ppo": "configs/ppo_small.yaml", "rllib-ppo": "configs/rllib_
 class BackendArgs:
     """The ``csc train`` flags that choose the training library (declared once, like :class:`Args`)."""
 
-    algo: str = field(default="ppo", metadata={
+    algo: Optional[str] = field(default=None, metadata={
         "choices": ALGOS,
         "help": "ppo: SB3 parameter sharing; mappo, ippo, ...: BenchMARL (configs/benchmarl_*.yaml); "
-                "rllib-ppo: RLlib on Ray (configs/rllib_*.yaml)"})
+                "rllib-ppo: RLlib on Ray (configs/rllib_*.yaml); bc: behaviour cloning + DAgger "
+                "(configs/bc_*.yaml). Default: the config's top-level algo key, else ppo"})
     max_iters: Optional[int] = field(default=None, metadata={
         "help": "BenchMARL / RLlib training iterations (default: the YAML's)"})
     address: Optional[str] = field(default=None, metadata={

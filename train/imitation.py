@@ -30,20 +30,23 @@ from __future__ import annotations
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Optional, Sequence
+from typing import Any, Callable, Dict, List, Literal, Mapping, Optional, Sequence
 
 import numpy as np
 import torch
+import yaml
 from gymnasium import spaces
+from pydantic import Field, ValidationError, model_validator
 
-from csc_env.config import ConfigError, CSCConfig, load_config
-from csc_env.core import Simulation, episode_seeds
+from csc_env.config import ConfigError, CSCConfig, FrozenModel, _format_error, load_config
+from csc_env.core import STREAM_SEED_FLOOR, Simulation, episode_seeds
 from csc_env.io import write_json
 
 from .config import TrainConfig, load_train_config
 from .sb3_policy import SB3Policy, observation_record
 
-__all__ = ["BCArgs", "train_bc", "collect", "fit_actor", "new_model"]
+__all__ = ["BCArgs", "train_bc", "collect", "fit_actor", "new_model", "BCConfig", "BCEval",
+           "load_bc_config", "bc_args", "train_bc_run"]
 
 
 @dataclass
@@ -79,6 +82,12 @@ class BCArgs:
     out: str = "runs/bc/bc.zip"
     """checkpoint path (a PATH.json with the run's record is written beside it)"""
     progress: bool = True
+    eval_config: Optional[str] = None
+    """env config of the per-round evaluation (default: the first data config)"""
+    eval_worlds: Sequence[int] = ()
+    """world seeds (< 2**31) the student flies after each round (f2 in the log); none: no eval"""
+    on_round: Optional[Callable[[dict], None]] = field(default=None, repr=False)
+    """called with each round's record (after its evaluation)"""
     log: list = field(default_factory=list, repr=False)
     """filled by train_bc: one dict per round"""
 
@@ -210,7 +219,7 @@ def train_bc(args: BCArgs):
     """
     from baselines import make_policy
 
-    from .ppo import _save_model, set_torch_determinism
+    from .ppo import _save_model, evaluate_model, set_torch_determinism
 
     for name in ("episodes", "copies", "epochs", "batch_size"):
         if int(getattr(args, name)) < 1:
@@ -241,6 +250,13 @@ def train_bc(args: BCArgs):
     args.log = []
     rounds = 1 + int(args.dagger_rounds)
     dagger_eps = args.dagger_episodes or max(1, args.episodes // 2)
+    eval_cfg = load_config(args.eval_config) if args.eval_config else data_cfgs[0]
+    eval_worlds = [int(w) for w in args.eval_worlds]
+    if any(not 0 <= w < STREAM_SEED_FLOOR for w in eval_worlds):
+        raise ConfigError(f"bc.eval_worlds must lie in [0, 2**31) (held out from training), "
+                          f"got {eval_worlds}")
+    agent_steps = 0
+    eval_time = 0.0
     for r in range(rounds):
         student = None if r == 0 else SB3Policy(model, name="bc")
         n_eps = args.episodes if r == 0 else dagger_eps
@@ -251,6 +267,7 @@ def train_bc(args: BCArgs):
                 seeds = [episode_seeds(args.seed, episode + e) for e in
                          range(min(args.copies, n_eps - start))]
                 episode += len(seeds)
+                agent_steps += len(seeds) * cfg.n_agents * cfg.mission.n_steps
                 X, y, f2 = collect(cfg, observation, teacher, [w for w, _ in seeds],
                                    [z for _, z in seeds], student=student, keep=kf, rng=rng,
                                    speed_max=model.csc_normalisation["speed_max"])
@@ -263,15 +280,197 @@ def train_bc(args: BCArgs):
         rec = {"round": r, "flown_by": "teacher" if r == 0 else "student",
                "missions": len(f2_flown), "f2_flown_mean": float(np.mean(f2_flown)),
                "samples": int(len(y)), "loss_first": losses[0], "loss_last": losses[-1],
-               "target_var": float(y.var()), "wall_time_s": round(time.perf_counter() - t0, 1)}
+               "target_var": float(y.var()), "agent_steps": agent_steps,
+               "wall_time_s": round(time.perf_counter() - t0 - eval_time, 1)}
+        if eval_worlds:
+            t_eval = time.perf_counter()
+            ev = evaluate_model(model, eval_cfg, eval_worlds)
+            rec.update(eval_f2_mean=ev["f2_mean"], eval_f2_sd=ev["f2_sd"])
+            eval_time += time.perf_counter() - t_eval
         args.log.append(rec)
+        if args.on_round is not None:
+            args.on_round(rec)
         if args.progress:
             print(f"bc round {r}: {rec}", flush=True)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     _save_model(model, out)
-    record = {k: v for k, v in asdict(args).items() if k != "log"}
+    record = {k: v for k, v in asdict(args).items() if k not in ("log", "on_round")}
     record.update(rounds=args.log, observation=observation,
-                  wall_time_s=round(time.perf_counter() - t0, 1))
+                  wall_time_s=round(time.perf_counter() - t0 - eval_time, 1))
     write_json(out.with_suffix(".json"), record)
+    return model
+
+
+# ---------------------------------------------------------------------------------------------
+# ``csc train --config configs/bc_small.yaml``: the YAML form of BCArgs and its run folder
+
+
+class BCEval(FrozenModel):
+    """The student's evaluation after every round (the learning curve), on held-out worlds
+    ``first_world_seed .. first_world_seed + worlds - 1`` (below ``2**31``: never trained on)."""
+
+    worlds: int = Field(8, ge=0, le=10_000, description="0: no evaluation")
+    first_world_seed: int = Field(10_000, ge=0)
+    config: Optional[str] = Field(None, description="env config flown (default: the first data "
+                                                    "config), relative to the YAML file")
+
+    @model_validator(mode="after")
+    def _held_out(self) -> "BCEval":
+        if self.first_world_seed + self.worlds > STREAM_SEED_FLOOR:
+            raise ValueError("evaluation world seeds must stay below 2**31 (held out from "
+                             f"training), got {self.first_world_seed}.."
+                             f"{self.first_world_seed + self.worlds - 1}")
+        return self
+
+
+class BCConfig(FrozenModel):
+    """A behaviour-cloning run (``configs/bc_small.yaml``): the fields of :class:`BCArgs`.
+
+    Paths (``train_config``, ``data_configs``, ``eval.config``) are relative to the YAML file or
+    name a shipped preset.
+    """
+
+    algo: Literal["bc"] = Field("bc", description="names the trainer: csc train --config alone")
+    train_config: str = Field("ppo_small.yaml", description="PPO training config: network and "
+                                                            "observation")
+    env_overrides: Dict[str, Any] = Field(default_factory=dict)
+    data_configs: List[str] = Field(default_factory=list)
+    keep_fraction: List[float] = Field(default_factory=list)
+    teacher: str = "greedy"
+    episodes: int = Field(64, ge=1)
+    dagger_rounds: int = Field(2, ge=0, le=1000)
+    dagger_episodes: Optional[int] = Field(None, ge=1)
+    copies: int = Field(16, ge=1, le=4096)
+    epochs: int = Field(8, ge=1, le=10_000)
+    batch_size: int = Field(512, ge=1)
+    learning_rate: float = Field(1e-3, gt=0, le=1)
+    seed: int = Field(1, ge=0)
+    torch_threads: int = Field(1, ge=1, le=64)
+    eval: BCEval = Field(default_factory=BCEval)
+    source_dir: str = Field(".", description="directory the paths are relative to (set by the "
+                                             "loader)")
+
+    @model_validator(mode="after")
+    def _keep(self) -> "BCConfig":
+        n = len(self.data_configs) or 1
+        if self.keep_fraction and (len(self.keep_fraction) != n
+                                   or not all(0.0 < k <= 1.0 for k in self.keep_fraction)):
+            raise ValueError(f"keep_fraction must hold one value in (0, 1] per data config "
+                             f"({n}), got {self.keep_fraction}")
+        return self
+
+    def path(self, p: str) -> str:
+        """``p`` relative to the YAML file when that file exists, else as given (a preset)."""
+        q = Path(p)
+        if q.is_absolute():
+            return str(q)
+        here = Path(self.source_dir) / q
+        return str(here) if here.is_file() else p
+
+
+def load_bc_config(source: "str | Path | Mapping[str, Any]",
+                   overrides: Optional[Mapping[str, Any]] = None) -> BCConfig:
+    """Load and validate a behaviour-cloning config (YAML path or mapping), then the configs it
+    names.
+
+    Raises:
+        ConfigError: unknown key, bad value (naming the field), missing file, bad teacher, or an
+            invalid training / data / evaluation config.
+    """
+    from csc_env.policy import make_policy
+
+    if isinstance(source, Mapping):
+        tree = dict(source)
+        tree.setdefault("source_dir", ".")
+    else:
+        from csc_env.presets import resolve_config
+
+        path = resolve_config(source)
+        try:
+            tree = yaml.safe_load(path.read_text()) or {}
+        except yaml.YAMLError as exc:
+            raise ConfigError(f"malformed YAML in {path}: {exc}") from None
+        if not isinstance(tree, dict):
+            raise ConfigError(f"{path}: top level must be a mapping")
+        tree.setdefault("source_dir", str(path.parent))
+    for key, value in (overrides or {}).items():
+        node = tree
+        parts = key.split(".")
+        for p in parts[:-1]:
+            node = node.setdefault(p, {})
+        node[parts[-1]] = value
+    try:
+        bc = BCConfig.model_validate(tree)
+    except ValidationError as err:
+        raise ConfigError(_format_error(err).replace("csc-env config", "bc config")) from None
+    tc = load_train_config(bc.path(bc.train_config))
+    tc.model_copy(update={"env_overrides": {**tc.env_overrides, **bc.env_overrides}}) \
+        .load_env_config()  # a bad override fails here, naming the field
+    for i, c in enumerate(bc.data_configs):
+        try:
+            load_config(bc.path(c))
+        except ConfigError as exc:
+            raise ConfigError(f"bc config: data_configs[{i}]: {exc}") from None
+    try:
+        make_policy(bc.teacher, load_config(bc.path(bc.data_configs[0])) if bc.data_configs
+                    else tc.load_env_config())
+    except ConfigError as exc:
+        raise ConfigError(f"bc config: teacher: {exc}") from None
+    if bc.eval.config is not None:
+        load_config(bc.path(bc.eval.config))
+    return bc
+
+
+def bc_args(bc: BCConfig, out: "str | Path", progress: bool = False) -> BCArgs:
+    """The :class:`BCArgs` of a config, writing the checkpoint to ``out``."""
+    return BCArgs(
+        config=bc.path(bc.train_config), env_overrides=dict(bc.env_overrides),
+        data_configs=tuple(bc.path(c) for c in bc.data_configs), teacher=bc.teacher,
+        episodes=bc.episodes, dagger_rounds=bc.dagger_rounds, dagger_episodes=bc.dagger_episodes,
+        copies=bc.copies, keep_fraction=tuple(bc.keep_fraction), epochs=bc.epochs,
+        batch_size=bc.batch_size, learning_rate=bc.learning_rate, seed=bc.seed,
+        torch_threads=bc.torch_threads, out=str(out), progress=progress,
+        eval_config=bc.path(bc.eval.config) if bc.eval.config else None,
+        eval_worlds=tuple(range(bc.eval.first_world_seed,
+                                bc.eval.first_world_seed + bc.eval.worlds)))
+
+
+#: columns of a behaviour-cloning run's evaluations.csv
+BC_CURVE_COLUMNS = ("round", "flown_by", "missions", "agent_steps", "samples", "wall_time_s",
+                    "eval_f2_mean", "eval_f2_sd", "loss_last")
+
+
+def train_bc_run(bc: BCConfig, run: "str | Path", progress: bool = False):
+    """Train ``bc`` into the run folder ``run``; returns the model.
+
+    The folder gets ``config.yaml`` (the resolved config), ``evaluations.csv`` (one row per round:
+    agent-steps of data flown so far, training wall time without the evaluations, the held-out
+    f2; rewritten after every round), ``final.zip`` (the policy: ``ppo:RUN/final.zip``) and
+    ``final.json`` (the run's record).
+
+    Raises:
+        ConfigError: ``run`` already holds a run.
+    """
+    from csc_env.experiment import csv_text
+    from csc_env.io import atomic_write, write_text
+
+    run = Path(run)
+    if (run / "final.zip").exists() or (run / "evaluations.csv").exists():
+        raise ConfigError(f"run folder {run} already holds a run; use another --name / --out")
+    run.mkdir(parents=True, exist_ok=True)
+    tree = bc.model_dump(mode="json")
+    tree["source_dir"] = str(Path(bc.source_dir).resolve())
+    with atomic_write(run / "config.yaml") as fh:
+        yaml.safe_dump({"bc": tree}, fh, sort_keys=False)
+    args = bc_args(bc, run / "final.zip", progress=progress)
+    rows: list = []
+
+    def on_round(rec: dict) -> None:
+        rows.append({c: rec.get(c, "") for c in BC_CURVE_COLUMNS})
+        write_text(run / "evaluations.csv", csv_text(rows, BC_CURVE_COLUMNS))
+
+    args.on_round = on_round
+    model = train_bc(args)
+    model.csc_run_dir = run
     return model
