@@ -57,3 +57,53 @@ register_policy("benchmarl", _benchmarl, arg="PATH",
                 help="a BenchMARL checkpoint (.pt) or run folder (csc train --algo mappo|ippo|...)")
 register_policy("rllib", _rllib, arg="PATH",
                 help="an RLlib checkpoint folder (csc train --algo rllib-ppo)")
+
+
+#: ``learned``: the shipped learned policy of each preset (train/checkpoints/NAME.zip), trained by
+#: ``csc train --config configs/bc_<preset>.yaml`` (docs/rl.md)
+LEARNED = {"paper": "learned_paper", "small": "learned_small"}
+
+
+def _world_key(cfg) -> tuple:
+    """What a learned policy is tied to: the region and its grid, and the sensor altitude (the
+    footprint in cells). Team sizes, speed, heading, segregation and fusion may differ (the
+    optimiser varies them)."""
+    r = cfg.region
+    return (float(r.width_m), float(r.height_m), float(r.cell_dx_m), float(r.cell_dy_m),
+            float(cfg.uav.altitude_m))
+
+
+def learned_checkpoint(cfg) -> str:
+    """The shipped checkpoint name of ``learned`` for ``cfg`` (``"learned_paper"`` for any config
+    whose region, grid and altitude equal configs/paper.yaml's).
+
+    Raises:
+        ConfigError: no shipped learned policy for this world; the message names the configs
+            that have one.
+    """
+    from csc_env.config import ConfigError, load_config
+    from csc_env.presets import resolve_config
+
+    key = _world_key(cfg)
+    for preset, checkpoint in LEARNED.items():
+        if _world_key(load_config(resolve_config(preset))) == key:
+            return checkpoint
+    w, h, dx, _, alt = key
+    have = ", ".join(f"configs/{p}.yaml" for p in LEARNED)
+    raise ConfigError(f"policy 'learned': no shipped learned policy for this config ({w:g} x "
+                      f"{h:g} m, {dx:g} m cells, altitude {alt:g} m); configs with one: {have} "
+                      "(same region, grid and altitude); otherwise train one and fly ppo:PATH")
+
+
+def _learned(arg, cfg):
+    require_rl("policy 'learned'")
+    from csc_env.presets import shipped_checkpoint
+
+    from .sb3_policy import SB3Policy
+
+    return SB3Policy.load(shipped_checkpoint(learned_checkpoint(cfg)), cfg, name="learned")
+
+
+register_policy("learned", _learned,
+                help="the shipped learned policy of the config flown (configs/paper.yaml, "
+                     "configs/small.yaml: greedy cloned by csc train --config configs/bc_*.yaml)")
