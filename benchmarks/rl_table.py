@@ -1,0 +1,55 @@
+"""The learned-vs-scripted table of docs/results/rl: mean ± sd of f2 (%) per policy, from the
+``summary.json`` of ``csc evaluate`` runs (one per config and segregation setting).
+
+Usage::
+
+    python benchmarks/rl_table.py --out docs/results/rl/table.md \\
+        "small, segregated=docs/results/rl/eval_small_seg" "small, not segregated=..." ...
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("columns", nargs="+", metavar="LABEL=FOLDER",
+                    help="a column: its label and the csc evaluate output folder")
+    ap.add_argument("--out", required=True, help="markdown file written")
+    args = ap.parse_args(argv)
+
+    from csc_env.io import write_text
+
+    cols, policies = [], []
+    for spec in args.columns:
+        label, sep, folder = spec.partition("=")
+        if not sep:
+            raise SystemExit(f"{spec!r}: expected LABEL=FOLDER")
+        doc = json.loads((Path(folder) / "summary.json").read_text())
+        rows = {r["policy"]: r for r in doc["summary"]}
+        cols.append((label, rows, len(doc["world_seeds"])))
+        policies += [p for p in rows if p not in policies]
+    best = {label: max(r["f2_mean"] for r in rows.values()) for label, rows, _ in cols}
+    lines = ["| policy | " + " | ".join(f"{label} ({n} worlds)" for label, _, n in cols) + " |",
+             "|---|" + "---:|" * len(cols)]
+    for p in policies:
+        cells = []
+        for label, rows, _ in cols:
+            r = rows.get(p)
+            if r is None:
+                cells.append("")
+                continue
+            s = f"{100 * r['f2_mean']:.1f} ± {100 * r['f2_sd']:.1f}"
+            cells.append(f"**{s}**" if r["f2_mean"] == best[label] else s)
+        lines.append(f"| `{p}` | " + " | ".join(cells) + " |")
+    text = "\n".join(lines) + "\n"
+    write_text(args.out, text)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
