@@ -1,5 +1,6 @@
 """``csc train``: training runs with SB3 (``--algo ppo``), BenchMARL (``mappo``, ``ippo``, ...)
-or RLlib (``rllib-ppo``); ``csc evaluate`` lives in :mod:`csc_env.commands`.
+or RLlib (``rllib-ppo``), or by behaviour cloning of a scripted teacher (``bc``, picked by the
+``algo: bc`` key of ``configs/bc_*.yaml``); ``csc evaluate`` lives in :mod:`csc_env.commands`.
 
 The flags derive from :class:`train.config.Args` and :class:`train.config.BackendArgs` (declared
 once); torch and the RL libraries load only when the command runs, and a missing install is one
@@ -157,8 +158,9 @@ def register(sub) -> None:
                                    "algorithms csc-env[marl], rllib-ppo csc-env[rllib].")
     add_common(t, config=None, out=None,
                config_help="training config (default by --algo: configs/ppo_small.yaml, "
-                           "configs/benchmarl_small.yaml, configs/rllib_small.yaml)",
-               out_help="run folder (default: RUNS_DIR/NAME; --algo ppo only)")
+                           "configs/benchmarl_small.yaml, configs/rllib_small.yaml, "
+                           "configs/bc_small.yaml)",
+               out_help="run folder (default: RUNS_DIR/NAME; --algo ppo and bc only)")
     add_dataclass_arguments(t, BackendArgs)
     add_dataclass_arguments(t, Args, skip=("config", "out", "progress", "overrides", "log"))
     t.set_defaults(func=_train)
