@@ -102,11 +102,13 @@ def main(argv=None) -> int:
                 line, = ax.plot(agg[x], 100 * agg["f2"], marker="o", ms=3,
                                 label=f"{algo} ({agg['seeds']} seeds)")
                 ax.fill_between(agg[x], 100 * lo, 100 * hi, color=line.get_color(), alpha=0.2)
-                ax.set_xlabel(name)
+                ax.set_xscale("log")  # BC's few rounds and PPO's many evaluations on one axis
+                ax.set_xlabel(name + " (log scale)")
                 ax.set_ylabel("held-out f2 (%)")
                 ax.set_title(f"{conf}: f2 vs {name}")
                 ax.grid(alpha=0.3)
                 ax.legend(fontsize=8)
+    fig.tight_layout()
     save_figure(fig, out.with_suffix(".png"))
     print(f"wrote {out.with_suffix('.png')}, {out.with_suffix('.csv')}, "
           f"{out.with_name(out.name + '_mean.csv')}")

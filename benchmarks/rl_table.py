@@ -16,9 +16,11 @@ from pathlib import Path
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("columns", nargs="+", metavar="LABEL=FOLDER",
-                    help="a column: its label and the csc evaluate output folder")
+    ap.add_argument("columns", nargs="+", metavar="LABEL=FOLDER[+FOLDER...]",
+                    help="a column: its label and the csc evaluate output folder(s)")
     ap.add_argument("--out", required=True, help="markdown file written")
+    ap.add_argument("--rename", action="append", default=[], metavar="SPEC=LABEL",
+                    help="show policy SPEC (e.g. a long benchmarl:PATH) as LABEL")
     args = ap.parse_args(argv)
 
     from csc_env.io import write_text
@@ -28,10 +30,16 @@ def main(argv=None) -> int:
         label, sep, folder = spec.partition("=")
         if not sep:
             raise SystemExit(f"{spec!r}: expected LABEL=FOLDER")
-        doc = json.loads((Path(folder) / "summary.json").read_text())
-        rows = {r["policy"]: r for r in doc["summary"]}
-        cols.append((label, rows, len(doc["world_seeds"])))
+        rows, worlds = {}, set()
+        for f in folder.split("+"):  # several csc evaluate folders on the same worlds
+            doc = json.loads((Path(f) / "summary.json").read_text())
+            rows.update({r["policy"]: r for r in doc["summary"]})
+            worlds.add(tuple(doc["world_seeds"]))
+        if len(worlds) != 1:
+            raise SystemExit(f"{spec!r}: the folders flew different worlds")
+        cols.append((label, rows, len(worlds.pop())))
         policies += [p for p in rows if p not in policies]
+    names = dict(r.split("=", 1) for r in args.rename)
     best = {label: max(r["f2_mean"] for r in rows.values()) for label, rows, _ in cols}
     lines = ["| policy | " + " | ".join(f"{label} ({n} worlds)" for label, _, n in cols) + " |",
              "|---|" + "---:|" * len(cols)]
@@ -44,7 +52,7 @@ def main(argv=None) -> int:
                 continue
             s = f"{100 * r['f2_mean']:.1f} ± {100 * r['f2_sd']:.1f}"
             cells.append(f"**{s}**" if r["f2_mean"] == best[label] else s)
-        lines.append(f"| `{p}` | " + " | ".join(cells) + " |")
+        lines.append(f"| `{names.get(p, p)}` | " + " | ".join(cells) + " |")
     text = "\n".join(lines) + "\n"
     write_text(args.out, text)
     print(text)
