@@ -48,7 +48,7 @@ def main(argv=None) -> int:
         for label, rows, _ in cols:
             r = rows.get(p)
             if r is None:
-                cells.append("")
+                cells.append("–")  # not flown
                 continue
             s = f"{100 * r['f2_mean']:.1f} ± {100 * r['f2_sd']:.1f}"
             cells.append(f"**{s}**" if r["f2_mean"] == best[label] else s)
