@@ -62,6 +62,8 @@ def main(argv=None) -> int:
 
     from csc_env.experiment import csv_text
     from csc_env.io import write_text
+    from matplotlib.ticker import NullFormatter
+
     from csc_env.plots import _plt, save_figure
 
     groups = defaultdict(list)
@@ -103,6 +105,7 @@ def main(argv=None) -> int:
                                 label=f"{algo} ({agg['seeds']} seeds)")
                 ax.fill_between(agg[x], 100 * lo, 100 * hi, color=line.get_color(), alpha=0.2)
                 ax.set_xscale("log")  # BC's few rounds and PPO's many evaluations on one axis
+                ax.xaxis.set_minor_formatter(NullFormatter())
                 ax.set_xlabel(name + " (log scale)")
                 ax.set_ylabel("held-out f2 (%)")
                 ax.set_title(f"{conf}: f2 vs {name}")
