@@ -161,3 +161,18 @@ def test_learned_flies_the_shipped_checkpoint(preset, window):
     for a, b in zip(pol.policy.state_dict().values(), ref.policy.state_dict().values()):
         assert np.array_equal(a.numpy(), b.numpy())
     assert shipped_checkpoint(f"learned_{preset}").stat().st_size <= 20 * 2 ** 20
+
+
+def test_same_bc_config_and_seed_give_the_same_policy(tmp_path):
+    # one csc train --config reproduces a shipped policy: same seed, same weights and curve
+    cfg = _tiny_yaml(tmp_path)
+    for name in ("a", "b"):
+        assert main(["train", "--config", cfg, "--out", str(tmp_path / name), "--quiet"]) == 0
+    from stable_baselines3 import PPO
+
+    wa, wb = (PPO.load(str(tmp_path / n / "final.zip"), device="cpu").policy.state_dict()
+              for n in ("a", "b"))
+    assert all(np.array_equal(wa[k].numpy(), wb[k].numpy()) for k in wa)
+    rows = [[(r["samples"], r["eval_f2_mean"]) for r in
+             csv.DictReader((tmp_path / n / "evaluations.csv").open())] for n in ("a", "b")]
+    assert rows[0] == rows[1]
