@@ -31,9 +31,10 @@ def test_there_are_configs():
 @pytest.mark.parametrize("path", CONFIGS, ids=[Path(p).name for p in CONFIGS])
 def test_every_shipped_config_loads(path):
     # configs/benchmarl_*.yaml and rllib_*.yaml are MARL training runs (train/benchmarl_run.py,
-    # train/rllib_run.py)
+    # train/rllib_run.py), bc_*.yaml behaviour-cloning runs (train/imitation.py)
     for prefix, module, name in (("benchmarl_", "train.benchmarl_run", "load_benchmarl_config"),
-                                 ("rllib_", "train.rllib_run", "load_rllib_config")):
+                                 ("rllib_", "train.rllib_run", "load_rllib_config"),
+                                 ("bc_", "train.imitation", "load_bc_config")):
         if Path(path).name.startswith(prefix):
             getattr(importlib.import_module(module), name)(path)
             return
