@@ -61,7 +61,7 @@ def test_csc_train_bc_end_to_end(tmp_path, capsys):
     # a second run into the same folder is refused
     assert main(["train", "--config", cfg, "--runs-dir", str(tmp_path), "--name", "r",
                  "--quiet"]) == 2
-    assert "already holds a run" in capsys.readouterr().err
+    assert "already holds a finished run" in capsys.readouterr().err  # the run folder is owned
 
 
 def test_algo_flag_and_yaml_must_agree(tmp_path, capsys):
