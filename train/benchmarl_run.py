@@ -33,7 +33,6 @@ from pathlib import Path
 from typing import Any, Dict, List, Optional
 
 import numpy as np
-import yaml
 from pydantic import Field, ValidationError
 
 from csc_env.config import ConfigError, FrozenModel, _format_error
@@ -71,10 +70,11 @@ class BenchMARLRunConfig(FrozenModel):
 
 def load_benchmarl_config(path: "str | Path") -> tuple[BenchMARLRunConfig, Path]:
     """The validated run config and the env config's resolved path."""
-    path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"config file not found: {path}")
-    raw = yaml.safe_load(path.read_text()) or {}
+    from csc_env.config import read_yaml_file
+    from csc_env.presets import resolve_config  # a path, or a shipped preset by name
+
+    path = resolve_config(path)
+    raw = read_yaml_file(path) or {}
     try:
         rc = BenchMARLRunConfig.model_validate(raw)
     except ValidationError as exc:

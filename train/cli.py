@@ -59,15 +59,13 @@ def _train_marl(args, algo: str) -> int:
 
 def _config_algo(source: str) -> "str | None":
     """The top-level ``algo`` key of a run config (``configs/bc_*.yaml`` name theirs), or None."""
-    import yaml
-
-    from csc_env.config import ConfigError
+    from csc_env.config import ConfigError, read_yaml_file
     from csc_env.presets import resolve_config
 
     try:
-        tree = yaml.safe_load(resolve_config(source).read_text())
-    except (ConfigError, yaml.YAMLError, OSError):
-        return None  # the backend's loader reports it
+        tree = read_yaml_file(resolve_config(source))
+    except ConfigError:
+        return None  # the backend's loader reports it, in one line
     return tree.get("algo") if isinstance(tree, dict) else None
 
 

@@ -386,11 +386,10 @@ def load_bc_config(source: "str | Path | Mapping[str, Any]",
     else:
         from csc_env.presets import resolve_config
 
+        from csc_env.config import read_yaml_file
+
         path = resolve_config(source)
-        try:
-            tree = yaml.safe_load(path.read_text()) or {}
-        except yaml.YAMLError as exc:
-            raise ConfigError(f"malformed YAML in {path}: {exc}") from None
+        tree = read_yaml_file(path) or {}
         if not isinstance(tree, dict):
             raise ConfigError(f"{path}: top level must be a mapping")
         tree.setdefault("source_dir", str(path.parent))

@@ -48,7 +48,7 @@ def _run_folder_speed_max(path: Path) -> Optional[float]:
             try:
                 doc = yaml.safe_load(cfg.read_text()) or {}
                 return float(doc["env"]["bounds"]["speed_m_s"][1])
-            except (KeyError, TypeError, IndexError, ValueError, yaml.YAMLError):
+            except (KeyError, TypeError, IndexError, ValueError, yaml.YAMLError, OSError):
                 return None
     return None
 
