@@ -176,3 +176,12 @@ def test_same_bc_config_and_seed_give_the_same_policy(tmp_path):
     rows = [[(r["samples"], r["eval_f2_mean"]) for r in
              csv.DictReader((tmp_path / n / "evaluations.csv").open())] for n in ("a", "b")]
     assert rows[0] == rows[1]
+
+
+def test_bc_set_into_a_value_is_one_line():
+    # the bc config reads its YAML and --set overrides through train.config.config_tree, as the
+    # training config does: a dotted path into a value is a one-line error, not a traceback
+    from train.imitation import load_bc_config
+
+    with pytest.raises(ConfigError, match=r"--set seed\.x: 'seed' is a value, not a section of the bc config"):
+        load_bc_config(str(ROOT / "configs" / "bc_small.yaml"), overrides={"seed.x": 1})

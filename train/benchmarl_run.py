@@ -314,7 +314,7 @@ def exp_frames(ckpt: Path) -> int:
     import pickle
 
     with open(ckpt.parent.parent / "config.pkl", "rb") as f:
-        task = pickle.load(f)
+        pickle.load(f)  # the task; its config comes second
         task_config = pickle.load(f)
     from csc_env.config import load_config
 

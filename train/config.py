@@ -104,13 +104,14 @@ class TrainConfig(FrozenModel):
         return load_config(self.env_config_path(), overrides=self.env_overrides)
 
 
-def load_train_config(source: "str | Path | Mapping[str, Any]",
-                      overrides: Optional[Mapping[str, Any]] = None) -> TrainConfig:
-    """Load and validate a training config (YAML path or mapping), then its env config.
+def config_tree(source: "str | Path | Mapping[str, Any]", overrides: Optional[Mapping[str, Any]],
+                what: str) -> dict:
+    """The raw tree of a run config (a YAML path, a preset name or a mapping) with ``source_dir``
+    set (relative paths in it are relative to the YAML) and the dotted ``overrides`` applied.
 
     Raises:
-        ConfigError: unknown key, bad value (naming the field), missing file, or an invalid
-            env config / override.
+        ConfigError: an unreadable or malformed file, a top level that is not a mapping, or an
+            override into a value (one line naming ``what``).
     """
     if isinstance(source, Mapping):
         tree = dict(source)
@@ -119,7 +120,7 @@ def load_train_config(source: "str | Path | Mapping[str, Any]",
         from csc_env.presets import resolve_config  # a path, or a shipped preset ("ppo_small")
 
         path = resolve_config(source)
-        tree = read_yaml_file(path, "training config")
+        tree = read_yaml_file(path, what)
         tree = {} if tree is None else tree
         if not isinstance(tree, dict):
             raise ConfigError(f"{path}: top level must be a mapping, got {type(tree).__name__}")
@@ -133,9 +134,21 @@ def load_train_config(source: "str | Path | Mapping[str, Any]",
         for p in parts[:-1]:
             child = node.setdefault(p, {})
             if not isinstance(child, dict):
-                raise ConfigError(f"--set {key}: {p!r} is a value, not a section of the training config")
+                raise ConfigError(f"--set {key}: {p!r} is a value, not a section of the {what}")
             node = child
         node[parts[-1]] = value
+    return tree
+
+
+def load_train_config(source: "str | Path | Mapping[str, Any]",
+                      overrides: Optional[Mapping[str, Any]] = None) -> TrainConfig:
+    """Load and validate a training config (YAML path or mapping), then its env config.
+
+    Raises:
+        ConfigError: unknown key, bad value (naming the field), missing file, or an invalid
+            env config / override.
+    """
+    tree = config_tree(source, overrides, "training config")
     try:
         tc = TrainConfig.model_validate(tree)
     except ValidationError as err:

@@ -42,7 +42,7 @@ from csc_env.config import ConfigError, CSCConfig, FrozenModel, _format_error, l
 from csc_env.core import STREAM_SEED_FLOOR, Simulation, episode_seeds
 from csc_env.io import write_json
 
-from .config import TrainConfig, load_train_config
+from .config import TrainConfig, config_tree, load_train_config
 from .sb3_policy import SB3Policy, observation_record
 
 __all__ = ["BCArgs", "train_bc", "collect", "fit_actor", "new_model", "BCConfig", "BCEval",
@@ -380,25 +380,7 @@ def load_bc_config(source: "str | Path | Mapping[str, Any]",
     """
     from csc_env.policy import make_policy
 
-    if isinstance(source, Mapping):
-        tree = dict(source)
-        tree.setdefault("source_dir", ".")
-    else:
-        from csc_env.presets import resolve_config
-
-        from csc_env.config import read_yaml_file
-
-        path = resolve_config(source)
-        tree = read_yaml_file(path) or {}
-        if not isinstance(tree, dict):
-            raise ConfigError(f"{path}: top level must be a mapping")
-        tree.setdefault("source_dir", str(path.parent))
-    for key, value in (overrides or {}).items():
-        node = tree
-        parts = key.split(".")
-        for p in parts[:-1]:
-            node = node.setdefault(p, {})
-        node[parts[-1]] = value
+    tree = config_tree(source, overrides, "bc config")
     try:
         bc = BCConfig.model_validate(tree)
     except ValidationError as err:

@@ -8,19 +8,13 @@ from __future__ import annotations
 
 from csc_env.policy import register_policy
 
-#: The one line printed when a learned policy needs the RL extra.
-RL_EXTRA_HINT = 'pip install "csc-env[rl]"'
-
 
 def require_rl(what: str) -> None:
-    """Raise :class:`~csc_env.extras.MissingExtraError` (one line naming the extra) when torch or
-    stable-baselines3 is missing."""
-    from csc_env.extras import MissingExtraError, require
+    """Raise :class:`~csc_env.extras.MissingExtraError` (one line naming ``what`` and the extra)
+    when torch or stable-baselines3 is missing."""
+    from csc_env.extras import require
 
-    try:
-        require("rl", "torch", "stable_baselines3")
-    except MissingExtraError as exc:
-        raise MissingExtraError(f"{what}: {exc}") from None
+    require("rl", "torch", "stable_baselines3", what=what)
 
 
 def _ppo(arg, cfg):

@@ -28,7 +28,7 @@ import numpy as np
 import yaml
 
 from ..config import ConfigError, CSCConfig, config_to_dict, load_config
-from ..io import atomic_write, write_json, write_text
+from ..io import write_json, write_text
 from ..paper import PAPER_F1, PAPER_F2
 from .problem import (INTEGER_COLUMNS, TABLE4_DESIGN, VARIABLE_NAMES, IntegerRepair,
                       SegregationProblem, reeval_seeds, search_seeds, validate_design_vector)
