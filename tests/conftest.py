@@ -36,27 +36,16 @@ def policy_checkpoints(tmp_path_factory):
     MARL ones only where their extra is installed)."""
     from pathlib import Path
 
-    import yaml
+    from tiny_marl import ROOT, tiny_benchmarl_config, tiny_rllib_config
 
-    root = Path(__file__).resolve().parents[1]
-    small = root / "configs" / "small.yaml"
-    out = {"ppo": root / "train" / "checkpoints" / "ppo_small.zip"}
+    out = {"ppo": ROOT / "train" / "checkpoints" / "ppo_small.zip"}
     base = tmp_path_factory.mktemp("policy_checkpoints")
     try:
         import benchmarl  # noqa: F401
 
         from train.benchmarl_run import BenchMARLArgs, train_benchmarl
 
-        d = yaml.safe_load((root / "configs" / "benchmarl_small.yaml").read_text())
-        d["env_config"] = str(small)
-        d["n_envs"] = 2
-        d["model"]["num_cells"] = [16]
-        d["experiment"].update(
-            max_n_iters=1, on_policy_collected_frames_per_batch=240, on_policy_minibatch_size=120,
-            on_policy_n_minibatch_iters=1, evaluation_interval=240, evaluation_episodes=1,
-            checkpoint_interval=240, keep_checkpoints_num=None, loggers=["csv"])
-        path = base / "benchmarl_tiny.yaml"
-        path.write_text(yaml.safe_dump(d))
+        path = tiny_benchmarl_config(base, iters=1, evaluation_episodes=1)
         exp = train_benchmarl(BenchMARLArgs(config=str(path), algo="mappo", name="bm",
                                             runs_dir=str(base / "runs"), progress=False))
         out["benchmarl"] = Path(exp.folder_name)
@@ -67,13 +56,7 @@ def policy_checkpoints(tmp_path_factory):
 
         from train.rllib_run import RLlibArgs, train_rllib
 
-        d = yaml.safe_load((root / "configs" / "rllib_small.yaml").read_text())
-        d["env_config"] = str(small)
-        d["max_iters"] = 1
-        d["checkpoint_every_iters"] = 1
-        d["ppo"].update(train_batch_size=480, minibatch_size=240, num_epochs=1, fcnet_hiddens=[16])
-        path = base / "rllib_tiny.yaml"
-        path.write_text(yaml.safe_dump(d))
+        path = tiny_rllib_config(base, iters=1)
         ray_tmp = tmp_path_factory.mktemp("rl", numbered=True)
         res = train_rllib(RLlibArgs(config=str(path), runs_dir=str(base / "runs"), name="rl",
                                     num_env_runners=1, ray_temp_dir=str(ray_tmp)))

@@ -18,6 +18,7 @@ from baselines import make_policy  # noqa: E402
 from csc_env.cli import main  # noqa: E402
 from csc_env.config import ConfigError, load_config  # noqa: E402
 from csc_env.mission import run_missions  # noqa: E402
+from tiny_marl import tiny_benchmarl_config  # noqa: E402
 from train.benchmarl_run import BenchMARLArgs, BenchMARLPolicy, latest_checkpoint, load_benchmarl_config  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -33,18 +34,7 @@ def _quiet():
 
 def _tiny_config(tmp_path: Path, **experiment) -> Path:
     """configs/benchmarl_small.yaml at a CI budget: 2 copies, 2 iterations of 2 missions each."""
-    d = yaml.safe_load((ROOT / "configs" / "benchmarl_small.yaml").read_text())
-    d["env_config"] = str(SMALL)
-    d["n_envs"] = 2
-    d["model"]["num_cells"] = [16]
-    d["experiment"].update(
-        max_n_iters=2, on_policy_collected_frames_per_batch=240, on_policy_minibatch_size=120,
-        on_policy_n_minibatch_iters=1, evaluation_interval=240, evaluation_episodes=2,
-        checkpoint_interval=240, keep_checkpoints_num=None, loggers=["csv"])
-    d["experiment"].update(experiment)
-    path = tmp_path / "tiny.yaml"
-    path.write_text(yaml.safe_dump(d))
-    return path
+    return tiny_benchmarl_config(tmp_path, **experiment)
 
 
 def _fly_env_with_actor(policy: BenchMARLPolicy, env_cfg, world: int, sensor: int) -> float:

@@ -5,7 +5,6 @@ from __future__ import annotations
 import warnings
 from pathlib import Path
 
-import numpy as np
 import pytest
 import yaml
 
@@ -18,6 +17,7 @@ from baselines import make_policy  # noqa: E402
 from csc_env.cli import main  # noqa: E402
 from csc_env.config import ConfigError, load_config  # noqa: E402
 from csc_env.mission import run_missions  # noqa: E402
+from tiny_marl import tiny_rllib_config  # noqa: E402
 from train.rllib_run import RLlibArgs, RLlibPolicy, load_rllib_config, train_rllib  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -32,14 +32,7 @@ def _quiet():
 
 
 def _tiny_config(tmp_path: Path) -> Path:
-    d = yaml.safe_load((ROOT / "configs" / "rllib_small.yaml").read_text())
-    d["env_config"] = str(SMALL)
-    d["max_iters"] = 2
-    d["checkpoint_every_iters"] = 1
-    d["ppo"].update(train_batch_size=480, minibatch_size=240, num_epochs=1, fcnet_hiddens=[16])
-    path = tmp_path / "tiny.yaml"
-    path.write_text(yaml.safe_dump(d))
-    return path
+    return tiny_rllib_config(tmp_path)
 
 
 def _fly_env_with_module(pol: RLlibPolicy, env_cfg, world: int, sensor: int) -> float:
