@@ -122,6 +122,13 @@ class GreedyPolicy(Policy):
         self.paths = paths
         self.last_gains: Optional[np.ndarray] = None
 
+    @classmethod
+    def from_config(cls, cfg) -> "GreedyPolicy":
+        """The settings of ``cfg.controller`` (``greedy_horizon``, ``greedy_turns``,
+        ``greedy_paths``, ``greedy_fallback``)."""
+        c = cfg.controller
+        return cls(c.greedy_horizon, c.greedy_turns, c.greedy_fallback, c.greedy_paths)
+
     def plans(self, sim: SimView) -> np.ndarray:
         """``(U, h)`` the candidate plans of this step (``h``: the horizon, cut at ``t_f``)."""
         horizon = max(1, min(self.horizon, sim.n_steps - sim.k))

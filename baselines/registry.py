@@ -42,7 +42,13 @@ def _random(arg, cfg):
 def _greedy(arg, cfg):
     from .greedy import GreedyPolicy
 
-    return GreedyPolicy()
+    return GreedyPolicy.from_config(cfg)
+
+
+def _planner(arg, cfg):
+    from .planner import PlannerPolicy
+
+    return PlannerPolicy.from_config(cfg)
 
 
 register_policy("gradient", _gradient,
@@ -58,3 +64,6 @@ register_policy("random", _random, help="i.i.d. uniform turn rates, keyed per co
 register_policy("greedy", _greedy,
                 help="myopic expected-information-gain planner: each UAV picks the turn rate whose "
                      "6-step look-ahead removes the most expected uncertainty from its team's map")
+register_policy("planner", _planner,
+                help="receding-horizon team planner: each team improves its members' whole "
+                     "remaining paths by local search on the expected uncertainty removed")

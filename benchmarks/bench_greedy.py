@@ -1,4 +1,5 @@
-"""Milliseconds per paper mission with the greedy planner, against the gradient controller.
+"""Milliseconds per paper mission with the greedy planner (and the team planner), against the
+gradient controller.
 
 Target (issue 12): a segregated paper mission (54 UAVs, 200 x 200 cells, 120 steps) within 1 s
 on one core. Runs on one core (numba and BLAS threads pinned to 1 before import), after a
@@ -10,6 +11,7 @@ Usage::
 
     python benchmarks/bench_greedy.py                       # paper.yaml, 5 repeats
     python benchmarks/bench_greedy.py --horizon 4 --n-turns 7 --no-segregation
+    python benchmarks/bench_greedy.py --config configs/small.yaml --policies greedy,planner,gradient
 """
 
 from __future__ import annotations
@@ -52,6 +54,9 @@ def main(argv=None) -> int:
     ap.add_argument("--paths", default="constant", help="constant | turn-straight")
     ap.add_argument("--repeats", type=int, default=5, help="missions flown per policy")
     ap.add_argument("--no-segregation", action="store_true")
+    ap.add_argument("--policies", default="greedy,gradient",
+                    help="comma-separated; greedy takes --horizon/--n-turns/--paths, the others "
+                         "the config's settings (e.g. planner: cfg.controller.planner_*)")
     args = ap.parse_args(argv)
 
     from baselines import make_policy
@@ -60,8 +65,11 @@ def main(argv=None) -> int:
 
     cfg = load_config(args.config)
     seg = not args.no_segregation
-    policies = {"greedy": GreedyPolicy(args.horizon, args.n_turns, paths=args.paths),
-                "gradient": make_policy("gradient", cfg)}
+    names = [n.strip() for n in args.policies.split(",") if n.strip()]
+    if "gradient" not in names:
+        names.append("gradient")  # the reference of the ratios
+    policies = {n: GreedyPolicy(args.horizon, args.n_turns, paths=args.paths) if n == "greedy"
+                else make_policy(n, cfg) for n in names}
     print(f"{args.config}, segregated={seg}, greedy horizon={args.horizon} "
           f"n_turns={args.n_turns} paths={args.paths}, one core, median of {args.repeats} missions")
     rows = {}
@@ -71,7 +79,9 @@ def main(argv=None) -> int:
         tot, act, step = np.median(runs, axis=0) * 1e3
         rows[name] = tot
         print(f"{name:9s} {tot:8.1f} ms/mission  (act {act:7.1f} ms, step {step:6.1f} ms)")
-    print(f"greedy / gradient: {rows['greedy'] / rows['gradient']:.1f}x")
+    for name in rows:
+        if name != "gradient":
+            print(f"{name} / gradient: {rows[name] / rows['gradient']:.1f}x")
     return 0
 
 

@@ -51,6 +51,15 @@ controller:
   solver: exact           # closed-form minimiser of J_i (docs/model.md §7); "gradient" for eq. 10 iterations
   gradient_iterations: 50
   gradient_step: 0.5
+  greedy_horizon: 6       # greedy (docs/greedy.md): look-ahead steps, tuned on worlds 1000..1029
+  greedy_turns: 5         # greedy: candidate turn rates, odd
+  greedy_paths: constant  # greedy: "constant" turn rates or "turn-straight"
+  greedy_fallback: centroid  # greedy: a UAV whose paths all miss its sub-area turns to its centroid
+  planner_turns: 5        # planner (docs/greedy.md): turn-rate levels of a move, odd
+  planner_blocks: [8, 4, 2]  # planner: block lengths (steps) of the local search's moves
+  planner_sweeps: 1       # planner: local-search passes per step
+  planner_first_sweeps: 4 # planner: passes at the first step
+  planner_init_look: 6    # planner: look-ahead of the greedy that gives the first plan
 env:
   obs_window: 21
   obs_coarse: 8

@@ -252,6 +252,25 @@ class ControllerConfig(FrozenModel):
     solver: Literal["exact", "gradient"] = Field("exact")
     gradient_iterations: Int = Field(50, ge=1, le=10_000)
     gradient_step: Float = Field(0.5, gt=0, lt=2, description="normalised step gamma (converges for 0 < gamma < 2)")
+    # the scripted references of docs/greedy.md (policies `greedy` and `planner`)
+    greedy_horizon: Int = Field(6, ge=1, le=1000, description="greedy: look-ahead steps of a candidate path")
+    greedy_turns: Int = Field(5, ge=1, le=101, description="greedy: candidate turn rates (odd)")
+    greedy_paths: Literal["constant", "turn-straight"] = Field("constant")
+    greedy_fallback: Literal["centroid", "straight"] = Field("centroid")
+    planner_turns: Int = Field(5, ge=3, le=101, description="planner: turn-rate levels of a move (odd)")
+    planner_blocks: Tuple[Int, ...] = Field((8, 4, 2), min_length=1, description="planner: block lengths (steps) of the moves")
+    planner_sweeps: Int = Field(1, ge=1, le=100, description="planner: local-search passes per step")
+    planner_first_sweeps: Int = Field(4, ge=1, le=100, description="planner: passes at the first step")
+    planner_init_look: Int = Field(6, ge=0, le=1000, description="planner: look-ahead of the first plan's forward greedy (0: straight)")
+
+    @model_validator(mode="after")
+    def _odd_turns(self) -> "ControllerConfig":
+        for key in ("greedy_turns", "planner_turns"):
+            if getattr(self, key) % 2 == 0:
+                raise ValueError(f"{key} must be odd, got {getattr(self, key)}")
+        if min(self.planner_blocks) < 1:
+            raise ValueError(f"planner_blocks must be >= 1, got {list(self.planner_blocks)}")
+        return self
 
 
 class RewardConfig(FrozenModel):

@@ -219,3 +219,16 @@ def test_missions_are_batch_invariant():
                          record_paths=True)
     np.testing.assert_array_equal(batch.paths[2], alone.paths[0])
     assert batch.metrics[2].f2 == alone.metrics[0].f2
+
+
+def test_settings_from_the_config():
+    cfg = small(**{"controller.greedy_horizon": 3, "controller.greedy_turns": 7,
+                   "controller.greedy_paths": "turn-straight",
+                   "controller.greedy_fallback": "straight"})
+    pol = make_policy("greedy", cfg)
+    assert (pol.horizon, pol.n_turns, pol.paths, pol.fallback) == \
+        (3, 7, "turn-straight", "straight")
+    from csc_env.config import ConfigError
+
+    with pytest.raises(ConfigError, match="greedy_turns must be odd"):
+        small(**{"controller.greedy_turns": 4})

@@ -1,0 +1,120 @@
+"""Team planner: receding-horizon local search over each team's whole remaining mission.
+
+Where ``greedy`` looks a few steps ahead, each team here keeps a plan for every member (one turn
+rate per remaining step, to ``t_f``) and, every step, improves it by local search on the same
+objective greedy scores a path with: the expected uncertainty the team's looks remove from its
+map over its own domain, ``sum_c E[phi_c | 0] - E[phi_c | n_c]`` with ``n_c`` the looks of all
+members' planned paths on cell ``c`` and the exact binomial expectation of
+:func:`baselines._greedy_kernels.expected_uncertainty` (one look moves the team's map by
+``1/N_t`` of a full update under consensus). Members fly the first step of their plans; the
+rest is the next step's starting point, so the plan follows the map as looks come in (the
+expectation is re-taken on the map as it is).
+
+The move of the search: set ``b`` consecutive steps of one member's plan to one of ``n_turns``
+evenly spaced turn rates (``b`` from ``blocks``, largest first, blocks aligned at the current
+step); each member and block takes its best level if it raises the team's score. ``first_sweeps``
+passes at the first step (the plan starts straight), ``sweeps`` after.
+
+It is centralised per team: a team's members plan together on the team's map (the consensus
+map every member holds when all are in range; with per-agent maps, the lowest-index member's).
+It never sees the targets. A scripted reference, and the teacher of the learned small policy.
+"""
+
+from __future__ import annotations
+
+from typing import Optional, Sequence
+
+import numpy as np
+
+from csc_env.policy import Policy, SimView
+
+from . import _planner_kernels as kern
+from .greedy import candidate_plans, candidate_turn_rates, look_scale
+
+__all__ = ["PlannerPolicy"]
+
+
+class PlannerPolicy(Policy):
+    """Receding-horizon team planner (module docstring).
+
+    Args:
+        n_turns: turn-rate levels of a move (odd, >= 3), evenly spaced in
+            ``[-psi_dot_max, psi_dot_max]``.
+        blocks: block lengths (steps) of the moves, tried in this order each sweep.
+        sweeps: passes of the local search per step after the first.
+        first_sweeps: passes at the mission's first step.
+        init_look: look-ahead (steps) of the greedy flown forward on the expected map that gives
+            the first plan (0: the first plan is straight).
+
+    Attribute after :meth:`act`: ``last_scores (B, T)`` each team's planned score.
+    """
+
+    name = "planner"
+    uses_observations = False
+
+    def __init__(self, n_turns: int = 5, blocks: Sequence[int] = (8, 4, 2), sweeps: int = 1,
+                 first_sweeps: int = 4, init_look: int = 6):
+        if int(n_turns) != n_turns or n_turns < 3 or n_turns % 2 == 0:
+            raise ValueError(f"planner: n_turns must be an odd integer >= 3, got {n_turns}")
+        blocks = tuple(int(b) for b in blocks)
+        if not blocks or min(blocks) < 1:
+            raise ValueError(f"planner: blocks must be integers >= 1, got {blocks}")
+        for key, v in (("sweeps", sweeps), ("first_sweeps", first_sweeps)):
+            if int(v) != v or v < 1:
+                raise ValueError(f"planner: {key} must be an integer >= 1, got {v}")
+        if int(init_look) != init_look or init_look < 0:
+            raise ValueError(f"planner: init_look must be an integer >= 0, got {init_look}")
+        self.n_turns = int(n_turns)
+        self.blocks = np.array(blocks, dtype=np.int64)
+        self.sweeps = int(sweeps)
+        self.first_sweeps = int(first_sweeps)
+        self.init_look = int(init_look)
+        self._plans: Optional[np.ndarray] = None
+        self.last_scores: Optional[np.ndarray] = None
+
+    @classmethod
+    def from_config(cls, cfg) -> "PlannerPolicy":
+        """The settings of ``cfg.controller`` (``planner_turns``, ``planner_blocks``,
+        ``planner_sweeps``, ``planner_first_sweeps``, ``planner_init_look``)."""
+        c = cfg.controller
+        return cls(c.planner_turns, c.planner_blocks, c.planner_sweeps, c.planner_first_sweeps,
+                   c.planner_init_look)
+
+    def reset(self, sim: SimView, seed: Optional[int] = None) -> None:
+        self._plans = np.zeros((sim.batch, sim.n_agents, sim.n_steps))
+
+    def act(self, sim: SimView, obs: Optional[np.ndarray] = None) -> np.ndarray:
+        if self._plans is None or self._plans.shape != (sim.batch, sim.n_agents, sim.n_steps):
+            self.reset(sim)
+        k = sim.k
+        horizon = sim.n_steps - k
+        u_max = sim.cfg.uav.turn_rate_max_rad_s
+        levels = np.sort(candidate_turn_rates(self.n_turns, u_max))
+        scale = look_scale(sim)
+        sweeps = self.first_sweeps if k == 0 else self.sweeps
+        cands = np.ascontiguousarray(candidate_plans(self.n_turns, max(1, self.init_look), u_max))
+        lay, g = sim.layout, sim.grid
+        pos, heading, log_odds = sim.pos, sim.heading, sim.log_odds
+        members, moa = sim.team_members, sim.map_of_agent
+        scores = np.zeros((sim.batch, len(lay.rects)))
+        out = np.zeros((sim.batch, sim.n_agents))
+        for b in range(sim.batch):
+            for t, rect in enumerate(lay.rects.astype(np.int64)):
+                idx = members[t][members[t] >= 0]
+                plans = np.ascontiguousarray(self._plans[b, idx, k:])
+                p_team = np.ascontiguousarray(pos[b, idx])
+                h_team = np.ascontiguousarray(heading[b, idx])
+                q_team = np.ascontiguousarray(log_odds[b, moa[idx[0]]])
+                world = (g.dx, g.dy, sim.footprint_radius ** 2, sim.speed, sim.dt, g.width,
+                         g.height, sim.cfg.uav.boundary == "reflect")
+                sensor = (sim.p, sim.q, sim.inc_hit, sim.inc_miss, float(scale[t]), sim.k_phi)
+                if k == 0 and self.init_look > 0:
+                    kern.greedy_rollout(p_team, h_team, plans, horizon, q_team, rect, *world,
+                                        cands, self.init_look, *sensor)
+                scores[b, t] = kern.improve_team_plans(
+                    p_team, h_team, plans, horizon, q_team, rect, *world, levels, self.blocks,
+                    sweeps, *sensor)
+                self._plans[b, idx, k:] = plans
+                out[b, idx] = plans[:, 0]
+        self.last_scores = scores
+        return out

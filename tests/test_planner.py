@@ -1,0 +1,210 @@
+"""The team planner: hand-worked numbers and its plain twin (tests/reference_planner.py).
+
+configs/small.yaml: 50 m cells, R_s = 300 tan(0.4) = 127 m, v = 25 m/s, dt = 1 s,
+psi_dot_max = 0.3 rad/s, p = 0.9, q = 0.1, k_phi = 0.75, teams of 2 (consensus: a look moves
+the team's map by 1/2 of a full update).
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from baselines import make_policy
+from baselines import _planner_kernels as kern
+from baselines.greedy import candidate_plans, candidate_turn_rates, look_scale
+from baselines.planner import PlannerPolicy
+from csc_env.config import load_config
+from csc_env.core import Simulation
+from csc_env.mission import run_missions
+
+from reference_planner import (ReferencePlannerPolicy, improve_reference, rollout_reference,
+                               score_of, team_counts)
+
+
+def small(**overrides):
+    return load_config("configs/small.yaml", overrides=overrides)
+
+
+def team_args(sim, b, t):
+    idx = sim.team_members[t][sim.team_members[t] >= 0]
+    g = sim.grid
+    world = (g.dx, g.dy, sim.footprint_radius ** 2, sim.speed, sim.dt, g.width, g.height,
+             sim.cfg.uav.boundary == "reflect")
+    sensor = (sim.p, sim.q, sim.inc_hit, sim.inc_miss, float(look_scale(sim)[t]), sim.k_phi)
+    return (idx, np.ascontiguousarray(sim.pos[b, idx]), np.ascontiguousarray(sim.heading[b, idx]),
+            np.ascontiguousarray(sim.log_odds[b, sim.map_of_agent[idx[0]]]),
+            sim.layout.rects[t].astype(np.int64), world, sensor)
+
+
+def randomise(sim, rng):
+    sim.log_odds[:] = rng.normal(0.0, 1.5, sim.log_odds.shape)
+    sim.log_odds[rng.random(sim.log_odds.shape) < 0.2] = 0.0
+    sim.pos[:] = rng.uniform(0, 1, sim.pos.shape) * [sim.grid.width, sim.grid.height]
+    sim.heading[:] = rng.uniform(-math.pi, math.pi, sim.heading.shape)
+
+
+def test_plan_value_by_hand():
+    # one cell at P = 1/2 (Q = 0) looked at once, scale 1/2: a positive look (probability
+    # 0.5 * 0.9 + 0.5 * 0.1 = 1/2) gives Q = ln(1/9) / 2, a negative one ln 9 / 2, so
+    # E[phi] = exp(-0.75 ln 9 / 2) = 9 ** -0.375 and the look removes 1 - 9 ** -0.375 = 0.5613
+    q = np.zeros((1, 1))
+    counts = np.ones((1, 1), dtype=np.int64)
+    touched = np.zeros((1, 2), dtype=np.int64)
+    pw_p, pw_q = kern._powers(0.1, 4), kern._powers(0.9, 4)
+    hit, miss = math.log(0.1 / 0.9), math.log(0.9 / 0.1)
+    v = kern.plan_value(q, counts, touched, 1, 0.5 * miss, 0.5 * (hit - miss), 0.75, pw_p, pw_q,
+                        0.9, 0.1)
+    assert v == pytest.approx(1 - 9 ** -0.375, rel=1e-12)
+    assert 1 - 9 ** -0.375 == pytest.approx(0.5613, abs=1e-4)
+    # twice: k positives of 2 with probability 1/2 (0.81 + 0.01), 1/2 (0.18 + 0.18),
+    # 1/2 (0.01 + 0.81); Q = -ln 9, 0, ln 9: E = 0.41 * 2 * 9 ** -0.75 + 0.18
+    counts[0, 0] = 2
+    v2 = kern.plan_value(q, counts, touched, 1, 0.5 * miss, 0.5 * (hit - miss), 0.75, pw_p,
+                         pw_q, 0.9, 0.1)
+    assert v2 == pytest.approx(1 - (0.82 * 9 ** -0.75 + 0.18), rel=1e-12)
+
+
+@pytest.mark.parametrize("overrides, segregated", [
+    ({"mission.duration_s": 14.0}, True),
+    ({"mission.duration_s": 10.0, "mission.design.team_sizes": [3, 1, 2, 2]}, True),
+    ({"mission.duration_s": 10.0, "uav.boundary": "none"}, True),
+    ({"mission.duration_s": 10.0, "fusion.mode": "sum"}, False),
+])
+def test_local_search_equals_twin(overrides, segregated):
+    cfg = small(**overrides)
+    rng = np.random.default_rng(len(str(overrides)))
+    sim = Simulation(cfg, batch=1, segregated=segregated)
+    sim.reset(world_seeds=[5])
+    randomise(sim, rng)
+    levels = np.sort(candidate_turn_rates(5, cfg.uav.turn_rate_max_rad_s))
+    blocks = np.array([4, 2], dtype=np.int64)
+    for t in range(len(sim.layout.rects)):
+        idx, pos, heading, qmap, rect, world, sensor = team_args(sim, 0, t)
+        H = sim.n_steps
+        start = rng.choice(levels, size=(len(idx), H))
+        plans = start.copy()
+        score = kern.improve_team_plans(pos, heading, plans, H, qmap, rect, *world, levels,
+                                        blocks, 2, *sensor)
+        ref = start.copy()
+        states = [(*pos[m], heading[m]) for m in range(len(idx))]
+        ref_score = improve_reference(sim, t, states, ref, qmap, levels, (4, 2), 2)
+        np.testing.assert_array_equal(plans, ref)
+        assert score == pytest.approx(ref_score, rel=1e-9, abs=1e-12)
+        # the reported score is the final plans' value, recomputed from scratch, and the
+        # search never lowers it
+        scale = float(look_scale(sim)[t])
+        assert score == pytest.approx(
+            score_of(sim, qmap, team_counts(sim, t, states, plans), scale), rel=1e-9, abs=1e-12)
+        assert score >= score_of(sim, qmap, team_counts(sim, t, states, start), scale) - 1e-12
+
+
+@pytest.mark.parametrize("look", [1, 3, 6])
+def test_rollout_equals_twin(look):
+    cfg = small(**{"mission.duration_s": 12.0})
+    rng = np.random.default_rng(look)
+    sim = Simulation(cfg, batch=1)
+    sim.reset(world_seeds=[7])
+    randomise(sim, rng)
+    cands = candidate_plans(5, look, cfg.uav.turn_rate_max_rad_s)
+    for t in range(len(sim.layout.rects)):
+        idx, pos, heading, qmap, rect, world, sensor = team_args(sim, 0, t)
+        plans = np.zeros((len(idx), sim.n_steps))
+        kern.greedy_rollout(pos, heading, plans, sim.n_steps, qmap, rect, *world,
+                            np.ascontiguousarray(cands), look, *sensor)
+        states = [(*pos[m], heading[m]) for m in range(len(idx))]
+        ref = rollout_reference(sim, t, states, sim.n_steps, qmap, cands, look)
+        np.testing.assert_array_equal(plans, ref)
+
+
+def test_rollout_spreads_a_team():
+    # two UAVs side by side, 150 m apart heading north over a uniform P = 1/2 map: flown
+    # forward, the second one does not copy the first one's path (its looks would be the
+    # first one's, worth less): their paths differ
+    cfg = small(**{"mission.duration_s": 12.0})
+    sim = Simulation(cfg, batch=1)
+    sim.reset(world_seeds=[0])
+    sim.log_odds[:] = 0.0
+    idx, _, _, qmap, rect, world, sensor = team_args(sim, 0, 0)
+    pos = np.array([[500.0, 300.0], [500.0, 300.0]])
+    heading = np.array([math.pi / 2, math.pi / 2])
+    plans = np.zeros((2, sim.n_steps))
+    cands = np.ascontiguousarray(candidate_plans(5, 6, cfg.uav.turn_rate_max_rad_s))
+    kern.greedy_rollout(pos, heading, plans, sim.n_steps, qmap, rect, *world, cands, 6, *sensor)
+    assert not np.array_equal(plans[0], plans[1])
+
+
+@pytest.mark.parametrize("overrides, segregated", [
+    ({"mission.duration_s": 8.0}, True),
+    ({"mission.duration_s": 6.0, "fusion.mode": "none"}, True),
+    ({"mission.duration_s": 6.0}, False),
+])
+def test_missions_equal_twin(overrides, segregated):
+    cfg = small(**overrides)
+    kw = dict(blocks=(4, 2), first_sweeps=2)
+    fast = run_missions(cfg, PlannerPolicy(**kw), world_seeds=[3], segregated=segregated)
+    slow = run_missions(cfg, ReferencePlannerPolicy(**kw), world_seeds=[3],
+                        segregated=segregated)
+    np.testing.assert_array_equal(fast.paths, slow.paths)
+    assert fast.metrics[0].f2 == slow.metrics[0].f2
+
+
+def test_missions_are_batch_invariant():
+    cfg = small(**{"mission.duration_s": 20.0})
+    batch = run_missions(cfg, PlannerPolicy(), world_seeds=[0, 1, 2])
+    alone = run_missions(cfg, PlannerPolicy(), world_seeds=[2])
+    np.testing.assert_array_equal(batch.paths[2], alone.paths[0])
+    assert batch.metrics[2].f2 == alone.metrics[0].f2
+
+
+def test_plans_start_from_the_rollout_and_improve_it():
+    # at the first step the team's score is at least the forward-flown greedy's (the search
+    # starts there and never goes down)
+    cfg = small()
+    sim = Simulation(cfg, batch=1)
+    sim.reset(world_seeds=[4])
+    pol = PlannerPolicy()
+    pol.reset(sim)
+    pol.act(sim)
+    cands = np.ascontiguousarray(candidate_plans(5, 6, cfg.uav.turn_rate_max_rad_s))
+    levels = np.sort(candidate_turn_rates(5, cfg.uav.turn_rate_max_rad_s))
+    for t in range(len(sim.layout.rects)):
+        idx, pos, heading, qmap, rect, world, sensor = team_args(sim, 0, t)
+        plans = np.zeros((len(idx), sim.n_steps))
+        kern.greedy_rollout(pos, heading, plans, sim.n_steps, qmap, rect, *world, cands, 6,
+                            *sensor)
+        rollout = kern.improve_team_plans(pos, heading, plans.copy(), sim.n_steps, qmap, rect,
+                                          *world, levels, np.array([1], dtype=np.int64), 0,
+                                          *sensor)  # 0 sweeps: the rollout's own score
+        assert pol.last_scores[0, t] >= rollout > 0
+
+
+@pytest.mark.parametrize("kwargs, field", [({"n_turns": 4}, "n_turns"), ({"n_turns": 1}, "n_turns"),
+                                           ({"blocks": ()}, "blocks"), ({"blocks": (0,)}, "blocks"),
+                                           ({"sweeps": 0}, "sweeps"),
+                                           ({"first_sweeps": 1.5}, "first_sweeps"),
+                                           ({"init_look": -1}, "init_look")])
+def test_bad_arguments(kwargs, field):
+    with pytest.raises(ValueError, match=f"planner: {field}"):
+        PlannerPolicy(**kwargs)
+
+
+def test_registered():
+    cfg = small()
+    pol = make_policy("planner", cfg)
+    assert isinstance(pol, PlannerPolicy) and not pol.uses_observations
+
+
+def test_settings_from_the_config():
+    cfg = small(**{"controller.planner_blocks": [6, 3], "controller.planner_turns": 7,
+                   "controller.planner_sweeps": 2, "controller.planner_first_sweeps": 3,
+                   "controller.planner_init_look": 0})
+    pol = make_policy("planner", cfg)
+    assert (pol.n_turns, list(pol.blocks), pol.sweeps, pol.first_sweeps, pol.init_look) == \
+        (7, [6, 3], 2, 3, 0)
+    from csc_env.config import ConfigError
+
+    with pytest.raises(ConfigError, match="planner_turns must be odd"):
+        small(**{"controller.planner_turns": 6})
+    with pytest.raises(ConfigError, match="planner_blocks must be >= 1"):
+        small(**{"controller.planner_blocks": [4, 0]})
