@@ -148,3 +148,34 @@ def test_discrete_head_learns_a_rule_and_flies(tmp_path):
     from csc_env.mission import run_missions
 
     assert 0.0 < run_missions(cfg, pol, world_seeds=[0], record_paths=False).metrics[0].f2 < 1.0
+
+
+def test_planner_teacher_labels_are_its_own_actions():
+    # the planner keeps plans between steps; flown by collect it labels every step with the turn
+    # rate it flies when it flies the mission itself (mission runner, SimView)
+    from csc_env.mission import run_missions
+
+    cfg = load_config("configs/small.yaml", overrides={"mission.duration_s": 8.0})
+    seeds = [episode_seeds(1, e) for e in range(2)]
+    obs = {"obs_window": 11, "obs_coarse": 8}
+    _, y, f2 = collect(cfg, obs, make_policy("planner", cfg), [w for w, _ in seeds],
+                       [z for _, z in seeds])
+    flown = []
+
+    class Recorder:
+        def __init__(self):
+            self.inner = make_policy("planner", cfg)
+            self.uses_observations = False
+
+        def reset(self, sim, seed=None):
+            self.inner.reset(sim, seed)
+
+        def act(self, sim, obs=None):
+            u = self.inner.act(sim)
+            flown.append(u.copy())
+            return u
+
+    res = run_missions(cfg, Recorder(), world_seeds=[w for w, _ in seeds],
+                       sensor_seeds=[z for _, z in seeds], record_paths=False)
+    np.testing.assert_array_equal(y, (np.stack(flown) / 0.3).reshape(-1).astype(np.float32))
+    assert f2 == [m.f2 for m in res.metrics]

@@ -98,7 +98,9 @@ def test_shipped_bc_configs_load():
 
     for name in ("bc_small", "bc_paper"):
         bc = load_bc_config(str(ROOT / "configs" / f"{name}.yaml"))
-        assert bc.algo == "bc" and bc.teacher == "greedy"
+        # the small config's teacher is the team planner (greedy only ties the lawnmower there)
+        assert bc.algo == "bc"
+        assert bc.teacher == {"bc_small": "planner", "bc_paper": "greedy"}[name]
         a = bc_args(bc, "/tmp/x.zip")
         assert Path(a.config).name == "ppo_small.yaml" and Path(a.config).is_file()
         assert a.eval_worlds == tuple(range(10000, 10008))
