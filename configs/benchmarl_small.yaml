@@ -32,6 +32,9 @@ experiment:                   # benchmarl.experiment.ExperimentConfig fields ove
   checkpoint_interval: 19200
   checkpoint_at_end: true
   keep_checkpoints_num: 3
+eval:                         # held-out learning curve at each BenchMARL evaluation:
+  worlds: 8                   # world seeds first_world_seed .. + worlds - 1 (0: none),
+  first_world_seed: 10000     # flown by the mission runner -> <run>/evaluations.csv
 algorithms:
   mappo: {entropy_coef: 0.0, lmbda: 0.95}
   ippo: {entropy_coef: 0.0, lmbda: 0.95}

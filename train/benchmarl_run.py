@@ -23,6 +23,15 @@ The YAML (every key validated, unknown keys rejected with the field's name)::
     model: {num_cells: [64, 64], activation: tanh}
     experiment: {...}           # fields of BenchMARL's ExperimentConfig over its defaults
     algorithms: {mappo: {...}}  # fields of each algorithm's config over its defaults
+    eval: {worlds: 8, first_world_seed: 10000}   # held-out learning curve (0 worlds: none)
+
+The held-out learning curve: at each of BenchMARL's evaluations (every
+``experiment.evaluation_interval`` frames, and after the first iteration) the
+:class:`train.benchmarl_eval.HeldOutEvaluation` callback flies the live policy, as :class:`BenchMARLPolicy`, through the
+mission runner (:func:`csc_env.experiment.fly`) on the world seeds ``eval.first_world_seed ..
++ eval.worlds - 1`` (below ``2**31``: never trained on) with the run's env config, and rewrites
+``<experiment folder>/evaluations.csv`` (one row per evaluation; the columns of
+:data:`train.benchmarl_eval.EVAL_COLUMNS`).
 """
 
 from __future__ import annotations
@@ -34,6 +43,8 @@ from typing import Any, Dict, List, Optional
 
 import numpy as np
 from pydantic import Field, ValidationError
+
+from pydantic import model_validator
 
 from csc_env.config import ConfigError, FrozenModel, _format_error
 from csc_env.policy import ObservationSettings, Policy, SimView, check_observations
@@ -53,6 +64,28 @@ class ModelSettings(FrozenModel):
     activation: str = Field("tanh", pattern="^(tanh|relu)$")
 
 
+class HeldOutEval(FrozenModel):
+    """The held-out learning curve: world seeds ``first_world_seed .. + worlds - 1`` (below
+    ``2**31``: never trained on), flown at each of BenchMARL's evaluations."""
+
+    worlds: int = Field(8, ge=0, le=10_000, description="0: no held-out evaluation")
+    first_world_seed: int = Field(10_000, ge=0)
+
+    @model_validator(mode="after")
+    def _held_out(self) -> "HeldOutEval":
+        from csc_env.core import STREAM_SEED_FLOOR
+
+        if self.first_world_seed + self.worlds > STREAM_SEED_FLOOR:
+            raise ValueError("evaluation world seeds must stay below 2**31 (held out from "
+                             f"training), got {self.first_world_seed}.."
+                             f"{self.first_world_seed + self.worlds - 1}")
+        return self
+
+    @property
+    def world_seeds(self) -> List[int]:
+        return list(range(self.first_world_seed, self.first_world_seed + self.worlds))
+
+
 class BenchMARLRunConfig(FrozenModel):
     """A BenchMARL run (see the module docstring)."""
 
@@ -66,6 +99,7 @@ class BenchMARLRunConfig(FrozenModel):
     model: ModelSettings = ModelSettings()
     experiment: Dict[str, Any] = {}
     algorithms: Dict[str, Dict[str, Any]] = {}
+    eval: HeldOutEval = Field(default_factory=HeldOutEval)
 
 
 def load_benchmarl_config(path: "str | Path") -> tuple[BenchMARLRunConfig, Path]:
@@ -155,6 +189,10 @@ def build_experiment(args: BenchMARLArgs):
         if int(args.max_iters) < 1:
             raise ConfigError(f"max_iters must be >= 1, got {args.max_iters}")
         exp.max_n_iters, exp.max_n_frames = int(args.max_iters), None
+    if rc.eval.worlds and not (exp.evaluation and (exp.loggers or exp.create_json)):
+        raise ConfigError("eval.worlds > 0 needs experiment.evaluation: true and a logger "
+                          "(the held-out curve runs at BenchMARL's evaluations); "
+                          "set eval.worlds: 0 for none")
     name = args.name or f"{algo}_{Path(args.config).stem}_s{seed}"
     run_dir = Path(args.runs_dir) / name
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -165,8 +203,14 @@ def build_experiment(args: BenchMARLArgs):
     act = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[rc.model.activation]
     model = MlpConfig(num_cells=list(rc.model.num_cells), layer_class=torch.nn.Linear,
                       activation_class=act)
+    callbacks = []
+    if rc.eval.worlds:
+        from train.benchmarl_eval import HeldOutEvaluation
+
+        callbacks.append(HeldOutEvaluation(rc.eval.world_seeds))
     return Experiment(task=task, algorithm_config=algo_cfg, model_config=model, seed=seed,
-                      config=exp, critic_model_config=dataclasses.replace(model))
+                      config=exp, critic_model_config=dataclasses.replace(model),
+                      callbacks=callbacks)
 
 
 def train_benchmarl(args: BenchMARLArgs):
@@ -268,17 +312,23 @@ class BenchMARLPolicy(Policy):
                 "on_policy_collected_frames_per_batch": exp_frames(ckpt),
                 "off_policy_collected_frames_per_batch": exp_frames(ckpt),
                 "restore_map_location": "cpu"})
-            policy = exp.policy
-            env_cfg = exp.task.config["env"]["env"]
-            speed_max = float(exp.task.config["env"]["bounds"]["speed_m_s"][1])
-            discrete = None if exp.continuous_actions else int(exp.task.config["n_discrete_actions"])
-            n_agents = len(exp.group_map["uav"])
-            shared = bool(exp.config.share_policy_params)
+            pol = cls.from_experiment(exp, name=name)
             exp.close()
-        policy.eval()
+        pol.policy.eval()
+        return pol
+
+    @classmethod
+    def from_experiment(cls, exp, name: Optional[str] = None) -> "BenchMARLPolicy":
+        """The policy of a live (or reloaded) ``Experiment``: its ``policy`` module itself, not a
+        copy, with the observation settings, action type and group size of its task."""
+        env_cfg = exp.task.config["env"]["env"]
+        speed_max = float(exp.task.config["env"]["bounds"]["speed_m_s"][1])
+        discrete = None if exp.continuous_actions else int(exp.task.config["n_discrete_actions"])
         # the policy builds its own observations (observation_settings), whatever cfg.env says
-        return cls(policy, env_cfg, discrete=discrete, name=name or f"benchmarl:{exp.algorithm_name}",
-                   n_agents=n_agents, shared=shared, speed_max=speed_max)
+        return cls(exp.policy, env_cfg, discrete=discrete,
+                   name=name or f"benchmarl:{exp.algorithm_name}",
+                   n_agents=len(exp.group_map["uav"]),
+                   shared=bool(exp.config.share_policy_params), speed_max=speed_max)
 
     def act(self, sim: SimView, obs: Optional[np.ndarray] = None) -> np.ndarray:
         """Turn rates ``(B, N)`` (rad/s) from observations ``(B, N, D)``."""

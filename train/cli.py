@@ -44,7 +44,7 @@ def _train_marl(args, algo: str) -> int:
             config=args.config, algo=algo, seed=args.seed, max_iters=args.max_iters,
             name=args.name, runs_dir=args.runs_dir, progress=not args.quiet))
         print(f"csc train: {exp.total_frames} frames ({algo}, BenchMARL); run folder "
-              f"{exp.folder_name} (checkpoints/, csv and tensorboard logs); "
+              f"{exp.folder_name} (checkpoints/, evaluations.csv, csv and tensorboard logs); "
               f"policy spec benchmarl:{exp.folder_name}")
         return 0
     from .rllib_run import RLlibArgs, train_rllib
