@@ -14,7 +14,10 @@ model:
   num_cells: [128, 128]
   activation: tanh
 experiment:                   # benchmarl.experiment.ExperimentConfig fields over its defaults
-  max_n_iters: 100
+  # 400 iterations = 192 000 frames = 10.4 M agent-steps. Timed pinned to one core
+  # (taskset -c 1, nice 5, one torch thread, load average about 1): one iteration of MAPPO
+  # 1.6 s (collection 0.8 s, training 0.8 s), so a run takes about 11 minutes
+  max_n_iters: 400
   max_n_frames: null
   on_policy_collected_frames_per_batch: 480    # one 120-step mission x 4 copies
   on_policy_n_minibatch_iters: 4
@@ -26,10 +29,10 @@ experiment:                   # benchmarl.experiment.ExperimentConfig fields ove
   lr: 0.0003
   gamma: 0.99
   evaluation: true
-  evaluation_interval: 4800       # every 10 iterations
+  evaluation_interval: 19200      # every 40 iterations
   evaluation_episodes: 2
   loggers: [csv, tensorboard]
-  checkpoint_interval: 4800
+  checkpoint_interval: 19200
   checkpoint_at_end: true
   keep_checkpoints_num: 3
 eval:                         # held-out learning curve at each BenchMARL evaluation:

@@ -187,3 +187,57 @@ def test_benchmarl_paper_task_trains_and_flies(algo, tmp_path):
     assert pol.n_agents == 54
     res = run_missions(cfg, pol, world_seeds=[0], record_paths=False)
     assert 0 < res.metrics[0].f2 < 1
+
+
+def test_benchmarl_held_out_learning_curve(tmp_path, capsys):
+    # the tiny config: 2 copies x 2 missions of 60 steps = 240 frames per iteration, an
+    # evaluation after every iteration (evaluation_interval 240), 3 iterations, 8 UAVs
+    cfg_path = tiny_benchmarl_config(tmp_path, iters=3)
+    d = yaml.safe_load(cfg_path.read_text())
+    assert d["eval"] == {"worlds": 8, "first_world_seed": 10000}  # the shipped defaults
+    d["eval"] = {"worlds": 3, "first_world_seed": 10002}
+    cfg_path.write_text(yaml.safe_dump(d))
+    assert main(["train", "--algo", "mappo", "--config", str(cfg_path), "--runs-dir",
+                 str(tmp_path / "runs"), "--name", "run", "--no-progress"]) == 0
+    run = tmp_path / "runs" / "run"
+    (exp_dir,) = [p for p in run.iterdir() if p.is_dir()]
+    import csv
+
+    rows = list(csv.DictReader((exp_dir / "evaluations.csv").open()))
+    assert len(rows) == 3  # one per evaluation: after iterations 1, 2, 3
+    assert [int(r["iteration"]) for r in rows] == [1, 2, 3]
+    frames = [int(r["frames"]) for r in rows]
+    assert frames == [240, 480, 720]
+    assert [int(r["agent_steps"]) for r in rows] == [240 * 8, 480 * 8, 720 * 8]
+    wall = [float(r["wall_time_s"]) for r in rows]
+    assert all(b > a > 0 for a, b in zip(wall, wall[1:])) and all(int(r["eval_worlds"]) == 3 for r in rows)
+    f2 = float(rows[-1]["eval_f2_mean"])
+    assert 0 < f2 < 1
+
+    # the last row is the final checkpoint's f2 on the same worlds, flown by csc evaluate
+    # (another process path: the checkpoint reloaded, the shipped small config)
+    assert latest_checkpoint(run).name == "checkpoint_720.pt"
+    capsys.readouterr()
+    assert main(["evaluate", "--config", str(SMALL), "--policies", f"benchmarl:{run}",
+                 "--first-world", "10002", "--worlds", "3", "--out", str(tmp_path / "eval"),
+                 "--no-progress"]) == 0
+    import json
+
+    doc = json.loads((tmp_path / "eval" / "summary.json").read_text())
+    assert doc["world_seeds"] == [10002, 10003, 10004]
+    (s,) = doc["summary"]
+    assert s["f2_mean"] == pytest.approx(f2, abs=1e-9)
+    assert s["f2_sd"] == pytest.approx(float(rows[-1]["eval_f2_sd"]), abs=1e-9)
+
+    # eval.worlds: held out (below 2**31), and needs BenchMARL's evaluations
+    d["eval"] = {"worlds": 8, "first_world_seed": 2**31 - 4}
+    cfg_path.write_text(yaml.safe_dump(d))
+    with pytest.raises(ConfigError, match="below 2\\*\\*31"):
+        load_benchmarl_config(cfg_path)
+    d["eval"] = {"worlds": 2}
+    d["experiment"]["evaluation"] = False
+    cfg_path.write_text(yaml.safe_dump(d))
+    from train.benchmarl_run import build_experiment
+
+    with pytest.raises(ConfigError, match="eval.worlds > 0 needs experiment.evaluation"):
+        build_experiment(BenchMARLArgs(config=str(cfg_path), runs_dir=str(tmp_path / "r2")))
