@@ -6,7 +6,11 @@ folder's ``evaluations.csv`` is read as ``csc train`` writes it:
 * ``--algo bc`` (train/imitation.py): one row per DAgger round, ``agent_steps`` (agent-steps of
   data flown so far), ``wall_time_s`` (training time without the evaluations), ``eval_f2_mean``;
 * ``--algo ppo`` (train/ppo.py): one row per evaluation, ``timesteps``, ``wall_time_s``,
-  ``f2_mean``.
+  ``f2_mean``;
+* ``--algo mappo|ippo|...`` (BenchMARL, train/benchmarl_eval.py): one row per BenchMARL
+  evaluation, ``agent_steps`` (frames x UAVs), ``wall_time_s`` (without the held-out
+  evaluations), ``eval_f2_mean``; the csv is in BenchMARL's experiment folder, so FOLDER may be
+  that folder or the ``runs/<name>`` folder holding it.
 
 The seeds of one label are aligned row by row (the same evaluation schedule); the figure shows
 their mean and the band mean ± sd (sd over seeds, ddof 1), one row of panels per config, against
@@ -29,9 +33,21 @@ from pathlib import Path
 import numpy as np
 
 
+def evaluations_csv(folder: Path) -> Path:
+    """``FOLDER/evaluations.csv``, else the one in FOLDER's only BenchMARL experiment folder."""
+    folder = Path(folder)
+    if (folder / "evaluations.csv").is_file():
+        return folder / "evaluations.csv"
+    inner = sorted(folder.glob("*/evaluations.csv"))
+    if len(inner) == 1:
+        return inner[0]
+    raise SystemExit(f"{folder}: no evaluations.csv" if not inner else
+                     f"{folder}: several evaluations.csv below it; name one experiment folder")
+
+
 def read_curve(folder: Path) -> dict:
     """``{"steps", "wall", "f2"}`` arrays of a run folder's evaluations.csv."""
-    rows = list(csv.DictReader((Path(folder) / "evaluations.csv").open()))
+    rows = list(csv.DictReader(evaluations_csv(folder).open()))
     if not rows:
         raise SystemExit(f"{folder}/evaluations.csv has no rows")
     steps_key = "agent_steps" if "agent_steps" in rows[0] else "timesteps"

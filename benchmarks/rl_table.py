@@ -1,17 +1,39 @@
 """The learned-vs-scripted table of docs/results/rl: mean ± sd of f2 (%) per policy, from the
 ``summary.json`` of ``csc evaluate`` runs (one per config and segregation setting).
 
+A ``--group LABEL=PATTERN`` row pools several training seeds of one algorithm: the policies
+whose spec matches ``PATTERN`` (``fnmatch``, e.g. ``benchmarl:*/mappo_small_s*``) in a column
+give one cell, the mean over seeds ± the sd over seeds (ddof 1) of each seed's mean f2 on that
+column's worlds, with the number of seeds; those policies get no row of their own. A column with
+no matching policy shows ``–``.
+
 Usage::
 
     python benchmarks/rl_table.py --out docs/results/rl/table.md \\
         "small, segregated=docs/results/rl/eval_small_seg" "small, not segregated=..." ...
+    python benchmarks/rl_table.py --out docs/results/rl/table_marl.md --no-bold \\
+        --group "MAPPO (small, 3 seeds)=benchmarl:*mappo_small_s*" \\
+        "small, segregated=docs/results/rl/eval_small_seg_marl" ...
 """
 
 from __future__ import annotations
 
 import argparse
+import fnmatch
 import json
 from pathlib import Path
+
+import numpy as np
+
+
+def group_cell(rows: dict, pattern: str) -> "tuple[float, float, int] | None":
+    """Mean and sd over seeds (ddof 1; 0 for one seed) of the matching policies' mean f2, and
+    the number of seeds; None if no policy matches."""
+    f2 = [r["f2_mean"] for p, r in rows.items() if fnmatch.fnmatchcase(p, pattern)]
+    if not f2:
+        return None
+    a = np.array(f2, dtype=float)
+    return float(a.mean()), float(a.std(ddof=1)) if len(a) > 1 else 0.0, len(a)
 
 
 def main(argv=None) -> int:
@@ -21,9 +43,23 @@ def main(argv=None) -> int:
     ap.add_argument("--out", required=True, help="markdown file written")
     ap.add_argument("--rename", action="append", default=[], metavar="SPEC=LABEL",
                     help="show policy SPEC (e.g. a long benchmarl:PATH) as LABEL")
+    ap.add_argument("--group", action="append", default=[], metavar="LABEL=PATTERN",
+                    help="one row LABEL pooling the seeds whose policy spec matches PATTERN: "
+                         "mean over seeds ± sd over seeds of the per-seed mean f2")
+    ap.add_argument("--no-bold", action="store_true", help="do not bold the best per column")
     args = ap.parse_args(argv)
 
     from csc_env.io import write_text
+
+    groups = []
+    for spec in args.group:
+        label, sep, pattern = spec.partition("=")
+        if not sep or not pattern:
+            raise SystemExit(f"--group {spec!r}: expected LABEL=PATTERN")
+        groups.append((label, pattern))
+
+    def grouped(p: str) -> bool:
+        return any(fnmatch.fnmatchcase(p, pat) for _, pat in groups)
 
     cols, policies = [], []
     for spec in args.columns:
@@ -38,21 +74,30 @@ def main(argv=None) -> int:
         if len(worlds) != 1:
             raise SystemExit(f"{spec!r}: the folders flew different worlds")
         cols.append((label, rows, len(worlds.pop())))
-        policies += [p for p in rows if p not in policies]
+        policies += [p for p in rows if p not in policies and not grouped(p)]
     names = dict(r.split("=", 1) for r in args.rename)
-    best = {label: max(r["f2_mean"] for r in rows.values()) for label, rows, _ in cols}
+
+    # every row's cells as (mean, sd, seeds or None)
+    table = []
+    for p in policies:
+        table.append((f"`{names.get(p, p)}`",
+                      [(r["f2_mean"], r["f2_sd"], None) if (r := rows.get(p)) else None
+                       for _, rows, _ in cols]))
+    for label, pattern in groups:
+        table.append((label, [group_cell(rows, pattern) for _, rows, _ in cols]))
+    best = [max((cells[j][0] for _, cells in table if cells[j] is not None), default=None)
+            for j in range(len(cols))]
     lines = ["| policy | " + " | ".join(f"{label} ({n} worlds)" for label, _, n in cols) + " |",
              "|---|" + "---:|" * len(cols)]
-    for p in policies:
-        cells = []
-        for label, rows, _ in cols:
-            r = rows.get(p)
-            if r is None:
-                cells.append("–")  # not flown
+    for name, cells in table:
+        out = []
+        for j, c in enumerate(cells):
+            if c is None:
+                out.append("–")  # not flown
                 continue
-            s = f"{100 * r['f2_mean']:.1f} ± {100 * r['f2_sd']:.1f}"
-            cells.append(f"**{s}**" if r["f2_mean"] == best[label] else s)
-        lines.append(f"| `{names.get(p, p)}` | " + " | ".join(cells) + " |")
+            s = f"{100 * c[0]:.1f} ± {100 * c[1]:.1f}"
+            out.append(f"**{s}**" if c[0] == best[j] and not args.no_bold else s)
+        lines.append(f"| {name} | " + " | ".join(out) + " |")
     text = "\n".join(lines) + "\n"
     write_text(args.out, text)
     print(text)
