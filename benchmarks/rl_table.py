@@ -47,6 +47,7 @@ def main(argv=None) -> int:
                     help="one row LABEL pooling the seeds whose policy spec matches PATTERN: "
                          "mean over seeds ± sd over seeds of the per-seed mean f2")
     ap.add_argument("--no-bold", action="store_true", help="do not bold the best per column")
+    ap.add_argument("--caption", default="", help="a paragraph written above the table")
     args = ap.parse_args(argv)
 
     from csc_env.io import write_text
@@ -99,6 +100,8 @@ def main(argv=None) -> int:
             out.append(f"**{s}**" if c[0] == best[j] and not args.no_bold else s)
         lines.append(f"| {name} | " + " | ".join(out) + " |")
     text = "\n".join(lines) + "\n"
+    if args.caption:
+        text = args.caption.strip() + "\n\n" + text
     write_text(args.out, text)
     print(text)
     return 0
