@@ -26,12 +26,12 @@ The YAML (every key validated, unknown keys rejected with the field's name)::
     eval: {worlds: 8, first_world_seed: 10000}   # held-out learning curve (0 worlds: none)
 
 The held-out learning curve: at each of BenchMARL's evaluations (every
-``experiment.evaluation_interval`` frames, and after the first iteration) the
-:class:`train.benchmarl_eval.HeldOutEvaluation` callback flies the live policy, as :class:`BenchMARLPolicy`, through the
-mission runner (:func:`csc_env.experiment.fly`) on the world seeds ``eval.first_world_seed ..
-+ eval.worlds - 1`` (below ``2**31``: never trained on) with the run's env config, and rewrites
-``<experiment folder>/evaluations.csv`` (one row per evaluation; the columns of
-:data:`train.benchmarl_eval.EVAL_COLUMNS`).
+``experiment.evaluation_interval`` frames, and after the first iteration) the callback
+:class:`train.benchmarl_eval.HeldOutEvaluation` flies the live policy, as
+:class:`BenchMARLPolicy`, through the mission runner (:func:`csc_env.experiment.fly`) on the
+world seeds ``eval.first_world_seed .. + eval.worlds - 1`` (below ``2**31``: never trained on)
+with the run's env config, and rewrites ``<experiment folder>/evaluations.csv`` (one row per
+evaluation; the columns of :data:`train.benchmarl_eval.EVAL_COLUMNS`).
 """
 
 from __future__ import annotations
@@ -42,9 +42,7 @@ from pathlib import Path
 from typing import Any, Dict, List, Optional
 
 import numpy as np
-from pydantic import Field, ValidationError
-
-from pydantic import model_validator
+from pydantic import Field, ValidationError, model_validator
 
 from csc_env.config import ConfigError, FrozenModel, _format_error
 from csc_env.policy import ObservationSettings, Policy, SimView, check_observations
