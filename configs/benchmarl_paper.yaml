@@ -16,7 +16,8 @@ model:
 experiment:                   # benchmarl.experiment.ExperimentConfig fields over its defaults
   # 400 iterations = 192 000 frames = 10.4 M agent-steps. Timed pinned to one core
   # (taskset -c 1, nice 5, one torch thread, load average about 1): one iteration of MAPPO
-  # 1.6 s (collection 0.8 s, training 0.8 s), so a run takes about 11 minutes
+  # 1.6 s (collection 0.8 s, training 0.8 s). Measured whole runs (/usr/bin/time, same pinning,
+  # load average 1.0 to 2.6): MAPPO 655 / 735 / 763 s, IPPO 845 / 897 / 906 s (seeds 0-2)
   max_n_iters: 400
   max_n_frames: null
   on_policy_collected_frames_per_batch: 480    # one 120-step mission x 4 copies
