@@ -48,6 +48,9 @@ def main(argv=None) -> int:
                          "mean over seeds ± sd over seeds of the per-seed mean f2")
     ap.add_argument("--no-bold", action="store_true", help="do not bold the best per column")
     ap.add_argument("--caption", default="", help="a paragraph written above the table")
+    ap.add_argument("--order", default="", metavar="SPEC,SPEC,...",
+                    help="these policies' rows first, in this order (the others follow in the "
+                         "order the folders list them)")
     args = ap.parse_args(argv)
 
     from csc_env.io import write_text
@@ -76,6 +79,11 @@ def main(argv=None) -> int:
             raise SystemExit(f"{spec!r}: the folders flew different worlds")
         cols.append((label, rows, len(worlds.pop())))
         policies += [p for p in rows if p not in policies and not grouped(p)]
+    first = [p for p in args.order.split(",") if p]
+    unknown = [p for p in first if p not in policies]
+    if unknown:
+        raise SystemExit(f"--order: no folder flew {', '.join(unknown)}")
+    policies = first + [p for p in policies if p not in first]
     names = dict(r.split("=", 1) for r in args.rename)
 
     # every row's cells as (mean, sd, seeds or None)

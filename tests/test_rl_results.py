@@ -1,0 +1,61 @@
+"""The results tooling of docs/results/rl (benchmarks/rl_table.py) and the paper-scale SB3 PPO
+config, on tiny inputs."""
+
+import csv
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+import rl_table  # noqa: E402
+
+
+def _folder(tmp_path, name, rows, worlds=(0, 1, 2)):
+    d = tmp_path / name
+    d.mkdir()
+    (d / "summary.json").write_text(json.dumps({
+        "world_seeds": list(worlds),
+        "summary": [{"policy": p, "f2_mean": m, "f2_sd": s} for p, m, s in rows]}))
+    return str(d)
+
+
+def test_table_pools_seeds_and_orders_rows(tmp_path):
+    a = _folder(tmp_path, "a", [("lawnmower", 0.679, 0.013), ("greedy", 0.678, 0.021),
+                                ("ppo:s1.zip", 0.70, 0.01), ("ppo:s2.zip", 0.71, 0.02),
+                                ("ppo:s3.zip", 0.66, 0.03)])
+    b = _folder(tmp_path, "b", [("planner", 0.724, 0.010)])
+    out = tmp_path / "t.md"
+    assert rl_table.main(["--out", str(out), "--order", "planner,greedy",
+                          "--group", "bc (3 seeds)=ppo:s*", f"small={a}+{b}"]) == 0
+    lines = out.read_text().splitlines()
+    assert lines[0] == "| policy | small (3 worlds) |"
+    # explicit order first, then the folders' order, then the pooled row
+    assert [l.split("|")[1].strip() for l in lines[2:]] == [
+        "`planner`", "`greedy`", "`lawnmower`", "bc (3 seeds)"]
+    # mean of 70, 71, 66 = 69.0; sd (ddof 1) = sqrt(((1)^2 + 2^2 + 3^2) / 2) = sqrt(7) = 2.6
+    assert lines[-1] == "| bc (3 seeds) | 69.0 ± 2.6 |"
+    assert lines[2] == "| `planner` | **72.4 ± 1.0** |"
+    with pytest.raises(SystemExit, match="--order: no folder flew zigzag"):
+        rl_table.main(["--out", str(out), "--order", "zigzag", f"small={a}"])
+    c = _folder(tmp_path, "c", [("random", 0.4, 0.1)], worlds=(5, 6, 7))
+    with pytest.raises(SystemExit, match="different worlds"):
+        rl_table.main(["--out", str(out), f"small={a}+{c}"])
+
+
+def test_ppo_paper_config_trains_end_to_end(tmp_path):
+    # one rollout of configs/ppo_paper.yaml: 4 copies x 54 UAVs x 120 steps = 25 920 agent-steps
+    pytest.importorskip("stable_baselines3")
+    from csc_env.cli import main
+
+    run = tmp_path / "r"
+    assert main(["train", "--config", str(ROOT / "configs" / "ppo_paper.yaml"),
+                 "--total-steps", "25920", "--set", "eval.worlds=1", "--set",
+                 "eval.every_steps=25920", "--out", str(run), "--quiet"]) == 0
+    rows = list(csv.DictReader((run / "evaluations.csv").open()))
+    assert [int(r["timesteps"]) for r in rows] == [25920]
+    assert 0.0 < float(rows[0]["f2_mean"]) < 1.0
+    assert (run / "final.zip").is_file()
