@@ -29,6 +29,14 @@ def _powers(base, n_max):
 
 
 @njit(cache=True)
+def _constants(p, q, k_phi, c_slope, n_max):
+    """The per-look constants of :func:`baselines._greedy_kernels._expected`: ``(1-p)^n`` and
+    ``(1-q)^n`` up to ``n_max``, ``p/(1-p)``, ``q/(1-q)``, ``exp(-k_phi c)``, ``exp(k_phi c)``."""
+    return (_powers(1.0 - p, n_max), _powers(1.0 - q, n_max), p / (1.0 - p), q / (1.0 - q),
+            math.exp(-k_phi * c_slope), math.exp(k_phi * c_slope))
+
+
+@njit(cache=True)
 def plan_value(log_odds, counts, touched, n_touched, v_miss, c_slope, k_phi, pow_p, pow_q,
                p, q):
     """``sum_c E[phi_c | 0] - E[phi_c | counts_c]`` over the ``touched`` cells (module doc of
@@ -95,13 +103,8 @@ def improve_team_plans(pos, heading, plans, horizon, log_odds, rect, dx, dy, r2,
     r = math.sqrt(r2)
     v_miss = scale * inc_miss
     c_slope = scale * (inc_hit - inc_miss)
-    n_max = nt * horizon + 1
-    pow_p = _powers(1.0 - p, n_max)
-    pow_q = _powers(1.0 - q, n_max)
-    rp = p / (1.0 - p)
-    rq = q / (1.0 - q)
-    ratio_pos = math.exp(-k_phi * c_slope)
-    ratio_neg = math.exp(k_phi * c_slope)
+    pow_p, pow_q, rp, rq, ratio_pos, ratio_neg = _constants(p, q, k_phi, c_slope,
+                                                           nt * horizon + 1)
     counts = np.zeros((ny, nx), dtype=np.int64)
     delta = np.zeros((ny, nx), dtype=np.int64)
     seen = np.zeros((ny, nx), dtype=np.bool_)
@@ -203,13 +206,8 @@ def greedy_rollout(pos, heading, plans, horizon, log_odds, rect, dx, dy, r2, spe
     r = math.sqrt(r2)
     v_miss = scale * inc_miss
     c_slope = scale * (inc_hit - inc_miss)
-    n_max = nt * (horizon + look) + 1
-    pow_p = _powers(1.0 - p, n_max)
-    pow_q = _powers(1.0 - q, n_max)
-    rp = p / (1.0 - p)
-    rq = q / (1.0 - q)
-    ratio_pos = math.exp(-k_phi * c_slope)
-    ratio_neg = math.exp(k_phi * c_slope)
+    pow_p, pow_q, rp, rq, ratio_pos, ratio_neg = _constants(p, q, k_phi, c_slope,
+                                                           nt * (horizon + look) + 1)
     counts = np.zeros((ny, nx), dtype=np.int64)    # committed looks + teammates' windows
     delta = np.zeros((ny, nx), dtype=np.int64)
     seen = np.zeros((ny, nx), dtype=np.bool_)

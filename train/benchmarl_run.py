@@ -42,11 +42,13 @@ from pathlib import Path
 from typing import Any, Dict, List, Optional
 
 import numpy as np
-from pydantic import Field, ValidationError, model_validator
+from pydantic import Field, ValidationError
 
 from csc_env.config import ConfigError, FrozenModel, _format_error
 from csc_env.policy import ObservationSettings, Policy, SimView, check_observations
 from csc_env.extras import require
+
+from .config import HeldOutWorlds
 
 __all__ = ["BenchMARLArgs", "BenchMARLRunConfig", "load_benchmarl_config", "train_benchmarl",
            "BenchMARLPolicy", "latest_checkpoint", "ALGORITHMS"]
@@ -62,26 +64,9 @@ class ModelSettings(FrozenModel):
     activation: str = Field("tanh", pattern="^(tanh|relu)$")
 
 
-class HeldOutEval(FrozenModel):
+class HeldOutEval(HeldOutWorlds):
     """The held-out learning curve: world seeds ``first_world_seed .. + worlds - 1`` (below
     ``2**31``: never trained on), flown at each of BenchMARL's evaluations."""
-
-    worlds: int = Field(8, ge=0, le=10_000, description="0: no held-out evaluation")
-    first_world_seed: int = Field(10_000, ge=0)
-
-    @model_validator(mode="after")
-    def _held_out(self) -> "HeldOutEval":
-        from csc_env.core import STREAM_SEED_FLOOR
-
-        if self.first_world_seed + self.worlds > STREAM_SEED_FLOOR:
-            raise ValueError("evaluation world seeds must stay below 2**31 (held out from "
-                             f"training), got {self.first_world_seed}.."
-                             f"{self.first_world_seed + self.worlds - 1}")
-        return self
-
-    @property
-    def world_seeds(self) -> List[int]:
-        return list(range(self.first_world_seed, self.first_world_seed + self.worlds))
 
 
 class BenchMARLRunConfig(FrozenModel):

@@ -57,7 +57,27 @@ class PPOHyper(FrozenModel):
         return self
 
 
-class EvalSettings(FrozenModel):
+class HeldOutWorlds(FrozenModel):
+    """Evaluation worlds ``first_world_seed .. first_world_seed + worlds - 1``, all below
+    ``2**31`` (training worlds come from ``episode_seeds``, all ``>= 2**31``, so none is ever
+    trained on). The training-time learning curves of every trainer (ppo, bc, BenchMARL) use it."""
+
+    worlds: Int = Field(8, ge=0, le=10_000, description="0: no evaluation")
+    first_world_seed: Int = Field(10_000, ge=0)
+
+    @model_validator(mode="after")
+    def _held_out(self) -> "HeldOutWorlds":
+        if self.first_world_seed + self.worlds > STREAM_SEED_FLOOR:
+            raise ValueError(f"evaluation world seeds must stay below 2**31 (held out from training), "
+                             f"got {self.first_world_seed}..{self.first_world_seed + self.worlds - 1}")
+        return self
+
+    @property
+    def world_seeds(self) -> List[int]:
+        return list(range(self.first_world_seed, self.first_world_seed + self.worlds))
+
+
+class EvalSettings(HeldOutWorlds):
     """Periodic evaluation during training on held-out worlds.
 
     World seeds ``first_world_seed .. first_world_seed + worlds - 1`` are explicit and below
@@ -68,14 +88,6 @@ class EvalSettings(FrozenModel):
 
     every_steps: Int = Field(200_000, ge=1, description="agent-steps between evaluations")
     worlds: Int = Field(8, ge=1, le=10_000)
-    first_world_seed: Int = Field(10_000, ge=0)
-
-    @model_validator(mode="after")
-    def _held_out(self) -> "EvalSettings":
-        if self.first_world_seed + self.worlds > STREAM_SEED_FLOOR:
-            raise ValueError(f"evaluation world seeds must stay below 2**31 (held out from training), "
-                             f"got {self.first_world_seed}..{self.first_world_seed + self.worlds - 1}")
-        return self
 
 
 class TrainConfig(FrozenModel):

@@ -42,7 +42,7 @@ from csc_env.config import ConfigError, CSCConfig, FrozenModel, _format_error, l
 from csc_env.core import STREAM_SEED_FLOOR, Simulation, episode_seeds
 from csc_env.io import write_json
 
-from .config import TrainConfig, config_tree, load_train_config
+from .config import HeldOutWorlds, TrainConfig, config_tree, load_train_config
 from .sb3_policy import SB3Policy, observation_record
 
 __all__ = ["BCArgs", "train_bc", "collect", "fit_actor", "new_model", "BCConfig", "BCEval",
@@ -306,22 +306,12 @@ def train_bc(args: BCArgs):
 # ``csc train --config configs/bc_small.yaml``: the YAML form of BCArgs and its run folder
 
 
-class BCEval(FrozenModel):
+class BCEval(HeldOutWorlds):
     """The student's evaluation after every round (the learning curve), on held-out worlds
     ``first_world_seed .. first_world_seed + worlds - 1`` (below ``2**31``: never trained on)."""
 
-    worlds: int = Field(8, ge=0, le=10_000, description="0: no evaluation")
-    first_world_seed: int = Field(10_000, ge=0)
     config: Optional[str] = Field(None, description="env config flown (default: the first data "
                                                     "config), relative to the YAML file")
-
-    @model_validator(mode="after")
-    def _held_out(self) -> "BCEval":
-        if self.first_world_seed + self.worlds > STREAM_SEED_FLOOR:
-            raise ValueError("evaluation world seeds must stay below 2**31 (held out from "
-                             f"training), got {self.first_world_seed}.."
-                             f"{self.first_world_seed + self.worlds - 1}")
-        return self
 
 
 class BCConfig(FrozenModel):
