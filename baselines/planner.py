@@ -12,8 +12,10 @@ expectation is re-taken on the map as it is).
 
 The move of the search: set ``b`` consecutive steps of one member's plan to one of ``n_turns``
 evenly spaced turn rates (``b`` from ``blocks``, largest first, blocks aligned at the current
-step); each member and block takes its best level if it raises the team's score. ``first_sweeps``
-passes at the first step (the plan starts straight), ``sweeps`` after.
+step); each member and block takes its best level if it raises the team's score. At the first
+step the plan is greedy flown forward on the expected map (``init_look``-step candidates; the
+team's own planned looks count as made), then ``first_sweeps`` passes; ``sweeps`` every step
+after.
 
 It is centralised per team: a team's members plan together on the team's map (the consensus
 map every member holds when all are in range; with per-agent maps, the lowest-index member's).
@@ -87,34 +89,39 @@ class PlannerPolicy(Policy):
         if self._plans is None or self._plans.shape != (sim.batch, sim.n_agents, sim.n_steps):
             self.reset(sim)
         k = sim.k
-        horizon = sim.n_steps - k
         u_max = sim.cfg.uav.turn_rate_max_rad_s
+        g = sim.grid
+        world = (g.dx, g.dy, sim.footprint_radius ** 2, sim.speed, sim.dt, g.width, g.height,
+                 sim.cfg.uav.boundary == "reflect")
         levels = np.sort(candidate_turn_rates(self.n_turns, u_max))
-        scale = look_scale(sim)
-        sweeps = self.first_sweeps if k == 0 else self.sweeps
         cands = np.ascontiguousarray(candidate_plans(self.n_turns, max(1, self.init_look), u_max))
-        lay, g = sim.layout, sim.grid
-        pos, heading, log_odds = sim.pos, sim.heading, sim.log_odds
-        members, moa = sim.team_members, sim.map_of_agent
-        scores = np.zeros((sim.batch, len(lay.rects)))
+        scale = look_scale(sim)
+        members = sim.team_members
+        self.last_scores = np.zeros((sim.batch, len(sim.layout.rects)))
         out = np.zeros((sim.batch, sim.n_agents))
         for b in range(sim.batch):
-            for t, rect in enumerate(lay.rects.astype(np.int64)):
+            for t, rect in enumerate(sim.layout.rects.astype(np.int64)):
                 idx = members[t][members[t] >= 0]
-                plans = np.ascontiguousarray(self._plans[b, idx, k:])
-                p_team = np.ascontiguousarray(pos[b, idx])
-                h_team = np.ascontiguousarray(heading[b, idx])
-                q_team = np.ascontiguousarray(log_odds[b, moa[idx[0]]])
-                world = (g.dx, g.dy, sim.footprint_radius ** 2, sim.speed, sim.dt, g.width,
-                         g.height, sim.cfg.uav.boundary == "reflect")
                 sensor = (sim.p, sim.q, sim.inc_hit, sim.inc_miss, float(scale[t]), sim.k_phi)
-                if k == 0 and self.init_look > 0:
-                    kern.greedy_rollout(p_team, h_team, plans, horizon, q_team, rect, *world,
-                                        cands, self.init_look, *sensor)
-                scores[b, t] = kern.improve_team_plans(
-                    p_team, h_team, plans, horizon, q_team, rect, *world, levels, self.blocks,
-                    sweeps, *sensor)
-                self._plans[b, idx, k:] = plans
-                out[b, idx] = plans[:, 0]
-        self.last_scores = scores
+                self.last_scores[b, t] = self._plan_team(sim, b, idx, rect, world, sensor,
+                                                         levels, cands)
+                out[b, idx] = self._plans[b, idx, k]
         return out
+
+    def _plan_team(self, sim: SimView, b: int, idx: np.ndarray, rect: np.ndarray, world: tuple,
+                   sensor: tuple, levels: np.ndarray, cands: np.ndarray) -> float:
+        """Improve copy ``b``'s plans of the team of agents ``idx`` (in place); its score."""
+        k = sim.k
+        horizon = sim.n_steps - k
+        plans = np.ascontiguousarray(self._plans[b, idx, k:])
+        pos = np.ascontiguousarray(sim.pos[b, idx])
+        heading = np.ascontiguousarray(sim.heading[b, idx])
+        qmap = np.ascontiguousarray(sim.log_odds[b, sim.map_of_agent[idx[0]]])
+        if k == 0 and self.init_look > 0:
+            kern.greedy_rollout(pos, heading, plans, horizon, qmap, rect, *world, cands,
+                                self.init_look, *sensor)
+        score = kern.improve_team_plans(pos, heading, plans, horizon, qmap, rect, *world, levels,
+                                        self.blocks, self.first_sweeps if k == 0 else self.sweeps,
+                                        *sensor)
+        self._plans[b, idx, k:] = plans
+        return score
