@@ -10,6 +10,8 @@ import math
 import numpy as np
 from numba import njit
 
+from csc_env.core.sensing import _index_range as _bbox  # cell range of a footprint (eq. 1)
+
 from ._greedy_kernels import _expected, _move, plan_footprint_path
 
 __all__ = ["plan_value", "improve_team_plans", "greedy_rollout", "REL_TOL"]
@@ -59,17 +61,14 @@ def plan_value(log_odds, counts, touched, n_touched, v_miss, c_slope, k_phi, pow
 
 
 @njit(cache=True)
-def _add_path(path, n_steps, rect, dx, dy, r, r2, counts, sign, delta, touched, n_touched,
-              seen):
+def _add_path(path, n_steps, rect, dx, dy, r, r2, sign, delta, touched, n_touched, seen):
     """Add ``sign`` to ``delta`` for every look of ``path`` in ``rect``; cells first seen
     (``seen`` stamp) are appended to ``touched``."""
     for s in range(n_steps):
         x = path[s, 0]
         y = path[s, 1]
-        ix0 = max(rect[0], int(math.ceil((x - r) / dx - 0.5)))
-        ix1 = min(rect[1], int(math.floor((x + r) / dx - 0.5)) + 1)
-        iy0 = max(rect[2], int(math.ceil((y - r) / dy - 0.5)))
-        iy1 = min(rect[3], int(math.floor((y + r) / dy - 0.5)) + 1)
+        ix0, ix1 = _bbox(x, rect[0], rect[1], dx, r)
+        iy0, iy1 = _bbox(y, rect[2], rect[3], dy, r)
         for iy in range(iy0, iy1):
             ddy = (iy + 0.5) * dy - y
             for ix in range(ix0, ix1):
@@ -117,7 +116,7 @@ def improve_team_plans(pos, heading, plans, horizon, log_odds, rect, dx, dy, r2,
     for m in range(nt):
         plan_footprint_path(pos[m, 0], pos[m, 1], heading[m], plans[m], horizon, speed, dt,
                             width, height, reflect, paths[m])
-        n_all = _add_path(paths[m], horizon, rect, dx, dy, r, r2, counts, 1, counts, touched,
+        n_all = _add_path(paths[m], horizon, rect, dx, dy, r, r2, 1, counts, touched,
                           n_all, seen)
     for e in range(n_all):
         seen[touched[e, 0], touched[e, 1]] = False
@@ -147,9 +146,9 @@ def improve_team_plans(pos, heading, plans, horizon, log_odds, rect, dx, dy, r2,
                             trial[s] = u
                         plan_footprint_path(pos[m, 0], pos[m, 1], heading[m], trial, horizon,
                                             speed, dt, width, height, reflect, cand)
-                        n_t = _add_path(cand, horizon, rect, dx, dy, r, r2, counts, 1, delta,
+                        n_t = _add_path(cand, horizon, rect, dx, dy, r, r2, 1, delta,
                                         touched, 0, seen)
-                        n_t = _add_path(paths[m], horizon, rect, dx, dy, r, r2, counts, -1,
+                        n_t = _add_path(paths[m], horizon, rect, dx, dy, r, r2, -1,
                                         delta, touched, n_t, seen)
                         gain = 0.0
                         for e in range(n_t):
@@ -177,12 +176,12 @@ def improve_team_plans(pos, heading, plans, horizon, log_odds, rect, dx, dy, r2,
                         # take the move: the agent's old looks out, the new ones in
                         for s in range(a, b_end):
                             plans[m, s] = best_u
-                        n_t = _add_path(paths[m], horizon, rect, dx, dy, r, r2, counts, -1,
+                        n_t = _add_path(paths[m], horizon, rect, dx, dy, r, r2, -1,
                                         counts, touched, 0, seen)
                         plan_footprint_path(pos[m, 0], pos[m, 1], heading[m], plans[m],
                                             horizon, speed, dt, width, height, reflect,
                                             paths[m])
-                        n_t = _add_path(paths[m], horizon, rect, dx, dy, r, r2, counts, 1,
+                        n_t = _add_path(paths[m], horizon, rect, dx, dy, r, r2, 1,
                                         counts, touched, n_t, seen)
                         for e in range(n_t):
                             seen[touched[e, 0], touched[e, 1]] = False
@@ -231,7 +230,7 @@ def greedy_rollout(pos, heading, plans, horizon, log_odds, rect, dx, dy, r2, spe
             for c in range(nu):
                 plan_footprint_path(xs[m], ys[m], psis[m], cands[c], h, speed, dt, width,
                                     height, reflect, path)
-                n_t = _add_path(path, h, rect, dx, dy, r, r2, counts, 1, delta, touched, 0,
+                n_t = _add_path(path, h, rect, dx, dy, r, r2, 1, delta, touched, 0,
                                 seen)
                 g = 0.0
                 for e in range(n_t):
@@ -254,7 +253,7 @@ def greedy_rollout(pos, heading, plans, horizon, log_odds, rect, dx, dy, r2, spe
                         best_path[m, t, 0] = path[t, 0]
                         best_path[m, t, 1] = path[t, 1]
             plans[m, s] = cands[best_c, 0]
-            n_w = _add_path(best_path[m], h, rect, dx, dy, r, r2, counts, 1, windows,
+            n_w = _add_path(best_path[m], h, rect, dx, dy, r, r2, 1, windows,
                             w_touched, n_w, w_seen)
         for e in range(n_w):
             windows[w_touched[e, 0], w_touched[e, 1]] = 0
@@ -264,7 +263,7 @@ def greedy_rollout(pos, heading, plans, horizon, log_odds, rect, dx, dy, r2, spe
                                           height, reflect)
             step_pt[0, 0] = xs[m]
             step_pt[0, 1] = ys[m]
-            n_t = _add_path(step_pt, 1, rect, dx, dy, r, r2, counts, 1, counts, touched, 0,
+            n_t = _add_path(step_pt, 1, rect, dx, dy, r, r2, 1, counts, touched, 0,
                             seen)
             for e in range(n_t):
                 seen[touched[e, 0], touched[e, 1]] = False
