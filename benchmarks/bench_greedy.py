@@ -22,28 +22,17 @@ for _v in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_
     os.environ.setdefault(_v, "1")
 
 import argparse  # noqa: E402
-import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
 
 def fly(cfg, policy, segregated, seed):
-    """One mission; returns (total s, policy s, step s, f2)."""
-    from csc_env.core import Simulation
+    """One mission flown alone (``bench_missions.fly`` on one world); (total s, policy s,
+    step s, f2)."""
+    from bench_missions import fly as fly_batch
 
-    t0 = time.perf_counter()
-    sim = Simulation(cfg, batch=1, segregated=segregated, record=True)
-    sim.reset(world_seeds=[seed], sensor_seeds=[seed])
-    policy.reset(sim, seed=0)
-    t_pol = t_step = 0.0
-    while not sim.done:
-        a = time.perf_counter()
-        u = policy.act(sim)
-        b = time.perf_counter()
-        sim.step(u)
-        t_pol += b - a
-        t_step += time.perf_counter() - b
-    return time.perf_counter() - t0, t_pol, t_step, sim.metrics(0).f2
+    total, t_pol, t_step, f2 = fly_batch(cfg, policy, segregated, [seed])
+    return total, t_pol, t_step, f2[0]
 
 
 def main(argv=None) -> int:

@@ -26,7 +26,6 @@ import os
 import time
 from pathlib import Path
 
-import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -53,8 +52,22 @@ def _timed(step, agents_per_step: int, seconds: float) -> tuple[float, float]:
             return n * agents_per_step / dt, n * agents_per_step / (time.process_time() - c0)
 
 
-def bench_wrapper(cfg, seconds: float) -> float:
+def _stepper(env, policy):
+    """``step()``: one policy step of the TorchRL ``env``, resetting it when every copy is done."""
     import torch
+
+    state = {"td": env.reset()}
+
+    def step():
+        with torch.no_grad():
+            td = policy(state["td"])
+        nxt = env.step(td)["next"]
+        state["td"] = env.reset() if bool(nxt["done"].all()) else nxt
+
+    return step
+
+
+def bench_wrapper(cfg, seconds: float) -> float:
     from tensordict.nn import TensorDictModule
     from torchrl.envs.libs.pettingzoo import PettingZooWrapper
 
@@ -64,20 +77,11 @@ def bench_wrapper(cfg, seconds: float) -> float:
     d = env.observation_spec["uav", "observation"].shape[-1]
     policy = TensorDictModule(_mlp(d), in_keys=[("uav", "observation")], out_keys=[("uav", "action")])
     n = len(env.group_map["uav"])
-    state = {"td": env.reset()}
-
-    def step():
-        with torch.no_grad():
-            td = policy(state["td"])
-        out = env.step(td)
-        nxt = out["next"]
-        state["td"] = env.reset() if bool(nxt["done"].all()) else nxt
-
+    step = _stepper(env, policy)
     return _timed(step, n, seconds)
 
 
 def bench_batched(cfg, copies: int, seconds: float, state: bool = True) -> float:
-    import torch
     from tensordict.nn import TensorDictModule
 
     from train.torchrl_env import CSCTorchRLEnv
@@ -85,15 +89,7 @@ def bench_batched(cfg, copies: int, seconds: float, state: bool = True) -> float
     env = CSCTorchRLEnv(cfg, n_copies=copies, seed=0, return_state=state)
     d = env.full_observation_spec_unbatched["uav", "observation"].shape[-1]
     policy = TensorDictModule(_mlp(d), in_keys=[("uav", "observation")], out_keys=[("uav", "action")])
-    state = {"td": env.reset()}
-
-    def step():
-        with torch.no_grad():
-            td = policy(state["td"])
-        out = env.step(td)
-        nxt = out["next"]
-        state["td"] = env.reset() if bool(nxt["done"].all()) else nxt
-
+    step = _stepper(env, policy)
     return _timed(step, copies * env.n_agents, seconds)
 
 
