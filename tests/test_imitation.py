@@ -50,16 +50,20 @@ def test_training_worlds_are_held_out():
         assert w >= STREAM_SEED_FLOOR  # never 0..29 nor 1000..1029
 
 
+def _untrained_and_inputs(tc):
+    """An untrained model of ``tc`` (torch seed 0) and 4000 uniform inputs in [-1, 1]."""
+    torch.manual_seed(0)
+    model, venv = new_model(tc, seed=0)
+    venv.close()
+    D = model.policy.observation_space.shape[0]
+    return model, np.random.default_rng(0).uniform(-1, 1, (4000, D)).astype(np.float32)
+
+
 def test_fit_lowers_the_loss_and_learns_a_rule():
     # a rule the actor can represent: target = sign of the first observation entry; after
     # fitting, the MSE is far below the targets' variance (a constant predictor's MSE)
     tc = load_train_config("configs/ppo_small.yaml")
-    torch.manual_seed(0)
-    model, venv = new_model(tc, seed=0)
-    venv.close()
-    rng = np.random.default_rng(0)
-    D = model.policy.observation_space.shape[0]
-    X = rng.uniform(-1, 1, (4000, D)).astype(np.float32)
+    model, X = _untrained_and_inputs(tc)
     y = np.sign(X[:, 0]).astype(np.float32) * 0.5
     losses = fit_actor(model.policy, X, y, epochs=15, batch_size=256, learning_rate=3e-3, seed=0)
     assert losses[-1] < 0.2 * y.var()
@@ -128,12 +132,7 @@ def test_discrete_head_learns_a_rule_and_flies(tmp_path):
     tc = load_train_config("configs/ppo_small.yaml",
                            overrides={"env_overrides": {"env.obs_window": 11,
                                                         "env.action_mode": "discrete"}})
-    torch.manual_seed(0)
-    model, venv = new_model(tc, seed=0)
-    venv.close()
-    rng = np.random.default_rng(0)
-    D = model.policy.observation_space.shape[0]
-    X = rng.uniform(-1, 1, (4000, D)).astype(np.float32)
+    model, X = _untrained_and_inputs(tc)
     y = np.where(X[:, 0] > 0, 1.0, -1.0).astype(np.float32)
     losses = fit_actor(model.policy, X, y, epochs=15, batch_size=256, learning_rate=3e-3, seed=0)
     assert losses[-1] < 0.3 * losses[0]
