@@ -1,17 +1,16 @@
 """Scripted controllers for csc-env: the paper's gradient controller and simple baselines.
 
-They register themselves with :mod:`csc_env.policy` (module :mod:`baselines.registry`, found
+They register themselves with :mod:`csc_env.policy` (module :mod:`csc_baselines.registry`, found
 through the ``csc_env.policies`` entry point): ``gradient`` (the paper's controller, solver from
-``cfg.controller``), ``gradient-exact``, ``gradient-iter``, ``greedy``, ``lawnmower``, ``random``. Learned
-policies (``ppo:PATH``) register from :mod:`train`. ``make_policy`` and ``POLICY_NAMES`` here are
+``cfg.controller``), ``gradient-exact``, ``gradient-iter``, ``greedy``, ``planner``, ``lawnmower``, ``random``. Learned
+policies (``ppo:PATH``) register from :mod:`csc_train`. ``make_policy`` and ``POLICY_NAMES`` here are
 aliases of the registry's.
 """
 
 from __future__ import annotations
 
+from csc_baselines.gradient import GradientPolicy
 from csc_env.policy import Policy, make_policy, policy_names
-
-from .gradient import GradientPolicy
 
 __all__ = ["Policy", "GradientPolicy", "make_policy", "POLICY_NAMES"]
 

@@ -1,7 +1,7 @@
 """Compiled (numba) inner loop of the greedy expected-information-gain planner.
 
 The plain twin is ``tests/reference_greedy.py``; ``tests/test_greedy.py`` holds the two equal.
-See :mod:`baselines.greedy` for the model.
+See :mod:`csc_baselines.greedy` for the model.
 """
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import math
 import numpy as np
 from numba import njit
 
-from csc_env.core.sensing import _index_range as _bbox  # cell range of a footprint (eq. 1)
+from csc_env.core.sensing import footprint_index_range as _bbox  # cell range of a footprint (eq. 1)
 
 __all__ = ["expected_uncertainty", "plan_footprint_path", "greedy_turn_rates", "TIE_RTOL"]
 
@@ -34,13 +34,13 @@ def expected_uncertainty(log_odds, n, scale, inc_hit, inc_miss, p, q, k_phi):
         return math.exp(-k_phi * abs(log_odds))
     prob = 1.0 / (1.0 + math.exp(log_odds))
     c = scale * (inc_hit - inc_miss)
-    return _expected(log_odds, prob, n, scale * inc_miss, c, k_phi, (1.0 - p) ** n,
+    return expected_uncertainty_precomputed(log_odds, prob, n, scale * inc_miss, c, k_phi, (1.0 - p) ** n,
                      (1.0 - q) ** n, p / (1.0 - p), q / (1.0 - q), math.exp(-k_phi * c),
                      math.exp(k_phi * c))
 
 
 @njit(cache=True, inline="always")
-def _expected(log_odds, prob, n, v_miss, c, k_phi, bp, bq, rp, rq, ratio_pos, ratio_neg):
+def expected_uncertainty_precomputed(log_odds, prob, n, v_miss, c, k_phi, bp, bq, rp, rq, ratio_pos, ratio_neg):
     """:func:`expected_uncertainty` with its constants precomputed: ``v_miss = s ln((1-q)/(1-p))``,
     ``c = s (ln(q/p) - ln((1-q)/(1-p)))``, ``bp = (1-p)^n``, ``bq = (1-q)^n``,
     ``rp = p/(1-p)``, ``rq = q/(1-q)``, ``ratio_pos = exp(-k_phi c)``, ``ratio_neg = exp(k_phi c)``.
@@ -70,8 +70,8 @@ def _expected(log_odds, prob, n, v_miss, c, k_phi, bp, bq, rp, rq, ratio_pos, ra
 
 
 @njit(cache=True, inline="always")
-def _move(x, y, psi, u, step, dt, width, height, reflect):
-    """One step of the unicycle with reflection, exactly as ``kernels.unicycle_step``."""
+def unicycle_move(x, y, psi, u, step, dt, width, height, reflect):
+    """One step of the unicycle with reflection, exactly as :func:`csc_env.core.kinematics.unicycle_step`."""
     psi = psi + u * dt
     nxp = x + step * math.cos(psi)
     nyp = y + step * math.sin(psi)
@@ -96,7 +96,7 @@ def plan_footprint_path(x, y, psi, plan, n_steps, speed, dt, width, height, refl
     """Positions ``out[s] = (x, y)`` after ``s + 1`` steps of turn rates ``plan[0..s]``."""
     step = speed * dt
     for s in range(n_steps):
-        x, y, psi = _move(x, y, psi, plan[s], step, dt, width, height, reflect)
+        x, y, psi = unicycle_move(x, y, psi, plan[s], step, dt, width, height, reflect)
         out[s, 0] = x
         out[s, 1] = y
 
@@ -127,7 +127,7 @@ def _count_looks(path, n_steps, rect, dx, dy, r, r2, cnt, touched, n_touched):
 def greedy_turn_rates(pos, heading, log_odds, map_of_agent, members, n_members, rects,
                       dx, dy, r2, speed, dt, width, height, reflect, plans, horizon,
                       p, q, inc_hit, inc_miss, scale, k_phi, turn_rates, gains):
-    """Every agent's greedy turn rate (see :mod:`baselines.greedy`).
+    """Every agent's greedy turn rate (see :mod:`csc_baselines.greedy`).
 
     Teams are planned independently; within a team, agents in index order. Agent ``j`` scores
     each candidate plan ``c`` (a turn-rate sequence) by the expected drop of uncertainty over
@@ -206,7 +206,7 @@ def greedy_turn_rates(pos, heading, log_odds, map_of_agent, members, n_members, 
                             prob = 1.0 / (1.0 + math.exp(qv))
                             cell_prob[iy, ix] = prob
                             n0 = cnt_prev[iy, ix]
-                            cache[iy, ix, 0] = _expected(qv, prob, n0, v_miss, c_slope, k_phi,
+                            cache[iy, ix, 0] = expected_uncertainty_precomputed(qv, prob, n0, v_miss, c_slope, k_phi,
                                                          pow_p[n0], pow_q[n0], rp, rq,
                                                          ratio_pos, ratio_neg)
                             for mm in range(1, horizon + 1):
@@ -214,7 +214,7 @@ def greedy_turn_rates(pos, heading, log_odds, map_of_agent, members, n_members, 
                         e = cache[iy, ix, n_add]
                         if e < 0.0:
                             n1 = cnt_prev[iy, ix] + n_add
-                            e = _expected(log_odds[b, mp, iy, ix], cell_prob[iy, ix], n1, v_miss,
+                            e = expected_uncertainty_precomputed(log_odds[b, mp, iy, ix], cell_prob[iy, ix], n1, v_miss,
                                           c_slope, k_phi, pow_p[n1], pow_q[n1], rp, rq,
                                           ratio_pos, ratio_neg)
                             cache[iy, ix, n_add] = e

@@ -1,4 +1,4 @@
-"""Compiled (numba) local search of the team planner (:mod:`baselines.planner`).
+"""Compiled (numba) local search of the team planner (:mod:`csc_baselines.planner`).
 
 The plain twin is ``tests/reference_planner.py``; ``tests/test_planner.py`` holds the two equal.
 """
@@ -10,9 +10,8 @@ import math
 import numpy as np
 from numba import njit
 
-from csc_env.core.sensing import _index_range as _bbox  # cell range of a footprint (eq. 1)
-
-from ._greedy_kernels import _expected, _move, plan_footprint_path
+from csc_baselines._greedy_kernels import expected_uncertainty_precomputed, plan_footprint_path, unicycle_move
+from csc_env.core.sensing import footprint_index_range as _bbox  # cell range of a footprint (eq. 1)
 
 __all__ = ["plan_value", "improve_team_plans", "greedy_rollout", "REL_TOL"]
 
@@ -32,7 +31,7 @@ def _powers(base, n_max):
 
 @njit(cache=True)
 def _constants(p, q, k_phi, c_slope, n_max):
-    """The per-look constants of :func:`baselines._greedy_kernels._expected`: ``(1-p)^n`` and
+    """The per-look constants of :func:`csc_baselines._greedy_kernels.expected_uncertainty_precomputed`: ``(1-p)^n`` and
     ``(1-q)^n`` up to ``n_max``, ``p/(1-p)``, ``q/(1-q)``, ``exp(-k_phi c)``, ``exp(k_phi c)``."""
     return (_powers(1.0 - p, n_max), _powers(1.0 - q, n_max), p / (1.0 - p), q / (1.0 - q),
             math.exp(-k_phi * c_slope), math.exp(k_phi * c_slope))
@@ -42,7 +41,7 @@ def _constants(p, q, k_phi, c_slope, n_max):
 def plan_value(log_odds, counts, touched, n_touched, v_miss, c_slope, k_phi, pow_p, pow_q,
                p, q):
     """``sum_c E[phi_c | 0] - E[phi_c | counts_c]`` over the ``touched`` cells (module doc of
-    :mod:`baselines.planner`): the expected uncertainty a team's looks remove."""
+    :mod:`csc_baselines.planner`): the expected uncertainty a team's looks remove."""
     rp = p / (1.0 - p)
     rq = q / (1.0 - q)
     ratio_pos = math.exp(-k_phi * c_slope)
@@ -54,7 +53,7 @@ def plan_value(log_odds, counts, touched, n_touched, v_miss, c_slope, k_phi, pow
         qv = log_odds[iy, ix]
         n = counts[iy, ix]
         prob = 1.0 / (1.0 + math.exp(qv))
-        g += math.exp(-k_phi * abs(qv)) - _expected(qv, prob, n, v_miss, c_slope, k_phi,
+        g += math.exp(-k_phi * abs(qv)) - expected_uncertainty_precomputed(qv, prob, n, v_miss, c_slope, k_phi,
                                                      pow_p[n], pow_q[n], rp, rq, ratio_pos,
                                                      ratio_neg)
     return g
@@ -160,10 +159,10 @@ def improve_team_plans(pos, heading, plans, horizon, log_odds, rect, dx, dy, r2,
                                 prob = 1.0 / (1.0 + math.exp(qv))
                                 n0 = counts[iy, ix]
                                 n1 = n0 + d
-                                gain += (_expected(qv, prob, n0, v_miss, c_slope, k_phi,
+                                gain += (expected_uncertainty_precomputed(qv, prob, n0, v_miss, c_slope, k_phi,
                                                    pow_p[n0], pow_q[n0], rp, rq, ratio_pos,
                                                    ratio_neg)
-                                         - _expected(qv, prob, n1, v_miss, c_slope, k_phi,
+                                         - expected_uncertainty_precomputed(qv, prob, n1, v_miss, c_slope, k_phi,
                                                      pow_p[n1], pow_q[n1], rp, rq, ratio_pos,
                                                      ratio_neg))
                             delta[iy, ix] = 0
@@ -240,9 +239,9 @@ def greedy_rollout(pos, heading, plans, horizon, log_odds, rect, dx, dy, r2, spe
                     prob = 1.0 / (1.0 + math.exp(qv))
                     n0 = counts[iy, ix] + windows[iy, ix]
                     n1 = n0 + delta[iy, ix]
-                    g += (_expected(qv, prob, n0, v_miss, c_slope, k_phi, pow_p[n0], pow_q[n0],
+                    g += (expected_uncertainty_precomputed(qv, prob, n0, v_miss, c_slope, k_phi, pow_p[n0], pow_q[n0],
                                     rp, rq, ratio_pos, ratio_neg)
-                          - _expected(qv, prob, n1, v_miss, c_slope, k_phi, pow_p[n1],
+                          - expected_uncertainty_precomputed(qv, prob, n1, v_miss, c_slope, k_phi, pow_p[n1],
                                       pow_q[n1], rp, rq, ratio_pos, ratio_neg))
                     delta[iy, ix] = 0
                     seen[iy, ix] = False
@@ -259,7 +258,7 @@ def greedy_rollout(pos, heading, plans, horizon, log_odds, rect, dx, dy, r2, spe
             windows[w_touched[e, 0], w_touched[e, 1]] = 0
             w_seen[w_touched[e, 0], w_touched[e, 1]] = False
         for m in range(nt):
-            xs[m], ys[m], psis[m] = _move(xs[m], ys[m], psis[m], plans[m, s], step, dt, width,
+            xs[m], ys[m], psis[m] = unicycle_move(xs[m], ys[m], psis[m], plans[m, s], step, dt, width,
                                           height, reflect)
             step_pt[0, 0] = xs[m]
             step_pt[0, 1] = ys[m]

@@ -24,10 +24,9 @@ from typing import Optional
 
 import numpy as np
 
+from csc_env.policy import Policy
 from csc_env.core.models import wrap_angle
 from csc_env.core.simulation import Simulation
-
-from .base import Policy
 
 __all__ = ["GradientPolicy", "exact_turn_rate", "gradient_turn_rate"]
 

@@ -35,11 +35,9 @@ from typing import Optional
 
 import numpy as np
 
-from csc_env.policy import SimView
-
-from . import _greedy_kernels as kern
-from csc_env.policy import Policy
-from .gradient import exact_turn_rate
+from csc_baselines import _greedy_kernels as kern
+from csc_baselines.gradient import exact_turn_rate
+from csc_env.policy import Policy, SimView
 
 __all__ = ["GreedyPolicy", "candidate_turn_rates", "candidate_plans", "look_scale", "PATH_SHAPES"]
 

@@ -32,11 +32,11 @@ import math
 from typing import Optional
 
 import numpy as np
+from scipy.optimize import linear_sum_assignment
 
+from csc_env.policy import Policy
 from csc_env.core.models import wrap_angle
 from csc_env.core.simulation import Simulation
-
-from .base import Policy
 
 __all__ = ["LawnmowerPolicy", "SweepPlan", "plan_sweep"]
 
@@ -83,7 +83,6 @@ class SweepPlan:
 
 def plan_sweep(sim: Simulation) -> SweepPlan:
     """The sweep plan of ``sim``'s layout (see the module docstring)."""
-    from scipy.optimize import linear_sum_assignment
 
     lay, g = sim.layout, sim.grid
     n = sim.n_agents

@@ -5,7 +5,7 @@ rate per remaining step, to ``t_f``) and, every step, improves it by local searc
 objective greedy scores a path with: the expected uncertainty the team's looks remove from its
 map over its own domain, ``sum_c E[phi_c | 0] - E[phi_c | n_c]`` with ``n_c`` the looks of all
 members' planned paths on cell ``c`` and the exact binomial expectation of
-:func:`baselines._greedy_kernels.expected_uncertainty` (one look moves the team's map by
+:func:`csc_baselines._greedy_kernels.expected_uncertainty` (one look moves the team's map by
 ``1/N_t`` of a full update under consensus). Members fly the first step of their plans; the
 rest is the next step's starting point, so the plan follows the map as looks come in (the
 expectation is re-taken on the map as it is).
@@ -28,10 +28,9 @@ from typing import Optional, Sequence
 
 import numpy as np
 
+from csc_baselines import _planner_kernels as kern
+from csc_baselines.greedy import candidate_plans, candidate_turn_rates, look_scale
 from csc_env.policy import Policy, SimView
-
-from . import _planner_kernels as kern
-from .greedy import candidate_plans, candidate_turn_rates, look_scale
 
 __all__ = ["PlannerPolicy"]
 

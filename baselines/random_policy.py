@@ -12,9 +12,8 @@ from typing import Optional
 
 import numpy as np
 
+from csc_env.policy import Policy
 from csc_env.core.simulation import Simulation
-
-from .base import Policy
 
 __all__ = ["RandomPolicy"]
 

@@ -5,49 +5,40 @@ One line per spec; the factory gets ``(arg, cfg)``.
 
 from __future__ import annotations
 
+from csc_baselines.gradient import GradientPolicy
+from csc_baselines.greedy import GreedyPolicy
+from csc_baselines.lawnmower import LawnmowerPolicy
+from csc_baselines.planner import PlannerPolicy
+from csc_baselines.random_policy import RandomPolicy
 from csc_env.policy import register_policy
 
 
 def _gradient(arg, cfg):
-    from .gradient import GradientPolicy
-
     return GradientPolicy.from_config(cfg)
 
 
 def _gradient_exact(arg, cfg):
-    from .gradient import GradientPolicy
-
     return GradientPolicy("exact")
 
 
 def _gradient_iter(arg, cfg):
-    from .gradient import GradientPolicy
-
     c = cfg.controller
     return GradientPolicy("gradient", c.gradient_iterations, c.gradient_step)
 
 
 def _lawnmower(arg, cfg):
-    from .lawnmower import LawnmowerPolicy
-
     return LawnmowerPolicy()
 
 
 def _random(arg, cfg):
-    from .random_policy import RandomPolicy
-
     return RandomPolicy()
 
 
 def _greedy(arg, cfg):
-    from .greedy import GreedyPolicy
-
     return GreedyPolicy.from_config(cfg)
 
 
 def _planner(arg, cfg):
-    from .planner import PlannerPolicy
-
     return PlannerPolicy.from_config(cfg)
 
 

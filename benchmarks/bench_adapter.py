@@ -3,9 +3,9 @@
 Measures SB3's own ``PPO.collect_rollouts`` (policy inference, action sampling, rollout buffer,
 auto-reset; no PPO update) on the small config, one torch thread, side by side:
 
-* ``batched``: :class:`train.vec_env.CSCVecEnv`, ``B`` copies stepped as one batch in the core;
+* ``batched``: :class:`csc_train.sb3.vec_env.CSCVecEnv`, ``B`` copies stepped as one batch in the core;
 * ``supersuit``: ``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1(B, num_cpus=0)`` over
-  the PettingZoo env (:mod:`train.supersuit_env`).
+  the PettingZoo env (:mod:`csc_train.sb3.supersuit_env`).
 
 Also the bare acting loop (sample actions for all agents in one forward, step the env; no
 rollout buffer) through both, and for the batched adapter the env step alone (observations
@@ -42,8 +42,8 @@ def _ppo(venv, n_steps: int):
     """The network of the training config (first hidden layer shared by actor and critic)."""
     from stable_baselines3 import PPO
 
-    from train.config import load_train_config
-    from train.policies import policy_kwargs
+    from csc_train.config import load_train_config
+    from csc_train.sb3.networks import policy_kwargs
 
     p = load_train_config(TRAIN_CONFIG).ppo
     return PPO("MlpPolicy", venv, n_steps=n_steps, batch_size=venv.num_envs, seed=0,
@@ -117,9 +117,9 @@ def main(argv=None) -> int:
     torch.set_num_threads(1)
 
     from csc_env.config import load_config
-    from csc_env.io import write_json
-    from train.config import load_train_config
-    from train.vec_env import CSCVecEnv
+    from csc_env.runs.files import write_json
+    from csc_train.config import load_train_config
+    from csc_train.sb3.vec_env import CSCVecEnv
 
     global TRAIN_CONFIG
     TRAIN_CONFIG = args.train_config
@@ -140,7 +140,7 @@ def main(argv=None) -> int:
     print("agent-steps/s        SB3 collect_rollouts   act loop (env + policy)")
     print(f"batched adapter      {res['batched_collect']:>20,.0f}   {res['batched_act_loop']:>23,.0f}")
     if not args.skip_supersuit:
-        from train.supersuit_env import make_supersuit_vec_env
+        from csc_train.sb3.supersuit_env import make_supersuit_vec_env
 
         ss = make_supersuit_vec_env(cfg, n_copies=args.copies, seed=0)
         res["supersuit_collect"] = collect_rate(ss, n_steps, max(1, args.rollouts // 2))

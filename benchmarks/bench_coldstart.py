@@ -48,9 +48,9 @@ Simulation(cfg).reset()
 MISSION = """
 import json, time
 t0 = time.perf_counter()
-from baselines import make_policy
+from csc_baselines import make_policy
 from csc_env.config import load_config
-from csc_env.mission import run_missions
+from csc_env.experiment.missions import run_missions
 cfg = load_config({paper!r})
 t1 = time.perf_counter()
 res = run_missions(cfg, make_policy("gradient", cfg))
@@ -92,7 +92,7 @@ first_call("sense_per_agent (finite range)", sensing.sense_per_agent, 1, sim.key
            sim.first_sight, sim.looks)
 first_call("voronoi_owner (figures)", voronoi.voronoi_owner, sim.pos, sim.team_members,
            lay.team_sizes, lay.rects, g.dx, g.dy, -np.ones((B, g.ny, g.nx), dtype=np.int64))
-from csc_env.observation import ObservationBuilder
+from csc_env.envs.observation import ObservationBuilder
 builder = ObservationBuilder(sim, cfg.env, speed_max=cfg.bounds.speed_m_s[1])
 first_call("observations (env, RL)", builder.build)
 print("RESULT", json.dumps(out))
@@ -140,7 +140,7 @@ def main(argv=None) -> int:
     }
     if not args.skip_optimize:
         with tempfile.TemporaryDirectory(prefix="csc-opt-") as out:
-            cmd = [sys.executable, "-c", "from csc_env.cli import main; raise SystemExit(main())",
+            cmd = [sys.executable, "-c", "from csc_env.cli.main import main; raise SystemExit(main())",
                    "optimize", "--config",
                    str(ROOT / "configs" / "tiny_nsga2.yaml"), "--workers", "2",
                    "--no-progress", "--out"]

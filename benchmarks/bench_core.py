@@ -11,7 +11,7 @@ counted) and reports, for ``configs/paper.yaml`` and ``configs/small.yaml``, seg
   kernel (every cell x every team agent, the reference twin) for comparison;
 * ``numpy_us``: the same step written as a straightforward vectorised numpy implementation
   (below, :class:`NumpyStep`), and ``speedup = numpy_us / core_us``;
-* ``obs_us``: one :class:`~csc_env.observation.ObservationBuilder` build for all agents;
+* ``obs_us``: one :class:`~csc_env.envs.observation.ObservationBuilder` build for all agents;
 * for small.yaml also a batch of ``--batch`` copies (the RL adapter's shape): core step and
   observation build per batch, and agent-steps/s of core + observations.
 
@@ -133,7 +133,7 @@ def bench_config(name, segregated, repeats, batch=None, overrides=None):
     from csc_env.config import load_config
     from csc_env.core import Simulation
     from csc_env.core.voronoi import voronoi_moments_bruteforce
-    from csc_env.observation import ObservationBuilder
+    from csc_env.envs.observation import ObservationBuilder
 
     cfg = load_config(ROOT / "configs" / name, overrides=overrides or {})
     B = 1 if batch is None else batch
@@ -238,7 +238,7 @@ def main(argv=None):
     if args.general:
         print("* general path: per-agent maps, consensus over a finite range R_c = 3 km")
     if args.json is not None:
-        from csc_env.io import write_json
+        from csc_env.runs.files import write_json
 
         write_json(args.json, {"machine": platform.processor() or platform.machine(),
                                "python": platform.python_version(),

@@ -122,7 +122,7 @@ def main() -> None:
     print("(ms per env step: core = Simulation.step, obs = ObservationBuilder.build, "
           "reward = SearchTask.rewards, env = the adapter's own work)")
     if args.json is not None:
-        from csc_env.io import write_json
+        from csc_env.runs.files import write_json
 
         write_json(args.json, {"obs_mode": args.obs_mode, "action_mode": args.action_mode,
                                "episodes": args.episodes, "load_average": load, "results": rows})

@@ -48,8 +48,8 @@ def main(argv=None) -> int:
                          "the config's settings (e.g. planner: cfg.controller.planner_*)")
     args = ap.parse_args(argv)
 
-    from baselines import make_policy
-    from baselines.greedy import GreedyPolicy
+    from csc_baselines import make_policy
+    from csc_baselines.greedy import GreedyPolicy
     from csc_env.config import load_config
 
     cfg = load_config(args.config)

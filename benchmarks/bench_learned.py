@@ -28,7 +28,7 @@ import numpy as np  # noqa: E402
 
 def fly(cfg, policy, segregated: bool, seed: int) -> tuple[float, float]:
     """One mission through the mission runner; returns (seconds, f2)."""
-    from csc_env.mission import run_missions
+    from csc_env.experiment.missions import run_missions
 
     t0 = time.perf_counter()
     res = run_missions(cfg, policy, world_seeds=[seed], segregated=segregated, record_paths=False)

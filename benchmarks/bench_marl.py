@@ -4,9 +4,9 @@ One run, one process, one thread (``OMP_NUM_THREADS=1``, ``torch.set_num_threads
 small (8 UAVs) and the paper (54 UAVs) scale:
 
 * ``wrapper``: TorchRL's generic ``PettingZooWrapper`` over one ``csc_env.parallel_env``;
-* ``batched``: the project's :class:`train.torchrl_env.CSCTorchRLEnv` (B missions as one core batch),
+* ``batched``: the project's :class:`csc_train.marl.torchrl_env.CSCTorchRLEnv` (B missions as one core batch),
   with the global state (what MAPPO's critic needs) and without it (``return_state=False``);
-* ``sb3``: the SB3 adapter :class:`train.vec_env.CSCVecEnv` (the same core batch);
+* ``sb3``: the SB3 adapter :class:`csc_train.sb3.vec_env.CSCVecEnv` (the same core batch);
 * ``rllib``: one RLlib ``MultiAgentEnvRunner`` (what each Ray env-runner actor runs) sampling
   with its PPO RLModule, in this process (``num_env_runners=0``).
 
@@ -84,7 +84,7 @@ def bench_wrapper(cfg, seconds: float) -> float:
 def bench_batched(cfg, copies: int, seconds: float, state: bool = True) -> float:
     from tensordict.nn import TensorDictModule
 
-    from train.torchrl_env import CSCTorchRLEnv
+    from csc_train.marl.torchrl_env import CSCTorchRLEnv
 
     env = CSCTorchRLEnv(cfg, n_copies=copies, seed=0, return_state=state)
     d = env.full_observation_spec_unbatched["uav", "observation"].shape[-1]
@@ -96,7 +96,7 @@ def bench_batched(cfg, copies: int, seconds: float, state: bool = True) -> float
 def bench_sb3(cfg, copies: int, seconds: float) -> float:
     import torch
 
-    from train.vec_env import CSCVecEnv
+    from csc_train.sb3.vec_env import CSCVecEnv
 
     venv = CSCVecEnv(cfg, n_copies=copies, seed=0)
     net = _mlp(venv.observation_space.shape[0])
@@ -113,7 +113,7 @@ def bench_sb3(cfg, copies: int, seconds: float) -> float:
 def bench_rllib(cfg, seconds: float) -> float:
     from ray.rllib.env.multi_agent_env_runner import MultiAgentEnvRunner
 
-    from train.rllib_run import PPOSettings, RLlibRunConfig, build_ppo_config
+    from csc_train.rllib.rllib_run import PPOSettings, RLlibRunConfig, build_ppo_config
 
     rc = RLlibRunConfig(ppo=PPOSettings(fcnet_hiddens=[64]))
     config = build_ppo_config(rc, cfg, seed=0, num_env_runners=0)
@@ -181,7 +181,7 @@ def main(argv=None) -> int:
            "loadavg_1min_start_end": [load0[0], load1[0]], "cpus": os.cpu_count(), "rows": rows}
     print(f"load average (1 min) {load0[0]:.2f} -> {load1[0]:.2f} on {os.cpu_count()} cores")
     if a.out:
-        from csc_env.io import write_text
+        from csc_env.runs.files import write_text
 
         out = Path(a.out)
         out.mkdir(parents=True, exist_ok=True)

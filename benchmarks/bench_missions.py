@@ -58,9 +58,9 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=None, help="write bench.json and bench.md here")
     args = ap.parse_args(argv)
 
-    from baselines import make_policy
+    from csc_baselines import make_policy
     from csc_env.config import load_config
-    from csc_env.io import write_json, write_text
+    from csc_env.runs.files import write_json, write_text
 
     cfg = load_config(args.config)
     pol = make_policy(args.policy, cfg)

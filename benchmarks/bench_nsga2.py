@@ -39,7 +39,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
 
     from csc_env.config import load_config
-    from csc_env.io import write_json
+    from csc_env.runs.files import write_json
     from csc_env.optimize.run import optimize
 
     overrides = {}

@@ -65,8 +65,8 @@ def _overrides(keys, value) -> dict:
 
 def evaluate(cfg, seeds, batch: int):
     """Mean/sd of f2 (%) segregated and not over ``seeds`` with the gradient controller."""
-    from baselines import make_policy
-    from csc_env.mission import run_missions
+    from csc_baselines import make_policy
+    from csc_env.experiment.missions import run_missions
 
     out = {}
     for seg in (True, False):
@@ -98,7 +98,7 @@ def main(argv=None) -> int:
     from tqdm.auto import tqdm
 
     from csc_env.config import load_config
-    from csc_env.io import atomic_write, write_text
+    from csc_env.runs.files import atomic_write, write_text
 
     base = load_config(args.config)
     worlds = 3 if args.quick and args.worlds == 12 else args.worlds
@@ -233,7 +233,7 @@ def _plot(rows, defaults, path, worlds):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from csc_env.plots import save_figure
+    from csc_env.experiment.plots import save_figure
 
     names = [n for n in SWEEPS if len([r for r in rows if r["sweep"] == n]) >= 2]
     n_panels = len(names) + 1

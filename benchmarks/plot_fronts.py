@@ -58,11 +58,11 @@ def main(argv=None) -> int:
     ap.add_argument("--ref-f2", type=float, default=0.0)
     args = ap.parse_args(argv)
 
-    from csc_env.io import write_json
-    from csc_env.plots import _plt, save_figure
+    from csc_env.runs.files import write_json
+    from csc_env.experiment.plots import pyplot, save_figure
 
     ref = (args.ref_f1, args.ref_f2)
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 4.5))
     record = {"reference_point": {"f1": ref[0], "f2": ref[1]},
               "hv_of": "(f1, -f2), both minimised, pymoo.indicators.hv.HV", "runs": {}}

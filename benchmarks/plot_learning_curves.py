@@ -76,11 +76,11 @@ def main(argv=None) -> int:
     ap.add_argument("--out", required=True, help="output path without suffix")
     args = ap.parse_args(argv)
 
-    from csc_env.experiment import csv_text
-    from csc_env.io import write_text
+    from csc_env.experiment.runner import csv_text
+    from csc_env.runs.files import write_text
     from matplotlib.ticker import NullFormatter
 
-    from csc_env.plots import _plt, save_figure
+    from csc_env.experiment.plots import pyplot, save_figure
 
     groups = defaultdict(list)
     for spec in args.run:
@@ -107,7 +107,7 @@ def main(argv=None) -> int:
     write_text(out.with_name(out.name + "_mean.csv"), csv_text(means, float_format=".6g"))
 
     configs = sorted({label.split("/")[-1] for label in groups})
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(len(configs), 2, figsize=(10, 3.6 * len(configs)), squeeze=False)
     for row, conf in enumerate(configs):
         for label, agg in groups.items():

@@ -53,7 +53,7 @@ def main(argv=None) -> int:
                          "order the folders list them)")
     args = ap.parse_args(argv)
 
-    from csc_env.io import write_text
+    from csc_env.runs.files import write_text
 
     groups = []
     for spec in args.group:

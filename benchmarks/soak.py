@@ -209,7 +209,7 @@ def main(argv=None) -> int:
     res = soak(args.steps, args.seed, args.episodes_per_config, args.log_every, args.max_minutes * 60)
     print(json.dumps({k: v for k, v in res.items() if k != "samples"}, indent=2))
     if args.json:
-        from csc_env.io import write_json
+        from csc_env.runs.files import write_json
 
         write_json(Path(args.json), res)
     if not res["rss_growth_mb"] < args.max_growth_mb:

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import importlib.util
 
-from .config import ConfigError
+from csc_env.config import ConfigError
 
 __all__ = ["MissingExtraError", "require", "EXTRAS", "EXTRA_MODULES", "install_hint"]
 

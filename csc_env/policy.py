@@ -4,7 +4,7 @@ Layers import downward only: :mod:`csc_env` (core, env, mission runner, this mod
 nothing of :mod:`baselines` or :mod:`train`. Those packages *register* their policies here, found
 through the package entry-point group ``csc_env.policies`` (declared in ``pyproject.toml``): each
 entry point names a module whose import calls :func:`register_policy` once per spec, e.g.
-``baselines.registry`` (``gradient``, ``lawnmower``, ``random``, ...) and ``train.registry``
+``csc_baselines.registry`` (``gradient``, ``lawnmower``, ``random``, ...) and ``csc_train.registry``
 (``ppo:PATH``). Adding a policy is one line there::
 
     register_policy("greedy", lambda arg, cfg: GreedyPolicy(), help="one-step greedy")
@@ -22,14 +22,16 @@ from __future__ import annotations
 import weakref
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from importlib import metadata  # looked up at call time (tests patch metadata.entry_points)
 from typing import Callable, Optional
 
 import numpy as np
 
-from .config import ConfigError, CSCConfig
+from csc_env.config import ConfigError, CSCConfig
+from csc_env.envs.observation import ObservationSettings
 
 __all__ = ["Policy", "SimView", "register_policy", "make_policy", "policy_names", "policy_help",
-           "PolicyFactory", "POLICY_ENTRY_POINT_GROUP", "ObservationSettings",
+           "PolicyFactory", "POLICY_ENTRY_POINT_GROUP",
            "check_observations"]
 
 #: Entry-point group whose modules register policies on import.
@@ -39,24 +41,6 @@ PolicyFactory = Callable[[str, CSCConfig], "Policy"]
 
 
 # ----------------------------------------------------------------------------- interface
-@dataclass(frozen=True)
-class ObservationSettings:
-    """What fixes a learned policy's observation: window sizes and normalisation constants.
-
-    Attributes:
-        env: the env section (``obs_window``, ``obs_coarse``) the observations are built with.
-        speed_max: the speed that normalises ``v`` in the state vector (m/s).
-    """
-
-    env: object
-    speed_max: float
-
-    @classmethod
-    def of_config(cls, cfg: CSCConfig) -> "ObservationSettings":
-        """The settings a config gives its env: its ``env`` section and ``bounds.speed_m_s[1]``."""
-        return cls(env=cfg.env, speed_max=float(cfg.bounds.speed_m_s[1]))
-
-
 class Policy(ABC):
     """Base class of every controller.
 
@@ -237,9 +221,8 @@ def _load_plugins() -> None:
     if _PLUGINS_LOADED:
         return
     _PLUGINS_LOADED = True
-    from importlib.metadata import entry_points
 
-    for ep in sorted(entry_points(group=POLICY_ENTRY_POINT_GROUP), key=lambda e: e.name):
+    for ep in sorted(metadata.entry_points(group=POLICY_ENTRY_POINT_GROUP), key=lambda e: e.name):
         ep.load()  # an import error here is a broken install: let it surface
 
 

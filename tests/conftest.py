@@ -43,7 +43,7 @@ def policy_checkpoints(tmp_path_factory):
     try:
         import benchmarl  # noqa: F401
 
-        from train.benchmarl_run import BenchMARLArgs, train_benchmarl
+        from csc_train.marl.benchmarl_run import BenchMARLArgs, train_benchmarl
 
         path = tiny_benchmarl_config(base, iters=1, evaluation_episodes=1)
         exp = train_benchmarl(BenchMARLArgs(config=str(path), algo="mappo", name="bm",
@@ -54,7 +54,7 @@ def policy_checkpoints(tmp_path_factory):
     try:
         import ray.rllib  # noqa: F401
 
-        from train.rllib_run import RLlibArgs, train_rllib
+        from csc_train.rllib.rllib_run import RLlibArgs, train_rllib
 
         path = tiny_rllib_config(base, iters=1)
         ray_tmp = tmp_path_factory.mktemp("rl", numbered=True)

@@ -12,10 +12,10 @@ from typing import Optional
 
 import numpy as np
 
-from baselines.base import Policy
-from baselines.gradient import exact_turn_rate
-from baselines._greedy_kernels import TIE_RTOL
-from baselines.greedy import candidate_plans, look_scale
+from csc_env.policy import Policy
+from csc_baselines.gradient import exact_turn_rate
+from csc_baselines._greedy_kernels import TIE_RTOL
+from csc_baselines.greedy import candidate_plans, look_scale
 from csc_env.core.models import unicycle_step
 
 
@@ -112,7 +112,7 @@ def greedy_reference(sim, horizon: int, n_turns: int, paths: str = "constant"):
 
 
 class ReferenceGreedyPolicy(Policy):
-    """The twin as a policy (same fallback as :class:`baselines.greedy.GreedyPolicy`)."""
+    """The twin as a policy (same fallback as :class:`csc_baselines.greedy.GreedyPolicy`)."""
 
     name = "greedy-reference"
 

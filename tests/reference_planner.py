@@ -12,9 +12,9 @@ from typing import Optional
 
 import numpy as np
 
-from baselines._planner_kernels import REL_TOL
-from baselines.base import Policy
-from baselines.greedy import candidate_plans, candidate_turn_rates, look_scale
+from csc_baselines._planner_kernels import REL_TOL
+from csc_env.policy import Policy
+from csc_baselines.greedy import candidate_plans, candidate_turn_rates, look_scale
 
 from reference_greedy import expected_uncertainty_cells, look_counts, path_of
 
@@ -105,7 +105,7 @@ def _heading_after(sim, x, y, psi, u):
 
 class ReferencePlannerPolicy(Policy):
     """The twin as a policy (same defaults and schedule as
-    :class:`baselines.planner.PlannerPolicy`)."""
+    :class:`csc_baselines.planner.PlannerPolicy`)."""
 
     name = "planner-reference"
 

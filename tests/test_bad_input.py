@@ -334,7 +334,7 @@ def test_set_true_for_an_integer_through_the_cli(tmp_path):
     import subprocess
     import sys
 
-    r = subprocess.run([sys.executable, "-m", "csc_env.cli", "simulate", "--config", SMALL, "--set",
+    r = subprocess.run([sys.executable, "-m", "csc_env.cli.main", "simulate", "--config", SMALL, "--set",
                         "mission.design.n_cx=true", "--out", str(tmp_path / "o"), "--no-figures"],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 2, r.stderr
@@ -514,7 +514,7 @@ def _cli_cases():
 
 _RUNNER = r'''
 import contextlib, io, json, sys
-from csc_env.cli import main
+from csc_env.cli.main import main
 
 def run(argv):
     err = io.StringIO()
@@ -541,7 +541,7 @@ def test_every_subcommand_refuses_bad_values_with_one_line(tmp_path):
     import sys
 
     pytest.importorskip("stable_baselines3")
-    from csc_env.runs import RunFolder
+    from csc_env.runs.folders import RunFolder
 
     (tmp_path / "afile").write_text("not a folder")
     (tmp_path / "adir").mkdir()
@@ -578,7 +578,7 @@ def test_every_subcommand_refuses_bad_values_with_one_line(tmp_path):
 
 @pytest.mark.parametrize("out", ["/", "~"])
 def test_a_filesystem_root_or_the_home_folder_is_no_results_folder(out, capsys):
-    from csc_env.cli import main
+    from csc_env.cli.main import main
 
     assert main(["simulate", "--config", "small", "--no-figures", "--out", out, "--quiet"]) == 2
     err = capsys.readouterr().err

@@ -5,13 +5,13 @@ import math
 import numpy as np
 import pytest
 
-from baselines import make_policy, POLICY_NAMES
-from baselines.gradient import GradientPolicy
-from baselines.lawnmower import LawnmowerPolicy, plan_sweep
-from baselines.random_policy import RandomPolicy
+from csc_baselines import make_policy, POLICY_NAMES
+from csc_baselines.gradient import GradientPolicy
+from csc_baselines.lawnmower import LawnmowerPolicy, plan_sweep
+from csc_baselines.random_policy import RandomPolicy
 from csc_env.config import load_config
 from csc_env.core import Simulation
-from csc_env.mission import run_missions
+from csc_env.experiment.missions import run_missions
 
 
 def small(**overrides):

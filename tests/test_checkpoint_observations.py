@@ -7,7 +7,7 @@ import pytest
 
 from csc_env.config import load_config
 from csc_env.core import Simulation
-from csc_env.mission import observation_builder_for
+from csc_env.envs.observation import observation_builder_for
 from csc_env.policy import make_policy
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -41,7 +41,7 @@ def test_widening_the_bounds_does_not_change_what_a_loaded_policy_sees():
 def test_a_recorded_constant_wins_over_the_legacy_value(tmp_path):
     from stable_baselines3 import PPO
 
-    from train.sb3_policy import SB3Policy, observation_record
+    from csc_train.sb3.policy import SB3Policy, observation_record
 
     model = PPO.load(str(CHECKPOINT), device="cpu")
     wide = load_config(SMALL, overrides={"bounds.speed_m_s": [15.0, 50.0], "env.obs_window": 11})

@@ -1,6 +1,6 @@
 """Nothing a user types ends in a traceback: exit 0, or exit 2 with a short error naming the culprit.
 
-* a hypothesis fuzz over ``csc`` argument lists, in process (``csc_env.cli.main(argv)``), with
+* a hypothesis fuzz over ``csc`` argument lists, in process (``csc_env.cli.main.main(argv)``), with
   value pools mixing valid and bad values (the computations they start are kept tiny);
 * the cases of issue 9 through a subprocess, one by one.
 
@@ -93,8 +93,8 @@ def _argv(cmd: str) -> st.SearchStrategy:
 
 
 def run_main(argv: list[str]) -> tuple[int, str]:
-    """``csc_env.cli.main(argv)`` -> (exit status, stderr); an exception escaping is a failure."""
-    from csc_env.cli import main
+    """``csc_env.cli.main.main(argv)`` -> (exit status, stderr); an exception escaping is a failure."""
+    from csc_env.cli.main import main
 
     err = io.StringIO()
     with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
@@ -227,7 +227,7 @@ def test_issue_case_is_one_line_exit_2(tmp_path, case, argv, words):
         (run / "config.yaml").write_text(Path(TINY).read_text().replace("base: small.yaml", f"base: {SMALL}"))
         subs["emptyrun"] = str(run)
     argv = [a.format(**subs) for a in argv]
-    r = subprocess.run([sys.executable, "-m", "csc_env.cli", *argv], cwd=tmp_path, env=ENV,
+    r = subprocess.run([sys.executable, "-m", "csc_env.cli.main", *argv], cwd=tmp_path, env=ENV,
                        capture_output=True, text=True, timeout=300)
     assert "Traceback" not in r.stderr, r.stderr
     assert r.returncode == 2, r.stderr
@@ -236,11 +236,11 @@ def test_issue_case_is_one_line_exit_2(tmp_path, case, argv, words):
 
 
 def test_report_says_why_it_refuses_a_killed_run(tmp_path):
-    from csc_env.runs import RunFolder
+    from csc_env.runs.folders import RunFolder
 
     run = RunFolder(tmp_path / "r", kind="optimize").open(fresh=True)
     (tmp_path / "r" / "pareto.json").write_text('{"points": []}')  # an old final left beside
     run.release()  # as after kill -9: status "running", no holder
-    r = subprocess.run([sys.executable, "-m", "csc_env.cli", "report", str(tmp_path / "r")], cwd=ROOT, env=ENV,
+    r = subprocess.run([sys.executable, "-m", "csc_env.cli.main", "report", str(tmp_path / "r")], cwd=ROOT, env=ENV,
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and "the run was killed while running" in r.stderr

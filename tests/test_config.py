@@ -32,20 +32,20 @@ def test_there_are_configs():
 def test_every_shipped_config_loads(path):
     # configs/benchmarl_*.yaml and rllib_*.yaml are MARL training runs (train/benchmarl_run.py,
     # train/rllib_run.py), bc_*.yaml behaviour-cloning runs (train/imitation.py)
-    for prefix, module, name in (("benchmarl_", "train.benchmarl_run", "load_benchmarl_config"),
-                                 ("rllib_", "train.rllib_run", "load_rllib_config"),
-                                 ("bc_", "train.imitation", "load_bc_config")):
+    for prefix, module, name in (("benchmarl_", "csc_train.marl.benchmarl_run", "load_benchmarl_config"),
+                                 ("rllib_", "csc_train.rllib.rllib_run", "load_rllib_config"),
+                                 ("bc_", "csc_train.bc.config", "load_bc_config")):
         if Path(path).name.startswith(prefix):
             getattr(importlib.import_module(module), name)(path)
             return
     if _is_train_config(path):
         try:
-            train_config = importlib.import_module("train.config")
+            train_config = importlib.import_module("csc_train.config")
         except ImportError:
-            pytest.skip("train.config (the RL run loader) is not available")
+            pytest.skip("csc_train.config (the RL run loader) is not available")
         loader = getattr(train_config, "load_train_config", None)
         if loader is None:
-            pytest.skip("train.config has no load_train_config")
+            pytest.skip("csc_train.config has no load_train_config")
         loader(path)
         return
     cfg = load_config(path)

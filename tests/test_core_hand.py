@@ -12,7 +12,7 @@ import reference as ref
 from csc_env.config import load_config
 from csc_env.core import (Grid, Simulation, World, consensus_weights, make_layout,
                           neighbour_graph)
-from csc_env.task import SearchTask
+from csc_env.envs.task import SearchTask
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 LN9 = math.log(9.0)

@@ -14,7 +14,7 @@ from csc_env.core import Simulation, models
 from csc_env.core.kinematics import unicycle_step
 from csc_env.core.rng import agent_stream, cell_uniform, uniform01
 from csc_env.core.voronoi import voronoi_moments_bruteforce
-from csc_env.observation import ObservationBuilder
+from csc_env.envs.observation import ObservationBuilder
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 

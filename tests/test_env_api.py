@@ -162,7 +162,7 @@ def test_infos_have_the_same_numeric_keys_at_reset_and_every_step(name):
     # step, or a non-numeric value, breaks them
     import numbers
 
-    from csc_env.csc_v0 import INFO_KEYS
+    from csc_env.envs.csc_v0 import INFO_KEYS
 
     env = _ctor("parallel", MATRIX[name])()
     _, infos = env.reset(seed=0)

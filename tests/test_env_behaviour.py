@@ -480,7 +480,7 @@ def test_csc_env_env_is_the_aec_constructor_however_imported():
 
     from pettingzoo import AECEnv
 
-    mod = importlib.import_module("csc_env.csc_v0")  # importing the env module binds no `env` name
+    mod = importlib.import_module("csc_env.envs.csc_v0")  # importing the env module binds no `env` name
     assert isinstance(csc_env.env(SMALL), AECEnv)
     assert mod.env is csc_env.env
 

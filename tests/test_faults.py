@@ -19,9 +19,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from csc_env.checkpoint import CheckpointWarning, load_checkpoint, save_checkpoint
+from csc_env.optimize.checkpoint import CheckpointWarning, load_checkpoint, save_checkpoint
 from csc_env.config import ConfigError, load_config
-from csc_env.runs import open_finished_run, read_status
+from csc_env.runs.folders import open_finished_run, read_status
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ROOT / "configs" / "tiny_nsga2.yaml"
@@ -58,7 +58,7 @@ def _session(sid: int) -> list[int]:
 
 
 def _csc(*args: str, **kw) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "csc_env.cli", *args], cwd=ROOT, env=ENV,
+    return subprocess.Popen([sys.executable, "-m", "csc_env.cli.main", *args], cwd=ROOT, env=ENV,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                             start_new_session=True, **kw)
 
@@ -111,7 +111,7 @@ def test_killing_csc_optimize_leaves_no_process_and_no_temporary(tmp_path, sig):
             open_finished_run(out)
         # a kill -9 in the middle of an atomic write leaves a temporary: the next start removes it
         (out / ".checkpoint.pkl.x1y2z3.tmp").write_bytes(b"half a pickle")
-        from csc_env.cli import main
+        from csc_env.cli.main import main
 
         assert main(["optimize", "--resume", str(out), "--executor", "serial", "--no-progress"]) == 0
         assert _temporaries(out) == []
@@ -120,7 +120,7 @@ def test_killing_csc_optimize_leaves_no_process_and_no_temporary(tmp_path, sig):
 
 WATCHED = textwrap.dedent("""
     import os, sys, time
-    import csc_env.procs as procs
+    import csc_env.runs.procs as procs
     procs._set_pdeathsig = lambda *a: False      # the portable fallback alone: the watchdog
     procs.die_with_parent(int(sys.argv[1]), period_s=0.2)
     print(os.getpid(), flush=True)
@@ -152,7 +152,7 @@ def test_pdeathsig_kills_a_pool_worker_of_a_killed_parent():
     script = textwrap.dedent("""
         import os, time, multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor
-        from csc_env.procs import pool_initializer
+        from csc_env.runs.procs import pool_initializer
         if __name__ == "__main__":
             pool = ProcessPoolExecutor(2, mp_context=mp.get_context("spawn"), initializer=pool_initializer,
                                        initargs=(os.getpid(),))
@@ -174,7 +174,7 @@ def test_pdeathsig_kills_a_pool_worker_of_a_killed_parent():
 
 
 def test_atomic_write_removes_its_temporary_on_failure(tmp_path):
-    from csc_env.io import atomic_write
+    from csc_env.runs.files import atomic_write
 
     with pytest.raises(RuntimeError):
         with atomic_write(tmp_path / "a.json") as fh:
@@ -185,7 +185,7 @@ def test_atomic_write_removes_its_temporary_on_failure(tmp_path):
 
 # ---------------------------------------------------------------------------- workers and ray
 def test_cap_workers(monkeypatch):
-    import csc_env.procs as procs
+    import csc_env.runs.procs as procs
 
     monkeypatch.setattr(procs, "usable_cpus", lambda: 4)
     notes = []
@@ -203,7 +203,7 @@ def test_cap_workers(monkeypatch):
 
 
 def test_optimize_caps_workers_at_the_population(tmp_path, monkeypatch):
-    import csc_env.procs as procs
+    import csc_env.runs.procs as procs
     from csc_env.optimize.run import optimize
 
     monkeypatch.setattr(procs, "usable_cpus", lambda: 64)
@@ -222,7 +222,7 @@ def test_optimize_caps_workers_at_the_population(tmp_path, monkeypatch):
 ])
 def test_connect_ray_unreachable_is_one_line(address, needle):
     pytest.importorskip("ray")
-    from csc_env.procs import connect_ray
+    from csc_env.runs.procs import connect_ray
 
     with pytest.raises(ConfigError, match=needle) as err:
         connect_ray(address, timeout_s=5)
@@ -231,7 +231,7 @@ def test_connect_ray_unreachable_is_one_line(address, needle):
 
 def test_connect_ray_times_out_on_a_silent_address():
     pytest.importorskip("ray")
-    from csc_env.procs import connect_ray
+    from csc_env.runs.procs import connect_ray
 
     # TEST-NET-1 (RFC 5737): routed nowhere, a connection attempt hangs until its timeout
     t0 = time.monotonic()
@@ -242,7 +242,7 @@ def test_connect_ray_times_out_on_a_silent_address():
 
 def test_cli_optimize_ray_unreachable_exits_2(tmp_path):
     pytest.importorskip("ray")
-    r = subprocess.run([sys.executable, "-m", "csc_env.cli", "optimize", "--config", str(TINY), "--executor",
+    r = subprocess.run([sys.executable, "-m", "csc_env.cli.main", "optimize", "--config", str(TINY), "--executor",
                         "ray", "--address", "127.0.0.1:1", "--out", str(tmp_path / "r"), "--no-progress"],
                        cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and "Traceback" not in r.stderr
@@ -364,8 +364,8 @@ def test_a_verified_pickle_that_fails_validation_falls_back(tmp_path):
 
 def test_a_kill_between_the_checkpoint_writes_always_leaves_a_good_pair(tmp_path, monkeypatch):
     """Abort save_checkpoint after each of its writes in turn: load_checkpoint still succeeds."""
-    import csc_env.checkpoint as ck
-    import csc_env.io as cio
+    import csc_env.optimize.checkpoint as ck
+    import csc_env.runs.files as cio
 
     for stop_after in range(1, 4):  # the writes: prev sidecar, new pickle, new sidecar
         folder = tmp_path / f"k{stop_after}"
@@ -430,14 +430,14 @@ def test_damaged_checkpoint_falls_back_and_gives_the_uninterrupted_front(tmp_pat
 
 
 def test_resume_with_both_checkpoints_damaged_exits_2(tmp_path):
-    from csc_env.cli import main
+    from csc_env.cli.main import main
     from csc_env.optimize.run import optimize
 
     out = tmp_path / "r"
     optimize(load_config(TINY), out, executor="serial", progress=False, log=lambda s: None)
     (out / "checkpoint.pkl").write_bytes(b"")
     (out / "checkpoint.prev.pkl").write_bytes(b"\x80\x04garbage")
-    r = subprocess.run([sys.executable, "-m", "csc_env.cli", "optimize", "--resume", str(out), "--no-progress",
+    r = subprocess.run([sys.executable, "-m", "csc_env.cli.main", "optimize", "--resume", str(out), "--no-progress",
                         "--executor", "serial"], cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and "Traceback" not in r.stderr
     lines = r.stderr.strip().splitlines()
@@ -473,7 +473,7 @@ def test_second_csc_optimize_into_the_same_folder_fails_at_once(tmp_path):
     while time.time() < deadline and (read_status(out) or {}).get("state") != "running":
         time.sleep(0.02)
     holder = json.loads((out / "lock.json").read_text())
-    second = subprocess.run([sys.executable, "-m", "csc_env.cli", "optimize", "--config", str(TINY), "--out",
+    second = subprocess.run([sys.executable, "-m", "csc_env.cli.main", "optimize", "--config", str(TINY), "--out",
                              str(out), "--executor", "serial", "--no-progress", "--seed", "2"],
                             cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=120)
     assert second.returncode == 2 and "Traceback" not in second.stderr
@@ -502,7 +502,7 @@ def test_killed_extension_leaves_no_stale_finals_and_report_refuses(tmp_path):
     assert load_config(out / "config.yaml").optimizer.generations == 8
     with pytest.raises(ConfigError, match="the run was killed while running"):
         open_finished_run(out)
-    r = subprocess.run([sys.executable, "-m", "csc_env.cli", "report", str(out)], cwd=ROOT, env=ENV,
+    r = subprocess.run([sys.executable, "-m", "csc_env.cli.main", "report", str(out)], cwd=ROOT, env=ENV,
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
@@ -549,14 +549,14 @@ def test_killing_csc_compare_with_workers_leaves_no_process_and_a_true_status(tm
         assert err.strip().splitlines()[-1] == "csc compare: interrupted"
         assert read_status(out)["state"] == "interrupted"
     # the folder is reusable by a new compare, which replaces the remains
-    from csc_env.cli import main
+    from csc_env.cli.main import main
 
     assert main([*COMPARE[:4], "1", *COMPARE[5:], "--out", str(out)]) == 0
     assert open_finished_run(out, kind="compare").status["state"] == "finished"
 
 
 def test_compare_with_1000_workers_starts_no_more_than_the_cap(tmp_path):
-    from csc_env.procs import usable_cpus
+    from csc_env.runs.procs import usable_cpus
 
     out = tmp_path / "cmp"
     proc = _csc(*COMPARE[:4], "2", *COMPARE[5:], "--workers", "1000", "--out", str(out))
@@ -575,7 +575,7 @@ def test_second_compare_into_a_live_folder_fails_at_once_naming_the_holder(tmp_p
     deadline = time.time() + 120
     while time.time() < deadline and (read_status(out) or {}).get("state") != "running":
         time.sleep(0.05)
-    r = subprocess.run([sys.executable, "-m", "csc_env.cli", *COMPARE, "--out", str(out)], cwd=ROOT,
+    r = subprocess.run([sys.executable, "-m", "csc_env.cli.main", *COMPARE, "--out", str(out)], cwd=ROOT,
                        env=ENV, capture_output=True, text=True, timeout=120)
     first.kill()
     first.communicate(timeout=60)

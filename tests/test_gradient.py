@@ -11,11 +11,11 @@ import math
 import numpy as np
 import pytest
 
-from baselines import make_policy
-from baselines.gradient import GradientPolicy, exact_turn_rate, gradient_turn_rate
+from csc_baselines import make_policy
+from csc_baselines.gradient import GradientPolicy, exact_turn_rate, gradient_turn_rate
 from csc_env.config import load_config
 from csc_env.core import Simulation
-from csc_env.mission import run_missions
+from csc_env.experiment.missions import run_missions
 
 UMAX = 0.3
 

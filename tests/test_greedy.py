@@ -10,12 +10,12 @@ import math
 import numpy as np
 import pytest
 
-from baselines import POLICY_NAMES, make_policy
-from baselines import _greedy_kernels as kern
-from baselines.greedy import GreedyPolicy, candidate_plans, candidate_turn_rates
+from csc_baselines import POLICY_NAMES, make_policy
+from csc_baselines import _greedy_kernels as kern
+from csc_baselines.greedy import GreedyPolicy, candidate_plans, candidate_turn_rates
 from csc_env.config import load_config
 from csc_env.core import Simulation
-from csc_env.mission import run_missions
+from csc_env.experiment.missions import run_missions
 
 from reference_greedy import (ReferenceGreedyPolicy, expected_uncertainty,
                               expected_uncertainty_cells, greedy_reference)

@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 import torch
 
-from baselines import make_policy
+from csc_baselines import make_policy
 from csc_env.config import ConfigError, load_config
 from csc_env.core import STREAM_SEED_FLOOR, Simulation, episode_seeds
-from csc_env.mission import observation_builder_for
-from train.imitation import BCArgs, action_targets, collect, fit_actor, new_model, train_bc
-from train.config import load_train_config
-from train.sb3_policy import SB3Policy
+from csc_env.envs.observation import observation_builder_for
+from csc_train.bc.imitation import BCArgs, action_targets, collect, fit_actor, new_model, train_bc
+from csc_train.config import load_train_config
+from csc_train.sb3.policy import SB3Policy
 
 
 @pytest.fixture(scope="module")
@@ -75,7 +75,7 @@ def test_checkpoint_flies_as_ppo_policy_and_records_observation(tiny_run):
     cfg = load_config("configs/small.yaml")
     pol = make_policy(f"ppo:{out}", cfg)
     assert pol.observation == {"obs_window": 11, "obs_coarse": 8}  # from ppo_small.yaml
-    from csc_env.mission import run_missions
+    from csc_env.experiment.missions import run_missions
 
     res = run_missions(cfg, pol, world_seeds=[0], record_paths=False)
     assert 0.0 < res.metrics[0].f2 < 1.0
@@ -92,7 +92,7 @@ def test_checkpoint_flies_as_ppo_policy_and_records_observation(tiny_run):
 def test_ppo_fine_tunes_the_checkpoint(tiny_run):
     from stable_baselines3 import PPO
 
-    from train.ppo import make_vec_env
+    from csc_train.sb3.ppo import make_vec_env
 
     _, _, out = tiny_run
     tc = load_train_config("configs/ppo_small.yaml", overrides={"n_copies": 2,
@@ -144,7 +144,7 @@ def test_discrete_head_learns_a_rule_and_flies(tmp_path):
                     progress=False, env_overrides={"env.action_mode": "discrete"}))
     cfg = load_config("configs/small.yaml")
     pol = make_policy(f"ppo:{out}", cfg)
-    from csc_env.mission import run_missions
+    from csc_env.experiment.missions import run_missions
 
     assert 0.0 < run_missions(cfg, pol, world_seeds=[0], record_paths=False).metrics[0].f2 < 1.0
 
@@ -152,7 +152,7 @@ def test_discrete_head_learns_a_rule_and_flies(tmp_path):
 def test_planner_teacher_labels_are_its_own_actions():
     # the planner keeps plans between steps; flown by collect it labels every step with the turn
     # rate it flies when it flies the mission itself (mission runner, SimView)
-    from csc_env.mission import run_missions
+    from csc_env.experiment.missions import run_missions
 
     cfg = load_config("configs/small.yaml", overrides={"mission.duration_s": 8.0})
     seeds = [episode_seeds(1, e) for e in range(2)]

@@ -14,8 +14,8 @@ from pathlib import Path
 
 import pytest
 
-from csc_env import presets
-from csc_env.cli import main
+from csc_env.config import presets
+from csc_env.cli.main import main
 from csc_env.config import ConfigError, config_to_dict, load_config
 from csc_env.extras import MissingExtraError, require
 
@@ -95,10 +95,10 @@ def test_ray_sessions_go_to_pytests_temp_dir(tmp_path_factory):
 # --- configs and checkpoints by name ---------------------------------------------------------
 
 def test_one_source_of_truth_for_the_presets():
-    """``csc_env/configs`` is the repository's ``configs/`` itself (a symlink), not a copy."""
-    link = ROOT / "csc_env" / "configs"
+    """``csc_env/config/shipped`` is the repository's ``configs/`` itself (a symlink), not a copy."""
+    link = ROOT / "csc_env" / "config" / "shipped"
     if (ROOT / ".git").exists():  # a checkout: the link itself
-        assert link.is_symlink() and os.readlink(link) == "../configs"
+        assert link.is_symlink() and os.readlink(link) == "../../configs"
         assert presets.presets_dir().resolve() == CONFIGS.resolve()
     else:  # an unpacked sdist: the build's copies, identical to configs/
         for p in CONFIGS.glob("*.yaml"):
@@ -142,7 +142,7 @@ def test_unknown_config_lists_the_presets(tmp_path, monkeypatch):
 
 
 def test_training_config_by_name(tmp_path, monkeypatch):
-    from train.config import load_train_config
+    from csc_train.config import load_train_config
 
     monkeypatch.chdir(tmp_path)
     tc = load_train_config("ppo_small")
@@ -151,16 +151,18 @@ def test_training_config_by_name(tmp_path, monkeypatch):
 
 
 def test_shipped_checkpoint_by_name(tmp_path, monkeypatch):
+    from csc_train import shipped
+
     ckpt = ROOT / "train" / "checkpoints" / "ppo_small.zip"
-    assert presets.shipped_checkpoint("ppo_small").samefile(ckpt)
-    assert presets.shipped_checkpoint("ppo_small.zip").samefile(ckpt)
-    assert "ppo_small" in presets.checkpoint_names()
+    assert shipped.shipped_checkpoint("ppo_small").samefile(ckpt)
+    assert shipped.shipped_checkpoint("ppo_small.zip").samefile(ckpt)
+    assert "ppo_small" in shipped.checkpoint_names()
     with pytest.raises(ConfigError, match="no shipped checkpoint 'nope'; shipped: .*ppo_small"):
-        presets.shipped_checkpoint("nope")
+        shipped.shipped_checkpoint("nope")
     monkeypatch.chdir(tmp_path)
     for spelling in ("ppo_small", "ppo_small.zip", "train/checkpoints/ppo_small.zip"):
-        assert presets.resolve_checkpoint(spelling).samefile(ckpt)
-    assert presets.resolve_checkpoint("runs/x/best.zip") == Path("runs/x/best.zip")  # left to the loader
+        assert shipped.resolve_checkpoint(spelling).samefile(ckpt)
+    assert shipped.resolve_checkpoint("runs/x/best.zip") == Path("runs/x/best.zip")  # left to the loader
 
 
 # --- packaging: wheel and sdist, installed outside the checkout --------------------------------
@@ -203,13 +205,15 @@ def test_wheel_and_sdist_install_and_run_outside_the_checkout(tmp_path):
     (sdist,) = dist.glob("*.tar.gz")
 
     names = set(zipfile.ZipFile(whl).namelist())
-    presets_in = {n for n in names if n.startswith("csc_env/configs/") and n.endswith(".yaml")}
-    assert presets_in == {f"csc_env/configs/{p.name}" for p in CONFIGS.glob("*.yaml")}
-    assert "train/checkpoints/ppo_small.zip" in names
+    presets_in = {n for n in names if n.startswith("csc_env/config/shipped/") and n.endswith(".yaml")}
+    assert presets_in == {f"csc_env/config/shipped/{p.name}" for p in CONFIGS.glob("*.yaml")}
+    assert "csc_train/checkpoints/ppo_small.zip" in names
+    # the folders baselines/ and train/ install under their import names only
+    assert not {n for n in names if n.startswith(("baselines/", "train/"))}
     with tarfile.open(sdist) as tf:
         members = {m.name.split("/", 1)[1]: m for m in tf.getmembers() if "/" in m.name}
     for p in CONFIGS.glob("*.yaml"):
-        assert members[f"configs/{p.name}"].isfile() and members[f"csc_env/configs/{p.name}"].isfile()
+        assert members[f"configs/{p.name}"].isfile() and members[f"csc_env/config/shipped/{p.name}"].isfile()
     for rel in ("docs/model.md", "train/checkpoints/ppo_small.zip", "README.md", "pyproject.toml"):
         assert members[rel].isfile(), rel
 
@@ -218,8 +222,10 @@ def test_wheel_and_sdist_install_and_run_outside_the_checkout(tmp_path):
     py = env_dir / "bin" / "python"
     site_dir = Path(subprocess.run([str(py), "-c", "import sysconfig; print(sysconfig.get_path('purelib'))"],
                                    check=True, capture_output=True, text=True).stdout.strip())
-    deps = [p for p in sys.path if p.endswith(("site-packages", "dist-packages"))
-            and Path(p).is_dir() and not Path(p).resolve().is_relative_to(ROOT)]
+    # every site-packages folder of this interpreter, wherever it lives (a venv inside the
+    # checkout, .venv, included); none holds the checkout's code: an editable install is a
+    # finder that only its own .pth file activates, and .pth files in these folders are not run
+    deps = [p for p in sys.path if p.endswith(("site-packages", "dist-packages")) and Path(p).is_dir()]
     (site_dir / "_csc_test_deps.pth").write_text("\n".join(deps) + "\n")
     subprocess.run([sys.executable, "-m", "pip", "--python", str(py), "install", "--no-deps",
                     "--no-index", "-q", str(whl)], check=True, capture_output=True, text=True)
@@ -228,9 +234,9 @@ def test_wheel_and_sdist_install_and_run_outside_the_checkout(tmp_path):
     work.mkdir()
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
     env["PATH"] = f"{env_dir / 'bin'}{os.pathsep}{env.get('PATH', '')}"
-    where = subprocess.run([str(py), "-c", "import csc_env, baselines, train, csc_env.presets as p; "
-                            "print(csc_env.__file__); print(baselines.__file__); print(train.__file__); "
-                            "print(p.resolve_config('paper')); print(p.shipped_checkpoint('ppo_small')); "
+    where = subprocess.run([str(py), "-c", "import csc_env, csc_baselines, csc_train, csc_env.config.presets as p, csc_train.shipped as s; "
+                            "print(csc_env.__file__); print(csc_baselines.__file__); print(csc_train.__file__); "
+                            "print(p.resolve_config('paper')); print(s.shipped_checkpoint('ppo_small')); "
                             "c = csc_env.load_config('small'); "  # base: paper.yaml, inside the wheel
                             "assert (c.region.width_m, c.uav.fov_half_angle_rad) == (2000.0, 0.4), c"],
                            cwd=work, env=env, check=True, capture_output=True, text=True).stdout.split()

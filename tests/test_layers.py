@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from csc_env.cli import build_parser, main, subcommand_parsers
+from csc_env.cli.main import build_parser, main, subcommand_parsers
 from csc_env.config import ConfigError, load_config
 from csc_env.core import Simulation
 from csc_env.policy import SimView, make_policy, policy_names
@@ -45,12 +45,12 @@ def test_packages_import_downward_only(pkg, forbidden):
 
 
 def test_importing_the_lower_layers_loads_no_higher_one():
-    code = ("import sys, csc_env, csc_env.mission, csc_env.experiment, csc_env.policy, "
-            "csc_env.commands, csc_env.cli, csc_env.optimize.run, csc_env.optimize.report\n"
+    code = ("import sys, csc_env, csc_env.experiment.missions, csc_env.experiment.runner, csc_env.policy, "
+            "csc_env.cli.experiments, csc_env.cli.main, csc_env.optimize.run, csc_env.optimize.report\n"
             "a = sorted(m for m in ('baselines', 'train', 'torch', 'stable_baselines3') if m in sys.modules)\n"
-            "import baselines, baselines.gradient, baselines.lawnmower, baselines.random_policy\n"
+            "import baselines, csc_baselines.gradient, csc_baselines.lawnmower, csc_baselines.random_policy\n"
             "b = sorted(m for m in ('train', 'torch', 'stable_baselines3') if m in sys.modules)\n"
-            "import train.registry, train.cli\n"
+            "import csc_train.registry, csc_train.cli\n"
             "c = sorted(m for m in ('torch', 'stable_baselines3') if m in sys.modules)\n"
             "print(a, b, c)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT,
@@ -89,7 +89,7 @@ def test_learned_policy_without_torch_names_the_extra(monkeypatch):
 def test_a_provider_that_cannot_load_fails_loudly(monkeypatch, capsys):
     import importlib.metadata as md
 
-    import csc_env.cli as cli
+    import csc_env.cli.main as cli
 
     class Broken:
         name, value = "broken", "no_such_module:register"
@@ -159,7 +159,7 @@ def test_policy_cannot_reach_the_targets():
 
 
 def test_run_missions_hands_policies_the_view():
-    from csc_env.mission import run_missions
+    from csc_env.experiment.missions import run_missions
     from csc_env.policy import Policy
 
     seen = []

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import yaml
 
-from csc_env.cli import main
+from csc_env.cli.main import main
 from csc_env.config import ConfigError, load_config
 from csc_env.policy import make_policy
 
@@ -49,7 +49,7 @@ def test_csc_train_bc_end_to_end(tmp_path, capsys):
     saved = yaml.safe_load((run / "config.yaml").read_text())
     assert saved["bc"]["algo"] == "bc" and saved["bc"]["episodes"] == 2
     # the student flies the evaluation worlds with the f2 its last row recorded
-    from csc_env.mission import run_missions
+    from csc_env.experiment.missions import run_missions
 
     pol = make_policy(f"ppo:{run / 'final.zip'}", load_config(
         str(ROOT / "configs" / "small.yaml"), overrides={"mission.duration_s": 10.0}))
@@ -85,7 +85,7 @@ def test_algo_flag_and_yaml_must_agree(tmp_path, capsys):
     ({"data_configs": ["no_such.yaml"]}, "data_configs[0]"),
 ])
 def test_bad_bc_config_is_one_line_naming_the_field(tmp_path, extra, field):
-    from train.imitation import load_bc_config
+    from csc_train.bc.config import load_bc_config
 
     with pytest.raises(ConfigError) as err:
         load_bc_config(_tiny_yaml(tmp_path, **extra))
@@ -94,7 +94,8 @@ def test_bad_bc_config_is_one_line_naming_the_field(tmp_path, extra, field):
 
 
 def test_shipped_bc_configs_load():
-    from train.imitation import bc_args, load_bc_config
+    from csc_train.bc.config import load_bc_config
+    from csc_train.bc.imitation import bc_args
 
     for name in ("bc_small", "bc_paper"):
         bc = load_bc_config(str(ROOT / "configs" / f"{name}.yaml"))
@@ -112,7 +113,7 @@ def test_shipped_bc_configs_load():
 
 
 def test_learned_resolves_by_region_grid_and_altitude():
-    from train.registry import learned_checkpoint
+    from csc_train.registry import learned_checkpoint
 
     paper = load_config(str(ROOT / "configs" / "paper.yaml"))
     small = load_config(str(ROOT / "configs" / "small.yaml"))
@@ -124,7 +125,7 @@ def test_learned_resolves_by_region_grid_and_altitude():
                               "fusion.mode": "sum"})
     assert learned_checkpoint(varied) == "learned_paper"
     # the paper NSGA-II preset's base is the paper's world
-    from csc_env.presets import resolve_config
+    from csc_env.config.presets import resolve_config
 
     assert learned_checkpoint(load_config(resolve_config("paper_nsga2"))) == "learned_paper"
 
@@ -151,8 +152,8 @@ def test_learned_cli_error_exit_status_2(capsys):
 
 @pytest.mark.parametrize("preset, window", [("small", 21), ("paper", 21)])
 def test_learned_flies_the_shipped_checkpoint(preset, window):
-    from csc_env.presets import shipped_checkpoint
-    from train.sb3_policy import SB3Policy
+    from csc_train.shipped import shipped_checkpoint
+    from csc_train.sb3.policy import SB3Policy
 
     cfg = load_config(str(ROOT / "configs" / f"{preset}.yaml"))
     pol = make_policy("learned", cfg)
@@ -181,9 +182,9 @@ def test_same_bc_config_and_seed_give_the_same_policy(tmp_path):
 
 
 def test_bc_set_into_a_value_is_one_line():
-    # the bc config reads its YAML and --set overrides through train.config.config_tree, as the
+    # the bc config reads its YAML and --set overrides through csc_train.config.config_tree, as the
     # training config does: a dotted path into a value is a one-line error, not a traceback
-    from train.imitation import load_bc_config
+    from csc_train.bc.config import load_bc_config
 
     with pytest.raises(ConfigError, match=r"--set seed\.x: 'seed' is a value, not a section of the bc config"):
         load_bc_config(str(ROOT / "configs" / "bc_small.yaml"), overrides={"seed.x": 1})

@@ -14,12 +14,13 @@ pytest.importorskip("benchmarl", reason="needs the [marl] extra")
 import torch  # noqa: E402
 
 import csc_env  # noqa: E402
-from baselines import make_policy  # noqa: E402
-from csc_env.cli import main  # noqa: E402
+from csc_baselines import make_policy  # noqa: E402
+from csc_env.cli.main import main  # noqa: E402
 from csc_env.config import ConfigError, load_config  # noqa: E402
-from csc_env.mission import run_missions  # noqa: E402
+from csc_env.experiment.missions import run_missions  # noqa: E402
 from tiny_marl import tiny_benchmarl_config  # noqa: E402
-from train.benchmarl_run import BenchMARLArgs, BenchMARLPolicy, latest_checkpoint, load_benchmarl_config  # noqa: E402
+from csc_train.marl.benchmarl_run import BenchMARLArgs, load_benchmarl_config  # noqa: E402
+from csc_train.marl.policy import BenchMARLPolicy, latest_checkpoint  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = ROOT / "configs" / "small.yaml"
@@ -119,7 +120,7 @@ def test_benchmarl_config_errors_name_the_field(tmp_path):
     d["env_config"] = str(SMALL)
     d["experiment"]["no_such_field"] = 1
     bad.write_text(yaml.safe_dump(d))
-    from train.benchmarl_run import build_experiment
+    from csc_train.marl.benchmarl_run import build_experiment
 
     with pytest.raises(ConfigError, match="experiment.no_such_field: unknown field"):
         build_experiment(BenchMARLArgs(config=str(bad), runs_dir=str(tmp_path)))
@@ -237,7 +238,7 @@ def test_benchmarl_held_out_learning_curve(tmp_path, capsys):
     d["eval"] = {"worlds": 2}
     d["experiment"]["evaluation"] = False
     cfg_path.write_text(yaml.safe_dump(d))
-    from train.benchmarl_run import build_experiment
+    from csc_train.marl.benchmarl_run import build_experiment
 
     with pytest.raises(ConfigError, match="eval.worlds > 0 needs experiment.evaluation"):
         build_experiment(BenchMARLArgs(config=str(cfg_path), runs_dir=str(tmp_path / "r2")))

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from csc_env.cli import main
+from csc_env.cli.main import main
 from csc_env import extras
 
 ROOT = Path(__file__).resolve().parents[1]

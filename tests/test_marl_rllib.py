@@ -13,12 +13,12 @@ pytest.importorskip("ray.rllib", reason="needs the [rllib] extra")
 import torch  # noqa: E402
 
 import csc_env  # noqa: E402
-from baselines import make_policy  # noqa: E402
-from csc_env.cli import main  # noqa: E402
+from csc_baselines import make_policy  # noqa: E402
+from csc_env.cli.main import main  # noqa: E402
 from csc_env.config import ConfigError, load_config  # noqa: E402
-from csc_env.mission import run_missions  # noqa: E402
+from csc_env.experiment.missions import run_missions  # noqa: E402
 from tiny_marl import tiny_rllib_config  # noqa: E402
-from train.rllib_run import RLlibArgs, RLlibPolicy, load_rllib_config, train_rllib  # noqa: E402
+from csc_train.rllib.rllib_run import RLlibArgs, RLlibPolicy, load_rllib_config, train_rllib  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = ROOT / "configs" / "small.yaml"

@@ -15,9 +15,9 @@ from torchrl.envs.utils import check_env_specs  # noqa: E402
 
 import csc_env  # noqa: E402
 from csc_env.core import episode_seeds  # noqa: E402
-from csc_env.csc_v0 import INFO_KEYS  # noqa: E402
+from csc_env.envs.csc_v0 import INFO_KEYS  # noqa: E402
 from test_env_api import IDS, MATRIX, SMALL  # noqa: E402
-from train.torchrl_env import CSCTorchRLEnv  # noqa: E402
+from csc_train.marl.torchrl_env import CSCTorchRLEnv  # noqa: E402
 
 
 @pytest.fixture(autouse=True)
@@ -128,3 +128,33 @@ def test_batched_env_rejects_bad_input():
     from tensordict import TensorDict
     with pytest.raises(RuntimeError, match="partial '_reset'"):
         env.reset(TensorDict({"_reset": torch.tensor([[True], [False]])}, batch_size=(2,)))
+
+
+def test_private_spec_transform_is_pinned():
+    """train/marl/torchrl_env.py uses torchrl's private ``_gym_to_torchrl_spec_transform``: the
+    installed torchrl lies in the range the [marl] extra pins, and the function still turns the
+    env's spaces into the specs the env declares."""
+    import re
+    from pathlib import Path
+
+    import gymnasium
+    import torchrl
+    from torchrl.data import Bounded, Categorical, Unbounded
+    from torchrl.envs.libs.gym import _gym_to_torchrl_spec_transform
+
+    tomllib = pytest.importorskip("tomllib")
+    root = Path(__file__).resolve().parents[1]
+    marl = tomllib.loads((root / "pyproject.toml").read_text())["project"]["optional-dependencies"]["marl"]
+    (pin,) = [r for r in marl if r.startswith("torchrl")]
+    lo, hi = re.fullmatch(r"torchrl>=([\d.]+),<([\d.]+)", pin).groups()
+    version = tuple(int(v) for v in torchrl.__version__.split("+")[0].split(".")[:2])
+    assert tuple(map(int, lo.split("."))) <= version < tuple(map(int, hi.split(".")))
+    box = _gym_to_torchrl_spec_transform(gymnasium.spaces.Box(-1.0, 1.0, (3,), np.float32),
+                                         remap_state_to_observation=False)
+    assert isinstance(box, Bounded) and box.shape == (3,) and box.dtype == torch.float32
+    free = _gym_to_torchrl_spec_transform(gymnasium.spaces.Box(-np.inf, np.inf, (4,), np.float32),
+                                          remap_state_to_observation=False)
+    assert isinstance(free, Unbounded) and free.shape == (4,)
+    cat = _gym_to_torchrl_spec_transform(gymnasium.spaces.Discrete(5), remap_state_to_observation=False,
+                                         categorical_action_encoding=True)
+    assert isinstance(cat, Categorical) and cat.n == 5

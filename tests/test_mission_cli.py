@@ -6,12 +6,12 @@ import json
 import numpy as np
 import pytest
 
-from baselines import make_policy
-from csc_env.experiment import summarise
-from csc_env.paper import PAPER_F2, is_table4_point
-from csc_env.cli import main
+from csc_baselines import make_policy
+from csc_env.experiment.runner import summarise
+from csc_env.config.paper import PAPER_F2, is_table4_point
+from csc_env.cli.main import main
 from csc_env.config import load_config
-from csc_env.mission import run_missions
+from csc_env.experiment.missions import run_missions
 
 SMALL = "configs/small.yaml"
 
@@ -156,7 +156,7 @@ def test_table4_point_detection():
 
 def test_write_mission_figures_public_api(tmp_path):
     # the NSGA-II report calls it; per-agent maps (fusion none) and no recorded paths must work
-    from csc_env.plots import write_mission_figures
+    from csc_env.experiment.plots import write_mission_figures
 
     cfg = load_config(SMALL, overrides={"fusion.mode": "none"})
     res = run_missions(cfg, make_policy("gradient", cfg), world_seeds=[1, 2], record_paths=False)

@@ -25,7 +25,7 @@ def cfg():
 
 @pytest.fixture(scope="module")
 def policy(cfg):
-    from baselines import make_policy
+    from csc_baselines import make_policy
 
     return make_policy("gradient", cfg)
 
@@ -88,7 +88,7 @@ def test_seeds_are_common_and_disjoint(cfg):
 
 def test_objectives_are_means_over_seeds_of_single_missions(cfg, policy):
     """F = [f1, -mean f2], G = [mean g1, mean g2], against missions flown one world at a time."""
-    from csc_env.mission import run_missions
+    from csc_env.experiment.missions import run_missions
     from csc_env.optimize.executors import SerialExecutor
 
     x = np.array([20, 14, 1, 3, 2, 4, 33.3, 22.2])
@@ -170,7 +170,7 @@ def test_bad_policy_and_out_dir_rejected_before_missions(cfg, tmp_path, serial_r
     (["--set", "optimizer.population"], "expected KEY=VALUE"),
 ])
 def test_cli_reports_bad_input(tmp_path, capsys, extra, words):
-    from csc_env.cli import main
+    from csc_env.cli.main import main
 
     rc = main(["optimize", "--config", str(TINY), "--out", str(tmp_path / "o"), "--no-progress"] + extra)
     assert rc == 2
@@ -179,7 +179,7 @@ def test_cli_reports_bad_input(tmp_path, capsys, extra, words):
 
 
 def test_cli_resume_keeps_the_run_settings(serial_run, capsys):
-    from csc_env.cli import main
+    from csc_env.cli.main import main
 
     assert main(["optimize", "--resume", str(serial_run[0]), "--population", "10"]) == 2
     assert "--resume keeps the run's own settings" in capsys.readouterr().err
@@ -213,7 +213,7 @@ def test_run_outputs_are_consistent(serial_run, cfg):
 
 
 def test_reference_point_is_flown_in_the_same_model(serial_run, cfg, policy):
-    from csc_env.mission import run_missions
+    from csc_env.experiment.missions import run_missions
 
     ref = serial_run[1]["reference"]
     for key, seeds in (("search", [0, 1]), ("reeval", [2, 3, 4, 5])):
@@ -226,7 +226,7 @@ def test_reevaluation_matches_independent_missions(serial_run, cfg, policy):
     pts = json.loads((out / "pareto.json").read_text())["points"]
     p = pts[0]
     x = [p[n] for n in ("n_cX", "n_cY", "N_S1", "N_S2", "N_S3", "N_S4", "psi0_deg", "v_m_s")]
-    from csc_env.mission import run_missions
+    from csc_env.experiment.missions import run_missions
 
     f2 = [run_missions(cfg, policy, design=validate_design_vector(x, cfg), world_seeds=[s],
                        record_paths=False).metrics[0].f2 for s in (2, 3, 4, 5)]
@@ -316,7 +316,7 @@ def test_sigkill_then_resume_gives_the_uninterrupted_front(tmp_path):
     optimize(cfg, tmp_path / "whole", executor="serial", progress=False, log=lambda s: None)
 
     out = tmp_path / "killed"
-    cmd = [sys.executable, "-m", "csc_env.cli", "optimize", "--config", str(TINY), "--out", str(out),
+    cmd = [sys.executable, "-m", "csc_env.cli.main", "optimize", "--config", str(TINY), "--out", str(out),
            "--executor", "serial", "--no-progress"] + [a for s in sets for a in ("--set", s)]
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
@@ -334,7 +334,7 @@ def test_sigkill_then_resume_gives_the_uninterrupted_front(tmp_path):
     assert not (out / "summary.json").exists() and not (out / "pareto.json").exists()
     _parse_all(out)  # every result file is whole
 
-    from csc_env.cli import main
+    from csc_env.cli.main import main
 
     assert main(["optimize", "--resume", str(out), "--executor", "serial", "--no-progress"]) == 0
     assert _parse_all(out) == []  # and no temporaries left behind
@@ -362,8 +362,8 @@ def test_pick_point_by_agent_budget():
 
 
 def test_report_flies_the_point_segregated_and_not(serial_run, cfg, policy, tmp_path):
-    from csc_env.cli import main
-    from csc_env.mission import run_missions
+    from csc_env.cli.main import main
+    from csc_env.experiment.missions import run_missions
 
     run, _ = serial_run
     pts = json.loads((run / "pareto.json").read_text())["points"]
@@ -406,9 +406,9 @@ def test_no_feasible_design_gives_an_empty_front(cfg, tmp_path):
 @pytest.mark.slow
 def test_paper_scale_executors_agree_and_table4_reference(tmp_path):
     """Paper region (200 x 200 cells): serial and 2 processes agree; Table 4 flown as in run_missions."""
-    from baselines import make_policy
-    from csc_env.mission import run_missions
-    from csc_env.optimize.problem import TABLE4_DESIGN
+    from csc_baselines import make_policy
+    from csc_env.experiment.missions import run_missions
+    from csc_env.config.paper import TABLE4_DESIGN
     from csc_env.optimize.run import optimize
 
     cfg = load_config(ROOT / "configs" / "paper_nsga2.yaml",
@@ -468,8 +468,8 @@ def test_learned_policy_is_an_inner_controller_through_the_pool(cfg):
     thread, as in the workers, so the forward passes round alike)."""
     import torch
 
-    from baselines import make_policy
-    from csc_env.mission import run_missions
+    from csc_baselines import make_policy
+    from csc_env.experiment.missions import run_missions
     from csc_env.optimize.executors import ProcessExecutor
 
     spec = f"ppo:{ROOT / 'train' / 'checkpoints' / 'ppo_small.zip'}"

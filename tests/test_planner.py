@@ -10,13 +10,13 @@ import math
 import numpy as np
 import pytest
 
-from baselines import make_policy
-from baselines import _planner_kernels as kern
-from baselines.greedy import candidate_plans, candidate_turn_rates, look_scale
-from baselines.planner import PlannerPolicy
+from csc_baselines import make_policy
+from csc_baselines import _planner_kernels as kern
+from csc_baselines.greedy import candidate_plans, candidate_turn_rates, look_scale
+from csc_baselines.planner import PlannerPolicy
 from csc_env.config import load_config
 from csc_env.core import Simulation
-from csc_env.mission import run_missions
+from csc_env.experiment.missions import run_missions
 
 from reference_planner import (ReferencePlannerPolicy, improve_reference, rollout_reference,
                                score_of, team_counts)

@@ -13,7 +13,7 @@ if not hasattr(pettingzoo, "make"):
     pytest.skip("this PettingZoo has no registry (needs 1.27)", allow_module_level=True)
 
 import csc_env  # noqa: E402  (registers csc/csc-v0)
-from csc_env import csc_v0  # noqa: E402
+from csc_env.envs import csc_v0  # noqa: E402
 
 
 def test_import_registers_both_kinds():
@@ -22,8 +22,8 @@ def test_import_registers_both_kinds():
     assert "csc/csc-v0" in pettingzoo.aec_registry
     spec = pettingzoo.spec("parallel", "csc/csc-v0")
     assert (spec.namespace, spec.name, spec.version) == ("csc", "csc", 0)
-    assert spec.entry_point == "csc_env.csc_v0:parallel_env"
-    assert pettingzoo.spec("aec", "csc/csc-v0").entry_point == "csc_env.csc_v0:env"
+    assert spec.entry_point == "csc_env.envs.csc_v0:parallel_env"
+    assert pettingzoo.spec("aec", "csc/csc-v0").entry_point == "csc_env.envs.csc_v0:env"
 
 
 def test_make_parallel_is_the_env_of_parallel_env():

@@ -49,7 +49,7 @@ def test_table_pools_seeds_and_orders_rows(tmp_path):
 def test_ppo_paper_config_trains_end_to_end(tmp_path):
     # one rollout of configs/ppo_paper.yaml: 4 copies x 54 UAVs x 120 steps = 25 920 agent-steps
     pytest.importorskip("stable_baselines3")
-    from csc_env.cli import main
+    from csc_env.cli.main import main
 
     run = tmp_path / "r"
     assert main(["train", "--config", str(ROOT / "configs" / "ppo_paper.yaml"),

@@ -1,4 +1,4 @@
-"""Run folders are owned (csc_env.runs): the lock with real processes, status, manifest, resume."""
+"""Run folders are owned (csc_env.runs.folders): the lock with real processes, status, manifest, resume."""
 
 from __future__ import annotations
 
@@ -14,14 +14,14 @@ from pathlib import Path
 import pytest
 
 from csc_env.config import ConfigError
-from csc_env.runs import (LOCK_FILE, MANIFEST_FILE, STATUS_FILE, RunFolder, RunLockedError, check_out_dir,
+from csc_env.runs.folders import (LOCK_FILE, MANIFEST_FILE, STATUS_FILE, RunFolder, RunLockedError, check_out_dir,
                           open_finished_run, read_status, sha256_file)
 
 ROOT = Path(__file__).resolve().parents[1]
 
 HOLDER = textwrap.dedent("""
     import sys, time
-    from csc_env.runs import RunFolder
+    from csc_env.runs.folders import RunFolder
     run = RunFolder(sys.argv[1], kind="test", command="holder --out X")
     run.open(fresh=True)
     print("locked", flush=True)
@@ -79,7 +79,7 @@ def test_two_processes_racing_for_one_folder_only_one_wins(tmp_path):
     folder = tmp_path / "race"
     script = textwrap.dedent("""
         import sys, time
-        from csc_env.runs import RunFolder, RunLockedError
+        from csc_env.runs.folders import RunFolder, RunLockedError
         time.sleep(max(0.0, float(sys.argv[2]) - time.time()))
         try:
             RunFolder(sys.argv[1]).open(fresh=True)
@@ -262,7 +262,7 @@ def _csc_run(*argv, cwd):
     root = Path(__file__).resolve().parents[1]
     env = dict(os.environ, PYTHONPATH=str(root) + os.pathsep + os.environ.get("PYTHONPATH", ""),
                OMP_NUM_THREADS="1")
-    return subprocess.run([sys.executable, "-m", "csc_env.cli", *map(str, argv)], cwd=cwd, env=env,
+    return subprocess.run([sys.executable, "-m", "csc_env.cli.main", *map(str, argv)], cwd=cwd, env=env,
                           capture_output=True, text=True, timeout=300)
 
 

@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from csc_env.cli import main
+from csc_env.cli.main import main
 from csc_env.config import load_config
-from csc_env.experiment import Setting, run_experiment
-from csc_env.mission import run_missions
+from csc_env.experiment.runner import Setting, run_experiment
+from csc_env.experiment.missions import run_missions
 from csc_env.policy import make_policy, policy_names
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -22,7 +22,7 @@ def _tiny(tmp_path, **extra):
 
 
 def test_total_steps_round_up_to_whole_rollouts_with_a_note(tmp_path):
-    from train.ppo import Args, train
+    from csc_train.sb3.ppo import Args, train
 
     notes = []
     model = train(Args(config=_tiny(tmp_path), total_steps=500, out=str(tmp_path / "r"),
@@ -35,7 +35,7 @@ def test_total_steps_round_up_to_whole_rollouts_with_a_note(tmp_path):
 
 def test_supersuit_resume_says_it_replays_the_stream(tmp_path):
     pytest.importorskip("supersuit")
-    from train.ppo import Args, train
+    from csc_train.sb3.ppo import Args, train
 
     notes = []
     cfg = _tiny(tmp_path, adapter="supersuit", total_timesteps=320)

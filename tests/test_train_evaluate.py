@@ -9,10 +9,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from baselines import make_policy
+from csc_baselines import make_policy
 from csc_env.config import load_config
-from csc_env.mission import run_missions
-from train.evaluate import evaluate_policies, markdown_table, write_results
+from csc_env.experiment.missions import run_missions
+from functools import partial
+
+from csc_env.experiment.runner import EVALUATE_TABLE, evaluate_policies
+from csc_env.experiment.runner import markdown_table as _markdown_table
+from csc_env.experiment.runner import write_evaluation as write_results
+
+markdown_table = partial(_markdown_table, **EVALUATE_TABLE)
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = str(ROOT / "configs" / "small.yaml")
@@ -24,7 +30,7 @@ def untrained_ppo(tmp_path_factory):
     """An untrained (randomly initialised) PPO checkpoint of the right observation size."""
     from stable_baselines3 import PPO
 
-    from train.vec_env import CSCVecEnv
+    from csc_train.sb3.vec_env import CSCVecEnv
 
     path = tmp_path_factory.mktemp("ppo") / "untrained.zip"
     PPO("MlpPolicy", CSCVecEnv(SMALL, n_copies=1, seed=0), n_steps=8, batch_size=8, seed=0,
@@ -35,7 +41,7 @@ def untrained_ppo(tmp_path_factory):
 def test_table_numbers_are_the_missions_numbers(tmp_path, untrained_ppo):
     cfg = load_config(SMALL, overrides={"mission.duration_s": 15.0})
     specs = ["gradient", "random", f"ppo:{untrained_ppo}"]
-    res = evaluate_policies(cfg, specs, worlds=3, first_world_seed=7, progress=False)
+    res = evaluate_policies(cfg, specs, range(7, 10), progress=False)
     assert res["world_seeds"] == [7, 8, 9]
     for spec in specs:
         ref = run_missions(cfg, make_policy(spec, cfg), world_seeds=[7, 8, 9], policy_seed=0,
@@ -64,11 +70,11 @@ def test_table_numbers_are_the_missions_numbers(tmp_path, untrained_ppo):
 def test_bad_evaluate_input():
     cfg = load_config(SMALL)
     with pytest.raises(ValueError, match="2\\*\\*31"):
-        evaluate_policies(cfg, ["gradient"], worlds=2, first_world_seed=2**31 - 1, progress=False)
+        evaluate_policies(cfg, ["gradient"], range(2**31 - 1, 2**31 + 1), progress=False)
     with pytest.raises(ValueError, match="at least one policy"):
-        evaluate_policies(cfg, [" "], worlds=2, progress=False)
+        evaluate_policies(cfg, [" "], range(2), progress=False)
     with pytest.raises(ValueError, match="unknown policy"):
-        evaluate_policies(cfg, ["gradient", "nope"], worlds=2, progress=False)
+        evaluate_policies(cfg, ["gradient", "nope"], range(2), progress=False)
 
 
 def test_ppo_checkpoint_with_wrong_observation_size_is_refused(untrained_ppo):
@@ -82,7 +88,7 @@ def test_ppo_checkpoint_with_wrong_observation_size_is_refused(untrained_ppo):
 
 def test_csc_evaluate_command(tmp_path, untrained_ppo):
     out = subprocess.run(
-        [sys.executable, "-m", "csc_env.cli", "evaluate", "--config", SMALL, "--policies",
+        [sys.executable, "-m", "csc_env.cli.main", "evaluate", "--config", SMALL, "--policies",
          f"ppo:{untrained_ppo},gradient", "--worlds", "2", "--out", str(tmp_path / "e"),
          "--no-progress"], capture_output=True, text=True, cwd=ROOT, timeout=300)
     assert out.returncode == 0, out.stderr

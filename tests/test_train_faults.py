@@ -40,7 +40,7 @@ def _tiny(folder: Path, **extra) -> str:
 
 
 def csc(*argv, cwd=None, timeout=300):
-    return subprocess.run([sys.executable, "-m", "csc_env.cli", *map(str, argv)], cwd=cwd or ROOT,
+    return subprocess.run([sys.executable, "-m", "csc_env.cli.main", *map(str, argv)], cwd=cwd or ROOT,
                           env=ENV, capture_output=True, text=True, timeout=timeout)
 
 
@@ -57,7 +57,7 @@ def one_line_exit_2(r, *words):
 @pytest.fixture(scope="module")
 def finished_run(tmp_path_factory):
     """One finished 320-step run (trained once for the module)."""
-    from train.ppo import Args, train
+    from csc_train.sb3.ppo import Args, train
 
     base = tmp_path_factory.mktemp("train_faults")
     train(Args(config=_tiny(base), out=str(base / "run"), progress=False, log=lambda s: None))
@@ -72,7 +72,7 @@ def run_copy(finished_run, tmp_path):
 
 
 def test_a_finished_run_is_sealed(finished_run):
-    from csc_env.runs import open_finished_run
+    from csc_env.runs.folders import open_finished_run
 
     st = open_finished_run(finished_run, kind="train")
     assert st.status["state"] == "finished" and st.status["timesteps"] == 320
@@ -151,7 +151,7 @@ def test_resume_targets_that_are_not_train_runs(tmp_path):
     (tmp_path / "afile").write_text("x")
     one_line_exit_2(csc("train", "--resume", tmp_path / "afile"), "no run folder")
     # another command's run folder
-    from csc_env.runs import RunFolder
+    from csc_env.runs.folders import RunFolder
 
     with RunFolder(tmp_path / "sim", kind="simulate").open(fresh=True) as run:
         (tmp_path / "sim" / "metrics.json").write_text("{}")
@@ -168,7 +168,7 @@ def test_a_new_run_refuses_a_folder_holding_a_run(run_copy, tmp_path):
 
 def test_train_config_fields_are_strict(tmp_path):
     from csc_env.config import ConfigError
-    from train.config import load_train_config
+    from csc_train.config import load_train_config
 
     for key, value, needle in [("n_copies", True, "must be an integer, not a boolean"),
                                ("ppo.n_steps", 2.5, "must be an integer"),
@@ -183,7 +183,7 @@ def test_train_config_fields_are_strict(tmp_path):
 
 
 def test_resume_of_a_finished_run_extends_it_and_reseals(run_copy):
-    from csc_env.runs import open_finished_run
+    from csc_env.runs.folders import open_finished_run
 
     r = csc("train", "--resume", run_copy, "--total-steps", 640, "--quiet")
     assert r.returncode == 0, r.stderr
@@ -192,7 +192,7 @@ def test_resume_of_a_finished_run_extends_it_and_reseals(run_copy):
 
 
 def test_ppo_checkpoint_of_an_unfinished_run_is_refused(run_copy):
-    from csc_env.runs import RunFolder
+    from csc_env.runs.folders import RunFolder
 
     run = RunFolder(run_copy, kind="train").acquire()
     run.begin_resume(extra_finals=("final.zip",), keep=("config.yaml", "state.json", "best.zip"))
@@ -206,7 +206,7 @@ def test_ppo_checkpoint_of_an_unfinished_run_is_refused(run_copy):
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT, signal.SIGKILL])
 def test_killed_training_is_marked_and_leaves_no_temporary(tmp_path, sig):
     cfg = _tiny(tmp_path, total_timesteps=3_200_000, checkpoint_every_steps=320)
-    p = subprocess.Popen([sys.executable, "-m", "csc_env.cli", "train", "--config", cfg, "--out",
+    p = subprocess.Popen([sys.executable, "-m", "csc_env.cli.main", "train", "--config", cfg, "--out",
                           tmp_path / "run", "--quiet"], cwd=ROOT, env=ENV,
                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 240
@@ -217,13 +217,13 @@ def test_killed_training_is_marked_and_leaves_no_temporary(tmp_path, sig):
     p.send_signal(sig)
     _, err = p.communicate(timeout=60)
     assert "Traceback" not in err, err
-    from csc_env.runs import read_status
+    from csc_env.runs.folders import read_status
 
     st = read_status(tmp_path / "run")
     if sig == signal.SIGKILL:
         assert st["state"] == "running"  # readers see it as killed: nobody holds the lock
         from csc_env.config import ConfigError
-        from csc_env.runs import open_finished_run
+        from csc_env.runs.folders import open_finished_run
 
         with pytest.raises(ConfigError, match="killed while running"):
             open_finished_run(tmp_path / "run")

@@ -12,7 +12,7 @@ import torch
 import yaml
 
 from csc_env.config import ConfigError, load_config
-from train.config import load_train_config
+from csc_train.config import load_train_config
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = str(ROOT / "configs" / "small.yaml")
@@ -56,10 +56,10 @@ def test_shipped_training_config_loads_and_bad_values_name_the_field(tmp_path):
 def test_train_save_load_predict_resume_batched(tmp_path):
     from stable_baselines3 import PPO
 
-    from baselines import make_policy
-    from csc_env.mission import run_missions
-    from train.ppo import Args, train
-    from train.sb3_policy import SB3Policy
+    from csc_baselines import make_policy
+    from csc_env.experiment.missions import run_missions
+    from csc_train.sb3.ppo import Args, train
+    from csc_train.sb3.policy import SB3Policy
 
     cfg_path = _tiny(tmp_path)
     model = train(Args(config=cfg_path, name="r", runs_dir=str(tmp_path), progress=False))
@@ -114,9 +114,9 @@ def test_checkpoint_carries_its_observation_settings(tmp_path):
     11 x 11 observations, identical to flying a config that has obs_window 11 itself."""
     from stable_baselines3 import PPO
 
-    from baselines import make_policy
-    from csc_env.mission import run_missions
-    from train.ppo import Args, train
+    from csc_baselines import make_policy
+    from csc_env.experiment.missions import run_missions
+    from csc_train.sb3.ppo import Args, train
 
     over = {"mission.duration_s": 20.0, "env.obs_window": 11}
     train(Args(config=_tiny(tmp_path, env_overrides=over), name="k11", runs_dir=str(tmp_path),
@@ -141,7 +141,7 @@ def test_checkpoint_carries_its_observation_settings(tmp_path):
 def test_same_seed_same_training_curve_and_weights(tmp_path):
     from stable_baselines3 import PPO
 
-    from train.ppo import Args, train
+    from csc_train.sb3.ppo import Args, train
 
     cfg_path = _tiny(tmp_path, total_timesteps=320)
     for name, seed in (("a", 3), ("b", 3), ("c", 4)):
@@ -160,7 +160,7 @@ def test_same_seed_same_training_curve_and_weights(tmp_path):
 def test_supersuit_path_trains_saves_loads_predicts(tmp_path):
     from stable_baselines3 import PPO
 
-    from train.ppo import Args, train
+    from csc_train.sb3.ppo import Args, train
 
     model = train(Args(config=_tiny(tmp_path), name="ss", runs_dir=str(tmp_path),
                        adapter="supersuit", progress=False))
@@ -175,12 +175,12 @@ def test_supersuit_path_trains_saves_loads_predicts(tmp_path):
 
 
 def test_csc_train_command_subprocess(tmp_path):
-    out = subprocess.run([sys.executable, "-m", "csc_env.cli", "train", "--config", _tiny(tmp_path),
+    out = subprocess.run([sys.executable, "-m", "csc_env.cli.main", "train", "--config", _tiny(tmp_path),
                           "--total-steps", "320", "--name", "cli", "--runs-dir", str(tmp_path),
                           "--no-progress"], capture_output=True, text=True, cwd=ROOT, timeout=300)
     assert out.returncode == 0, out.stderr
     assert "320 agent-steps" in out.stdout and (tmp_path / "cli" / "best.zip").is_file()
-    bad = subprocess.run([sys.executable, "-m", "csc_env.cli", "train", "--config",
+    bad = subprocess.run([sys.executable, "-m", "csc_env.cli.main", "train", "--config",
                           str(tmp_path / "missing.yaml")], capture_output=True, text=True, cwd=ROOT)
     assert bad.returncode == 2 and "not found" in bad.stderr
 
@@ -188,9 +188,9 @@ def test_csc_train_command_subprocess(tmp_path):
 @pytest.mark.slow
 def test_ppo_learns_beyond_random_on_held_out_worlds(tmp_path):
     """About 300k agent-steps (a minute on one core) lift f2 above the random policy's."""
-    from baselines import make_policy
-    from csc_env.mission import run_missions
-    from train.ppo import Args, train
+    from csc_baselines import make_policy
+    from csc_env.experiment.missions import run_missions
+    from csc_train.sb3.ppo import Args, train
 
     cfg_path = _tiny(tmp_path, env_overrides={}, n_copies=16, total_timesteps=307_200,
                      ppo={"n_steps": 60, "batch_size": 1920, "n_epochs": 5, "net_arch": [64, 64]},

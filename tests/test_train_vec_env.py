@@ -7,7 +7,7 @@ import csc_env
 from csc_env.config import load_config
 from csc_env.core import episode_seeds
 from csc_env.core.simulation import STREAM_SEED_FLOOR
-from train.vec_env import CSCVecEnv, action_to_unit
+from csc_train.sb3.vec_env import CSCVecEnv, action_to_unit
 
 CFG = "configs/small.yaml"
 
@@ -146,7 +146,7 @@ def test_action_scaling_continuous_and_discrete():
 
 
 def test_supersuit_path_seeding_copies_differ_and_reproducible():
-    from train.supersuit_env import make_supersuit_vec_env
+    from csc_train.sb3.supersuit_env import make_supersuit_vec_env
 
     a = make_supersuit_vec_env(CFG, n_copies=3, seed=5)
     b = make_supersuit_vec_env(CFG, n_copies=3, seed=5)

@@ -1,8 +1,8 @@
 """``csc train``: training runs with SB3 (``--algo ppo``), BenchMARL (``mappo``, ``ippo``, ...)
 or RLlib (``rllib-ppo``), or by behaviour cloning of a scripted teacher (``bc``, picked by the
-``algo: bc`` key of ``configs/bc_*.yaml``); ``csc evaluate`` lives in :mod:`csc_env.commands`.
+``algo: bc`` key of ``configs/bc_*.yaml``); ``csc evaluate`` lives in :mod:`csc_env.cli.experiments`.
 
-The flags derive from :class:`train.config.Args` and :class:`train.config.BackendArgs` (declared
+The flags derive from :class:`csc_train.config.Args` and :class:`csc_train.config.BackendArgs` (declared
 once); torch and the RL libraries load only when the command runs, and a missing install is one
 line naming the ``pip install`` of its extra.
 """
@@ -10,9 +10,23 @@ line naming the ``pip install`` of its extra.
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
-from csc_env.cli_args import (add_common, add_dataclass_arguments, check_out, check_range,
-                              parse_overrides)
+from csc_env.cli.args import (
+    add_common,
+    add_dataclass_arguments,
+    check_out,
+    check_range,
+    dataclass_from_args,
+    parse_overrides,
+)
+from csc_env.config import ConfigError, read_yaml_file
+from csc_env.config.presets import resolve_config
+from csc_train.bc.config import load_bc_config
+from csc_train.config import ALGOS, BENCHMARL_ALGOS, DEFAULT_CONFIGS, Args, BackendArgs
+from csc_train.marl.benchmarl_run import BenchMARLArgs, train_benchmarl
+from csc_train.registry import require_rl
+from csc_train.rllib.rllib_run import RLlibArgs, train_rllib
 
 __all__ = ["register"]
 
@@ -22,9 +36,7 @@ MAX_TOTAL_STEPS = 10 ** 12
 
 def _train_marl(args, algo: str) -> int:
     """``--algo`` a BenchMARL algorithm or ``rllib-ppo``."""
-    from csc_env.config import ConfigError
 
-    from .config import BENCHMARL_ALGOS
 
     sb3_only = [f for f, v in (("--total-steps", args.total_steps), ("--resume", args.resume),
                                ("--adapter", args.adapter), ("--out", args.out),
@@ -38,7 +50,6 @@ def _train_marl(args, algo: str) -> int:
         check_range("--seed", args.seed, 0)
     check_out(args.runs_dir, "--runs-dir")
     if algo in BENCHMARL_ALGOS:
-        from .benchmarl_run import BenchMARLArgs, train_benchmarl
 
         exp = train_benchmarl(BenchMARLArgs(
             config=args.config, algo=algo, seed=args.seed, max_iters=args.max_iters,
@@ -47,7 +58,6 @@ def _train_marl(args, algo: str) -> int:
               f"{exp.folder_name} (checkpoints/, evaluations.csv, csv and tensorboard logs); "
               f"policy spec benchmarl:{exp.folder_name}")
         return 0
-    from .rllib_run import RLlibArgs, train_rllib
 
     res = train_rllib(RLlibArgs(
         config=args.config, seed=args.seed, max_iters=args.max_iters, name=args.name,
@@ -59,8 +69,6 @@ def _train_marl(args, algo: str) -> int:
 
 def _config_algo(source: str) -> "str | None":
     """The top-level ``algo`` key of a run config (``configs/bc_*.yaml`` name theirs), or None."""
-    from csc_env.config import ConfigError, read_yaml_file
-    from csc_env.presets import resolve_config
 
     try:
         tree = read_yaml_file(resolve_config(source))
@@ -71,9 +79,7 @@ def _config_algo(source: str) -> "str | None":
 
 def _train_bc(args) -> int:
     """``--algo bc``: behaviour cloning + DAgger (train/imitation.py), one run folder."""
-    from pathlib import Path
 
-    from csc_env.config import ConfigError
 
     other = [f for f, v in (("--total-steps", args.total_steps), ("--resume", args.resume),
                             ("--adapter", args.adapter), ("--max-iters", args.max_iters),
@@ -81,10 +87,9 @@ def _train_bc(args) -> int:
     if other:
         raise ConfigError(f"{', '.join(other)} do not apply to --algo bc; use --config, --seed, "
                           "--set, --name, --runs-dir, --out")
-    from .registry import require_rl
 
     require_rl("csc train --algo bc")
-    from .imitation import load_bc_config, train_bc_run
+    from csc_train.bc.imitation import train_bc_run
 
     over = parse_overrides(args.set) or {}
     if args.seed is not None:
@@ -92,7 +97,7 @@ def _train_bc(args) -> int:
         over["seed"] = int(args.seed)
     bc = load_bc_config(args.config, overrides=over)
     if args.name is not None:
-        from .ppo import check_run_name
+        from csc_train.sb3.ppo import check_run_name
 
         check_run_name(args.name)
     if args.out is not None:
@@ -109,10 +114,6 @@ def _train_bc(args) -> int:
 
 
 def _train(args) -> int:
-    from csc_env.config import ConfigError
-
-    from .config import ALGOS, DEFAULT_CONFIGS
-
     named = _config_algo(args.config) if args.config is not None else None
     if named is not None and named not in ALGOS:
         raise ConfigError(f"{args.config}: algo: unknown {named!r}; choose from {', '.join(ALGOS)}")
@@ -130,12 +131,10 @@ def _train(args) -> int:
     if args.address is not None or args.max_iters is not None:
         raise ConfigError("--address and --max-iters apply to --algo rllib-ppo and the BenchMARL "
                           "algorithms only")
-    from .registry import require_rl
 
     require_rl("csc train")
-    from csc_env.cli_args import dataclass_from_args
 
-    from .ppo import Args, check_run_name, train
+    from csc_train.sb3.ppo import Args, check_run_name, train
 
     if args.total_steps is not None:
         check_range("--total-steps", args.total_steps, 1, MAX_TOTAL_STEPS)
@@ -162,7 +161,6 @@ def _train(args) -> int:
 
 def register(sub) -> None:
     """Add the ``train`` sub-command to the ``csc`` parser."""
-    from .config import Args, BackendArgs
 
     t = sub.add_parser("train", help="train a policy shared by all UAVs (SB3 PPO, BenchMARL, RLlib)",
                        description="Train a policy shared by all UAVs; writes runs/<name>/ (or --out "

@@ -16,8 +16,18 @@ from typing import Any, Dict, List, Mapping, Optional
 
 from pydantic import Field, ValidationError, model_validator
 
-from csc_env.config import (Bool, ConfigError, CSCConfig, Float, FrozenModel, Int, _format_error,
-                            load_config, read_yaml_file)
+from csc_env.config import (
+    Bool,
+    ConfigError,
+    CSCConfig,
+    Float,
+    FrozenModel,
+    Int,
+    format_validation_error,
+    load_config,
+    read_yaml_file,
+)
+from csc_env.config.presets import resolve_config
 from csc_env.core.simulation import STREAM_SEED_FLOOR
 
 __all__ = ["PPOHyper", "EvalSettings", "TrainConfig", "load_train_config", "Args"]
@@ -96,7 +106,7 @@ class TrainConfig(FrozenModel):
     env_config: str = Field("small.yaml", description="env config YAML, relative to this file")
     env_overrides: Dict[str, Any] = Field(default_factory=dict, description="dotted env overrides")
     adapter: str = Field("batched", pattern="^(batched|supersuit)$",
-                         description="batched: train.vec_env.CSCVecEnv; supersuit: SuperSuit path")
+                         description="batched: csc_train.sb3.vec_env.CSCVecEnv; supersuit: SuperSuit path")
     n_copies: Int = Field(16, ge=1, le=4096, description="missions stepped together (B)")
     total_timesteps: Int = Field(2_000_000, ge=1, description="agent-steps (SB3 timesteps)")
     seed: Int = Field(0, ge=0)
@@ -129,7 +139,6 @@ def config_tree(source: "str | Path | Mapping[str, Any]", overrides: Optional[Ma
         tree = dict(source)
         tree.setdefault("source_dir", ".")
     else:
-        from csc_env.presets import resolve_config  # a path, or a shipped preset ("ppo_small")
 
         path = resolve_config(source)
         tree = read_yaml_file(path, what)
@@ -164,7 +173,7 @@ def load_train_config(source: "str | Path | Mapping[str, Any]",
     try:
         tc = TrainConfig.model_validate(tree)
     except ValidationError as err:
-        raise ConfigError(_format_error(err).replace("csc-env config", "training config")) from None
+        raise ConfigError(format_validation_error(err, TrainConfig, "training config")) from None
     env_cfg = tc.load_env_config()  # fail now, not after the first rollout
     rollout = tc.ppo.n_steps * tc.n_copies * env_cfg.n_agents
     if tc.ppo.batch_size > rollout:
@@ -176,7 +185,7 @@ def load_train_config(source: "str | Path | Mapping[str, Any]",
 @dataclass
 class Args:
     """Arguments of ``csc train`` (the YAML holds everything else); the CLI flags derive from
-    these fields (:func:`csc_env.cli_args.add_dataclass_arguments`)."""
+    these fields (:func:`csc_env.cli.args.add_dataclass_arguments`)."""
 
     config: str = field(default="configs/ppo_small.yaml", metadata={"help": "training config YAML"})
     total_steps: Optional[int] = field(default=None, metadata={

@@ -6,22 +6,25 @@ built, and a missing install gives one line naming the extra to install.
 
 from __future__ import annotations
 
+from csc_env.config import ConfigError, load_config
+from csc_env.config.presets import resolve_config
+from csc_env.extras import require
 from csc_env.policy import register_policy
+from csc_train.marl.policy import BenchMARLPolicy
+from csc_train.rllib.rllib_run import RLlibPolicy
+from csc_train.shipped import resolve_checkpoint, shipped_checkpoint
 
 
 def require_rl(what: str) -> None:
     """Raise :class:`~csc_env.extras.MissingExtraError` (one line naming ``what`` and the extra)
     when torch or stable-baselines3 is missing."""
-    from csc_env.extras import require
 
     require("rl", "torch", "stable_baselines3", what=what)
 
 
 def _ppo(arg, cfg):
     require_rl(f"policy 'ppo:{arg}'")
-    from csc_env.presets import resolve_checkpoint  # a path, or a shipped one: ppo:ppo_small
-
-    from .sb3_policy import SB3Policy
+    from csc_train.sb3.policy import SB3Policy
 
     return SB3Policy.load(resolve_checkpoint(arg), cfg)
 
@@ -30,19 +33,13 @@ register_policy("ppo", _ppo, arg="PATH", help="a stable-baselines3 PPO checkpoin
 
 
 def _benchmarl(arg, cfg):
-    from csc_env.extras import require
-
     require("marl", what=f"policy 'benchmarl:{arg}'")
-    from .benchmarl_run import BenchMARLPolicy
 
     return BenchMARLPolicy.load(arg, cfg)
 
 
 def _rllib(arg, cfg):
-    from csc_env.extras import require
-
     require("rllib", what=f"policy 'rllib:{arg}'")
-    from .rllib_run import RLlibPolicy
 
     return RLlibPolicy.load(arg, cfg)
 
@@ -75,8 +72,6 @@ def learned_checkpoint(cfg) -> str:
         ConfigError: no shipped learned policy for this world; the message names the configs
             that have one.
     """
-    from csc_env.config import ConfigError, load_config
-    from csc_env.presets import resolve_config
 
     key = _world_key(cfg)
     for preset, checkpoint in LEARNED.items():
@@ -91,9 +86,7 @@ def learned_checkpoint(cfg) -> str:
 
 def _learned(arg, cfg):
     require_rl("policy 'learned'")
-    from csc_env.presets import shipped_checkpoint
-
-    from .sb3_policy import SB3Policy
+    from csc_train.sb3.policy import SB3Policy
 
     return SB3Policy.load(shipped_checkpoint(learned_checkpoint(cfg)), cfg, name="learned")
 

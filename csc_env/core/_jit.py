@@ -11,6 +11,12 @@
   calls it allocates them) runs its inlined helpers as fast as the code written out in place
   (measured; ``docs/core.md``).
 
+``_nrt`` is a private numba option (numba declined to make it public). :func:`nrt_option_works`
+checks once, on import, that this numba accepts it; if it does not (a numba that drops it, or
+``CSC_ENV_NUMBA_NRT=1`` in the environment, which forces the fallback for tests), :data:`nrt_free`
+is plain :data:`kernel`: the same code with reference counting, identical results, slower
+Voronoi kernels. ``pyproject.toml`` bounds numba to the releases tested.
+
 Compiled code is cached on disk (``cache=True``) where numba puts it: ``__pycache__`` beside
 the sources when that folder is writable, else the user cache (``$XDG_CACHE_HOME/numba``,
 normally ``~/.cache/numba``), or ``$NUMBA_CACHE_DIR`` when set. :func:`announce_compile`
@@ -19,17 +25,35 @@ prints one line on stderr before kernels are compiled (not when they load from t
 
 from __future__ import annotations
 
+import os
 import sys
 from typing import Iterable
 
 from numba import njit
 
-__all__ = ["kernel", "inline", "nrt_free", "pending_compile", "announce_compile",
-           "COMPILE_NOTICE"]
+try:  # numba's own target options: where the private ``_nrt`` option is declared
+    from numba.core.cpu import CPUTargetOptions
+except ImportError:  # numba moved them: take the plain decorator
+    CPUTargetOptions = None
+
+__all__ = ["kernel", "inline", "nrt_free", "nrt_option_works", "NRT_FREE", "pending_compile",
+           "announce_compile", "COMPILE_NOTICE"]
 
 kernel = njit(cache=True)
 inline = njit(cache=True, inline="always")
-nrt_free = njit(cache=True, _nrt=False)
+
+
+def nrt_option_works() -> bool:
+    """Whether this numba takes the private ``_nrt=False`` option (checked against its target
+    options, without compiling); ``CSC_ENV_NUMBA_NRT=1`` answers no, to test the fallback."""
+    if os.environ.get("CSC_ENV_NUMBA_NRT") == "1":
+        return False
+    return CPUTargetOptions is not None and hasattr(CPUTargetOptions, "_nrt")
+
+
+#: whether :data:`nrt_free` compiles without reference counting in this process
+NRT_FREE = nrt_option_works()
+nrt_free = njit(cache=True, _nrt=False) if NRT_FREE else kernel
 
 COMPILE_NOTICE = "csc-env: compiling numba kernels (first use, cached afterwards)"
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from ._jit import inline, kernel
+from csc_env.core._jit import inline, kernel
 
 __all__ = ["unicycle_step"]
 

@@ -12,8 +12,8 @@ from typing import Sequence
 
 import numpy as np
 
-from ..config import ConfigError, CSCConfig, DesignConfig
-from .world import Grid
+from csc_env.config import ConfigError, CSCConfig, DesignConfig
+from csc_env.core.world import Grid
 
 __all__ = ["Layout", "make_layout", "design_from_vector", "sub_area_rects"]
 

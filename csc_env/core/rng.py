@@ -14,7 +14,8 @@ integers masked to 64 bits).
 from __future__ import annotations
 
 import numpy as np
-from ._jit import inline
+
+from csc_env.core._jit import inline
 
 __all__ = ["mix64", "uniform01", "agent_stream", "cell_uniform"]
 

@@ -17,15 +17,15 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from ._jit import inline, kernel
 
-from .rng import agent_stream, cell_uniform
+from csc_env.core._jit import inline, kernel
+from csc_env.core.rng import agent_stream, cell_uniform
 
 __all__ = ["footprint", "observe", "sense_shared", "sense_per_agent"]
 
 
 @inline
-def _index_range(c, lo, hi, d, r):
+def footprint_index_range(c, lo, hi, d, r):
     """Cell index range ``[a, b)`` whose centres ``(a + 0.5) d`` can lie within ``r`` of ``c``,
     clipped to ``[lo, hi)``."""
     a = max(lo, int(math.ceil((c - r) / d - 0.5)))
@@ -39,8 +39,8 @@ def footprint(x, y, ix0, ix1, iy0, iy1, dx, dy, r2, cells_y, cells_x):
     ``(x, y)``, ``(ix + .5) dx - x)^2 + ((iy + .5) dy - y)^2 <= R_s^2``, row-major into
     ``cells_y``, ``cells_x``; returns their number."""
     r = math.sqrt(r2)
-    ya, yb = _index_range(y, iy0, iy1, dy, r)
-    xa, xb = _index_range(x, ix0, ix1, dx, r)
+    ya, yb = footprint_index_range(y, iy0, iy1, dy, r)
+    xa, xb = footprint_index_range(x, ix0, ix1, dx, r)
     n = 0
     for iy in range(ya, yb):
         ddy = (iy + 0.5) * dy - y

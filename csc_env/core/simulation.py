@@ -22,15 +22,21 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from ..config import CSCConfig, DesignConfig
-from ._jit import announce_compile
-from .kinematics import unicycle_step
-from .sensing import sense_per_agent, sense_shared
-from .voronoi import voronoi_mass_centroid, voronoi_owner
-from .layout import Layout, make_layout
-from .models import (consensus_weights, log_odds_from_prob, look_increments, neighbour_graph,
-                     prob_from_log_odds, uncertainty)
-from .world import Grid, World, make_world
+from csc_env.config import CSCConfig, DesignConfig
+from csc_env.core._jit import announce_compile
+from csc_env.core.kinematics import unicycle_step
+from csc_env.core.layout import Layout, make_layout
+from csc_env.core.models import (
+    consensus_weights,
+    log_odds_from_prob,
+    look_increments,
+    neighbour_graph,
+    prob_from_log_odds,
+    uncertainty,
+)
+from csc_env.core.sensing import sense_per_agent, sense_shared
+from csc_env.core.voronoi import voronoi_mass_centroid, voronoi_owner
+from csc_env.core.world import Grid, World, make_world
 
 __all__ = ["Simulation", "MissionMetrics", "sensor_key", "episode_seeds", "STREAM_SEED_FLOOR"]
 

@@ -25,7 +25,7 @@ from collections import namedtuple
 
 import numpy as np
 
-from ._jit import inline, kernel, nrt_free
+from csc_env.core._jit import inline, kernel, nrt_free
 
 __all__ = ["voronoi_moments", "voronoi_mass_centroid", "voronoi_owner",
            "voronoi_moments_bruteforce"]

@@ -6,8 +6,8 @@ import time
 
 import numpy as np
 
-from ..config import CSCConfig
-from .simulation import Simulation
+from csc_env.config import CSCConfig
+from csc_env.core.simulation import Simulation
 
 __all__ = ["warmup"]
 

@@ -16,101 +16,29 @@ so results are identical whatever the executor and worker count.
 
 from __future__ import annotations
 
-import multiprocessing as mp
+import json
 import os
-from concurrent.futures import ProcessPoolExecutor
 from typing import Any, Optional, Sequence
 
 import numpy as np
 
-from ..config import ConfigError, CSCConfig, config_to_dict, load_config
+from csc_env.config import ConfigError, CSCConfig, config_to_dict, load_config
+from csc_env.extras import require
+from csc_env.optimize.problem import evaluate_design
+from csc_env.policy import make_policy
+from csc_env.runs.pool import THREAD_VARS, TaskPool
+from csc_env.runs.procs import connect_ray
 
-__all__ = ["SerialExecutor", "ProcessExecutor", "RayExecutor", "make_executor", "TaskPool",
-           "pin_threads", "THREAD_VARS", "cap_workers"]
-
-#: Thread-count variables set to 1 in every worker, so ``workers`` processes use ``workers`` cores.
-THREAD_VARS = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUMBA_NUM_THREADS")
-
-
-def pin_threads() -> None:
-    """One numba/BLAS thread per process (inherited by spawned workers)."""
-    for var in THREAD_VARS:
-        os.environ.setdefault(var, "1")
-
-
-def cap_workers(workers: int, tasks: int, log=None) -> int:
-    """``workers`` capped at the number of tasks and of usable CPUs; ``log`` gets a note when
-    capped (:func:`csc_env.procs.cap_workers`)."""
-    from ..procs import cap_workers as _cap
-
-    return _cap(workers, n_tasks=tasks, note=log if log is not None else (lambda s: None))
-
-
-class TaskPool:
-    """The project's one process pool: ``spawn`` context, one thread per worker, results in order.
-
-    ``TaskPool(workers).imap(fn, tasks)`` yields ``fn(task)`` for every task in order (in this
-    process when ``workers == 1``); ``fn`` must be a module-level function (picklable).
-    """
-
-    def __init__(self, workers: int = 1, initializer=None, initargs=(), warm_config=None):
-        if workers < 1:
-            raise ValueError(f"workers must be >= 1, got {workers}")
-        self.workers = int(workers)
-        self._init = (initializer, tuple(initargs))
-        self._warm = warm_config  # a CSCConfig whose kernels are compiled before the pool starts
-        self._pool: Optional[ProcessPoolExecutor] = None
-        if self.workers == 1 and initializer is not None:
-            initializer(*initargs)
-
-    def _ensure(self) -> ProcessPoolExecutor:
-        if self._pool is None:
-            pin_threads()
-            from ..procs import pool_initializer
-
-            if self._warm is not None:  # compile once here; the workers then load numba's cache
-                from ..core import warmup
-
-                warmup(self._warm)
-
-            init, args = self._init
-            # workers die with this process, whatever kills it (csc_env.procs)
-            self._pool = ProcessPoolExecutor(max_workers=self.workers,
-                                             mp_context=mp.get_context("spawn"),
-                                             initializer=pool_initializer,
-                                             initargs=(os.getpid(), init, args))
-        return self._pool
-
-    def imap(self, fn, tasks):
-        tasks = list(tasks)
-        if self.workers == 1:
-            for t in tasks:
-                yield fn(t)
-            return
-        yield from self._ensure().map(fn, tasks, chunksize=1)
-
-    def close(self) -> None:
-        if self._pool is not None:
-            self._pool.shutdown(wait=True, cancel_futures=True)
-            self._pool = None
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
+__all__ = ["SerialExecutor", "ProcessExecutor", "RayExecutor", "make_executor"]
 
 # per-process cache: (config json, policy spec) -> (cfg, policy)
 _WORKER_CACHE: dict[tuple[str, str], tuple[CSCConfig, Any]] = {}
 
 
 def _worker_setup(cfg_dict: dict, policy_spec: str):
-    import json
-
     key = (json.dumps(cfg_dict, sort_keys=True), policy_spec)
     hit = _WORKER_CACHE.get(key)
     if hit is None:
-        from ..policy import make_policy
 
         cfg = load_config(cfg_dict)
         hit = _WORKER_CACHE[key] = (cfg, make_policy(policy_spec, cfg))
@@ -129,7 +57,6 @@ def _pool_init(cfg_dict: dict, policy_spec: str) -> None:
 
 def _pool_task(args) -> dict:
     x, seeds = args
-    from .problem import evaluate_design
 
     cfg, policy = _worker_setup(*_CURRENT)
     return evaluate_design(cfg, policy, x, seeds)
@@ -146,8 +73,6 @@ class SerialExecutor:
         self.policy_spec = policy_spec
 
     def evaluate(self, X: np.ndarray, world_seeds: Sequence[int]) -> list[dict]:
-        from .problem import evaluate_design
-
         cfg, policy = _worker_setup(self.cfg_dict, self.policy_spec)
         return [evaluate_design(cfg, policy, x, world_seeds) for x in np.asarray(X, float)]
 
@@ -194,8 +119,6 @@ class ProcessExecutor(SerialExecutor):
 
 
 def _ray_task(cfg_dict: dict, policy_spec: str, x, seeds) -> dict:
-    from .problem import evaluate_design
-
     cfg, policy = _worker_setup(cfg_dict, policy_spec)
     return evaluate_design(cfg, policy, x, seeds)
 
@@ -214,7 +137,6 @@ class RayExecutor(SerialExecutor):
 
     def __init__(self, cfg: CSCConfig, policy_spec: str, workers: int = 2, address: Optional[str] = None):
         super().__init__(cfg, policy_spec)
-        from ..extras import require
 
         require("ray", "ray")
         import ray
@@ -224,7 +146,6 @@ class RayExecutor(SerialExecutor):
         self._started = False
         if not ray.is_initialized():
             env = {"env_vars": {v: "1" for v in THREAD_VARS}}
-            from ..procs import connect_ray
 
             if address:  # a probe and a timeout: an unreachable cluster is a one-line error
                 connect_ray(address, timeout_s=RAY_CONNECT_TIMEOUT_S, runtime_env=env, log_to_driver=False)

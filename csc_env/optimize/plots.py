@@ -5,6 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Optional
 
+from csc_env.runs.files import atomic_write
+
 __all__ = ["plot_pareto_front"]
 
 
@@ -22,7 +24,6 @@ def plot_pareto_front(records: list[dict], points: list[dict], reference: Option
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ..io import atomic_write
 
     fig, ax = plt.subplots(figsize=(7.5, 5.0), dpi=120)
     feas = [r for r in records if r["feasible"]]

@@ -17,7 +17,7 @@ Constraints (Table 3), feasible where ``G <= 0``::
 Each individual flies ``k = cfg.optimizer.seeds_per_individual`` missions, one per world seed of
 :func:`search_seeds` (the same seeds for every individual and generation: common random numbers),
 and its ``f2``, ``g1`` and ``g2`` are the means over those seeds. Missions are flown by
-:func:`csc_env.experiment.fly` (rows of :func:`csc_env.mission.run_missions`), the same
+:func:`csc_env.experiment.runner.fly` (rows of :func:`csc_env.experiment.missions.run_missions`), the same
 runner as ``csc compare`` / ``evaluate``.
 
 Integers are kept integer by :class:`IntegerRepair`, which rounds only the six integer columns
@@ -37,12 +37,12 @@ import numpy as np
 from pymoo.core.problem import Problem
 from pymoo.core.repair import Repair
 
-from ..config import ConfigError, CSCConfig, DesignConfig
-from ..core.layout import design_from_vector
-from ..paper import TABLE4_DESIGN  # noqa: F401  (re-exported)
+from csc_env.config import ConfigError, CSCConfig, DesignConfig
+from csc_env.core.layout import design_from_vector
+from csc_env.experiment.runner import fly
 
 __all__ = [
-    "VARIABLE_NAMES", "INTEGER_COLUMNS", "TABLE4_DESIGN", "design_bounds", "validate_design_vector",
+    "VARIABLE_NAMES", "INTEGER_COLUMNS", "design_bounds", "validate_design_vector",
     "search_seeds", "reeval_seeds", "evaluate_design", "IntegerRepair", "SegregationProblem",
 ]
 
@@ -120,7 +120,6 @@ def evaluate_design(cfg: CSCConfig, policy, x: Sequence[float], world_seeds: Seq
     ``feasible_share`` (fraction of seeds whose mission is feasible), ``detected_fraction``
     (mean targets sighted / N_T) and the per-seed ``f2_per_seed``.
     """
-    from ..experiment import fly
 
     design = validate_design_vector(x, cfg, check_bounds=False)
     m = fly(cfg, policy, world_seeds, design=design, segregated=segregated)

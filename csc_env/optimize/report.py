@@ -6,7 +6,7 @@ along the front); without one, the design with the best ``f2``. It is flown with
 config and policy, segregated (four teams, the paper's strategy) and not (one team of all the
 agents over the whole region, same starts), on the first search world for the figures and on the
 run's re-evaluation worlds for the metrics, and the mission figures
-(:func:`csc_env.plots.write_mission_figures`) and a metrics JSON/Markdown are written.
+(:func:`csc_env.experiment.plots.write_mission_figures`) and a metrics JSON/Markdown are written.
 """
 
 from __future__ import annotations
@@ -17,9 +17,20 @@ from typing import Any, Optional
 
 import numpy as np
 
-from ..config import ConfigError, load_config
-from ..io import write_json, write_text
-from .problem import VARIABLE_NAMES, evaluate_design, reeval_seeds, search_seeds, validate_design_vector
+from csc_env.config import ConfigError, load_config
+from csc_env.experiment.missions import run_missions
+from csc_env.experiment.plots import write_mission_figures
+from csc_env.optimize.problem import (
+    VARIABLE_NAMES,
+    evaluate_design,
+    reeval_seeds,
+    search_seeds,
+    validate_design_vector,
+)
+from csc_env.policy import make_policy
+from csc_env.runs.files import write_json, write_text
+from csc_env.runs.folders import open_finished_run, open_results_folder
+from csc_env.runs.procs import sigterm_raises
 
 __all__ = ["pick_point", "report", "default_out", "REPORT_FILES"]
 
@@ -66,9 +77,6 @@ def report(run_dir: "str | Path", agents: Optional[int] = None, out_dir: "str | 
     Returns:
         The metrics dict also written to ``report.json`` (``result["out"]``: the folder).
     """
-    from ..policy import make_policy
-    from ..procs import sigterm_raises
-    from ..runs import open_finished_run, open_results_folder
 
     run = Path(run_dir)
     # only a whole, finished run: not a running, killed, failed, interrupted or stale one
@@ -92,11 +100,8 @@ def report(run_dir: "str | Path", agents: Optional[int] = None, out_dir: "str | 
 
 
 def _fly(run: Path, cfg, policy, point: dict, x: list, design, out: Path, agents, gif: bool) -> dict:
-    from ..mission import run_missions
-
     fig_seed = search_seeds(cfg)[0]
     seeds = reeval_seeds(cfg)
-    from ..plots import write_mission_figures
 
     result: dict[str, Any] = {"run": str(run), "agents_budget": agents, "point": point,
                               "figure_world_seed": fig_seed, "metric_world_seeds": seeds,
@@ -111,7 +116,7 @@ def _fly(run: Path, cfg, policy, point: dict, x: list, design, out: Path, agents
 
         res = run_missions(cfg, policy, design=design, segregated=seg, world_seeds=[fig_seed],
                            record_paths=True, on_step=keep_frame if gif else None)
-        if gif:  # map snapshots for the animation (see csc_env.plots.write_gif)
+        if gif:  # map snapshots for the animation (see csc_env.experiment.plots.write_gif)
             res.extra["frames"] = [(0, res.sim.phi0[0].astype(np.float32))] + frames
         x_text = ", ".join(f"{v:.2f}" if isinstance(v, float) else str(v) for v in x)
         title = f"{'segregated' if seg else 'not segregated'}: x = ({x_text})"

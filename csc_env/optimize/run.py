@@ -12,7 +12,7 @@ When the search ends it re-evaluates the non-dominated designs on
 :func:`~csc_env.optimize.problem.reeval_seeds` (disjoint from the search seeds), evaluates the
 reference design (``cfg.mission.design``: the paper's Table 4 point in ``configs/paper.yaml``) the
 same way, and writes ``pareto.csv``, ``pareto.json``, ``summary.json`` and ``pareto_front.png``.
-Every file is written atomically (:mod:`csc_env.io`), so a kill at any moment leaves each result
+Every file is written atomically (:mod:`csc_env.runs.files`), so a kill at any moment leaves each result
 file whole or absent. ``optimize(..., resume=True)`` continues from the last checkpoint and gives
 the same final front as an uninterrupted run.
 """
@@ -26,12 +26,33 @@ from typing import Any, Callable, Optional
 
 import numpy as np
 import yaml
+from pymoo.algorithms.moo.nsga2 import NSGA2
+from pymoo.config import Config
+from pymoo.operators.crossover.sbx import SBX
+from pymoo.operators.mutation.pm import PM
+from pymoo.operators.sampling.rnd import FloatRandomSampling
+from pymoo.termination.max_gen import MaximumGenerationTermination
+from tqdm.auto import tqdm
 
-from ..config import ConfigError, CSCConfig, config_to_dict, load_config
-from ..io import write_json, write_text
-from ..paper import PAPER_F1, PAPER_F2
-from .problem import (INTEGER_COLUMNS, TABLE4_DESIGN, VARIABLE_NAMES, IntegerRepair,
-                      SegregationProblem, reeval_seeds, search_seeds, validate_design_vector)
+from csc_env.config import ConfigError, CSCConfig, config_to_dict, load_config
+from csc_env.config.paper import PAPER_F1, PAPER_F2, TABLE4_DESIGN
+from csc_env.experiment.runner import csv_text
+from csc_env.optimize.checkpoint import load_checkpoint as load_verified, save_checkpoint
+from csc_env.optimize.executors import make_executor
+from csc_env.optimize.plots import plot_pareto_front
+from csc_env.optimize.problem import (
+    INTEGER_COLUMNS,
+    VARIABLE_NAMES,
+    IntegerRepair,
+    SegregationProblem,
+    reeval_seeds,
+    search_seeds,
+    validate_design_vector,
+)
+from csc_env.policy import make_policy
+from csc_env.runs.files import write_json, write_text
+from csc_env.runs.folders import RunFolder, check_run_kind
+from csc_env.runs.procs import cap_workers, sigterm_raises
 
 __all__ = ["build_algorithm", "optimize", "load_checkpoint", "front_of_records", "best_by_agents",
            "CHECKPOINT", "EVALUATIONS_CSV"]
@@ -59,10 +80,6 @@ def build_algorithm(cfg: CSCConfig):
     ``mutation_prob``, the usual GA reading of the paper's "mutation 0.2"), real-coded, followed
     by :class:`IntegerRepair` on the integer columns; duplicates eliminated.
     """
-    from pymoo.algorithms.moo.nsga2 import NSGA2
-    from pymoo.operators.crossover.sbx import SBX
-    from pymoo.operators.mutation.pm import PM
-    from pymoo.operators.sampling.rnd import FloatRandomSampling
 
     o = cfg.optimizer
     return NSGA2(pop_size=o.population, sampling=FloatRandomSampling(),
@@ -72,8 +89,6 @@ def build_algorithm(cfg: CSCConfig):
 
 
 def _quiet_pymoo() -> None:
-    from pymoo.config import Config
-
     Config.warnings["not_compiled"] = False
     Config.show_compile_hint = False
 
@@ -108,8 +123,6 @@ def best_by_agents(records: list[dict]) -> dict[int, float]:
 
 
 def _csv_text(rows: list[dict], columns: Optional[list[str]] = None) -> str:
-    from ..experiment import csv_text
-
     return csv_text(rows, columns or (list(rows[0].keys()) if rows else []), float_format=".10g")
 
 
@@ -119,7 +132,6 @@ EVAL_COLUMNS = ["eval_id", "generation", *VARIABLE_NAMES, "f1", "f2", "g1", "g2"
 
 # ---------------------------------------------------------------------------- checkpoints
 def _save_checkpoint(out: Path, state: dict) -> None:
-    from ..checkpoint import save_checkpoint
 
     # checkpoint.pkl + checkpoint.json (sha256), the previous pair kept as checkpoint.prev.*
     save_checkpoint(out, state, info={"generation": state["generations_done"],
@@ -135,9 +147,8 @@ def load_checkpoint(out_dir: "str | Path") -> dict:
     """The state saved by the last completed generation of a run in ``out_dir``.
 
     The sha256 in ``checkpoint.json`` is verified before unpickling; a damaged latest checkpoint
-    falls back to the previous generation's with a warning (:mod:`csc_env.checkpoint`).
+    falls back to the previous generation's with a warning (:mod:`csc_env.optimize.checkpoint`).
     """
-    from ..checkpoint import load_checkpoint as load_verified
 
     return load_verified(out_dir, validate=_check_state)[0]
 
@@ -148,7 +159,6 @@ class _Progress:
         self.enabled = enabled
         self.bar = None
         if enabled:
-            from tqdm.auto import tqdm
 
             self.bar = tqdm(total=total, initial=initial, desc="NSGA-II", unit="gen", file=sys.stderr,
                             dynamic_ncols=True)
@@ -190,7 +200,7 @@ def optimize(cfg: Optional[CSCConfig], out_dir: "str | Path", *, executor: str =
         progress: show the per-generation progress display.
         reuse: a fresh run may take over a folder holding an old run's files (they are deleted).
 
-    The folder is owned for the run's whole life (:class:`csc_env.runs.RunFolder`): a second run
+    The folder is owned for the run's whole life (:class:`csc_env.runs.folders.RunFolder`): a second run
     into it fails at once naming the holder; ``status.json`` says running / finished / failed /
     interrupted; the finals are sealed by ``manifest.json``; a resume removes them before any work.
 
@@ -200,7 +210,6 @@ def optimize(cfg: Optional[CSCConfig], out_dir: "str | Path", *, executor: str =
     Raises:
         ConfigError: bad config, policy, reference design or output folder, before any mission runs.
     """
-    from ..procs import sigterm_raises
 
     _quiet_pymoo()
     out = Path(out_dir)
@@ -214,7 +223,6 @@ def optimize(cfg: Optional[CSCConfig], out_dir: "str | Path", *, executor: str =
 
 def _owned_folder(out: Path, cfg: Optional[CSCConfig], *, resume: bool, generations, reuse: bool):
     """Lock ``out`` (a second run fails at once) after the checks that need no lock."""
-    from ..runs import RunFolder
 
     if not resume:
         if generations is not None:
@@ -223,7 +231,6 @@ def _owned_folder(out: Path, cfg: Optional[CSCConfig], *, resume: bool, generati
         if cfg is None:
             raise ConfigError("optimize: a config is needed for a fresh run")
     else:
-        from ..runs import check_run_kind
 
         if not out.is_dir():
             raise ConfigError(f"--resume {out}: no such run folder (no {CONFIG_FILE} there)")
@@ -237,11 +244,6 @@ def _owned_folder(out: Path, cfg: Optional[CSCConfig], *, resume: bool, generati
 
 def _optimize(cfg, out: Path, run, *, executor, workers, address, resume, generations, progress, log,
               reuse):
-    from ..policy import make_policy
-
-    from ..procs import cap_workers
-    from .executors import make_executor
-
     if resume:
         saved = out / CONFIG_FILE
         if not saved.is_file():
@@ -256,7 +258,6 @@ def _optimize(cfg, out: Path, run, *, executor, workers, address, resume, genera
             if generations < state["generations_done"]:
                 raise ConfigError(f"--generations {generations}: the run in {out} has already done "
                                   f"{state['generations_done']} generations")
-            from pymoo.termination.max_gen import MaximumGenerationTermination
 
             cfg = cfg.replace(**{"optimizer.generations": generations})
             term = state["algorithm"].termination = MaximumGenerationTermination(generations)
@@ -292,7 +293,6 @@ def _optimize(cfg, out: Path, run, *, executor, workers, address, resume, genera
         else:
             run.open_fresh(reuse=reuse)
         if state is None:
-            from pymoo.termination.max_gen import MaximumGenerationTermination
 
             write_text(out / CONFIG_FILE, yaml.safe_dump(config_to_dict(cfg), sort_keys=False))
             problem = SegregationProblem(cfg)
@@ -418,7 +418,6 @@ def _finish(cfg: CSCConfig, out: Path, state: dict, ex, log) -> dict[str, Any]:
     write_json(out / PARETO_JSON, {"variables": list(VARIABLE_NAMES), "objectives": ["f1 (min)", "f2 (max)"],
                                    "search_seeds": se_seeds, "reeval_seeds": re_seeds,
                                    "points": points, "reference": reference})
-    from .plots import plot_pareto_front
 
     plot_pareto_front(problem.records, points, reference, out / PARETO_PNG,
                       title=f"NSGA-II mission segregation: pop {cfg.optimizer.population}, "

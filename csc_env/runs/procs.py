@@ -1,0 +1,192 @@
+"""Worker processes die with their parent; no temp files, hung connections or oversized pools.
+
+* :func:`die_with_parent` / :func:`pool_initializer`: a multiprocessing pool initializer that
+  makes a worker die within about a second of its parent dying by *any* signal (``kill -9``
+  included): Linux ``prctl(PR_SET_PDEATHSIG, SIGKILL)`` through ctypes where available, plus a
+  daemon watchdog thread polling ``os.getppid()`` (portable; it also covers a parent thread that
+  is not the one that started the worker, which is what ``PDEATHSIG`` is tied to).
+  The resource tracker of a ``spawn`` pool exits by itself once every process holding its pipe
+  (the parent and the workers) is gone, so it does not linger either.
+* :func:`sigterm_raises`: inside it, SIGTERM raises :class:`Terminated` in the main thread, so
+  ``finally`` blocks run (pools shut down, temporaries removed, the run marked interrupted)
+  as they do for Ctrl-C.
+* :func:`clean_stale_temporaries`: removes ``.<name>.<random>.tmp`` files left by
+  :func:`csc_env.runs.files.atomic_write` in a process killed by ``kill -9``; call it once the folder is
+  owned (:class:`csc_env.runs.folders.RunFolder` does).
+* :func:`connect_ray`: ``ray.init(address=...)`` with a reachability check and a timeout, and a
+  one-line :class:`~csc_env.config.ConfigError` instead of a hang.
+* :func:`cap_workers`: ``--workers`` capped at the number of tasks and of usable CPUs, with a note.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import os
+import signal
+import socket
+import sys
+import threading
+import time
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any, Callable, Optional
+
+from csc_env.config import ConfigError
+
+__all__ = ["Terminated", "die_with_parent", "pool_initializer", "sigterm_raises",
+           "clean_stale_temporaries", "connect_ray", "cap_workers", "usable_cpus"]
+
+PR_SET_PDEATHSIG = 1
+WATCHDOG_PERIOD_S = 0.5
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM arrived (raised by :func:`sigterm_raises`); handled wherever Ctrl-C is."""
+
+
+def _set_pdeathsig(sig: int = signal.SIGKILL) -> bool:
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        return libc.prctl(PR_SET_PDEATHSIG, int(sig), 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
+
+
+def _watchdog(parent_pid: int, period_s: float) -> None:
+    while True:
+        if os.getppid() != parent_pid:
+            os.kill(os.getpid(), signal.SIGKILL)
+        time.sleep(period_s)
+
+
+def die_with_parent(parent_pid: Optional[int] = None, period_s: float = WATCHDOG_PERIOD_S) -> None:
+    """Make this (worker) process die when ``parent_pid`` (default: the current parent) dies."""
+    parent_pid = os.getppid() if parent_pid is None else int(parent_pid)
+    _set_pdeathsig(signal.SIGKILL)
+    if os.getppid() != parent_pid:  # the parent died before prctl took effect
+        os.kill(os.getpid(), signal.SIGKILL)
+    threading.Thread(target=_watchdog, args=(parent_pid, period_s), name="csc-parent-watchdog",
+                     daemon=True).start()
+
+
+def pool_initializer(parent_pid: int, inner: Optional[Callable[..., Any]] = None, inner_args: tuple = ()) -> None:
+    """Pool ``initializer``: :func:`die_with_parent`, then ``inner(*inner_args)``.
+
+    Use as ``ProcessPoolExecutor(initializer=pool_initializer, initargs=(os.getpid(), init, args))``.
+    """
+    die_with_parent(parent_pid)
+    if inner is not None:
+        inner(*inner_args)
+
+
+@contextmanager
+def sigterm_raises():
+    """Within the block, SIGTERM raises :class:`Terminated` in the main thread (no-op elsewhere)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def _raise(signum, frame):
+        raise Terminated(f"terminated by signal {signum}")
+
+    old = signal.signal(signal.SIGTERM, _raise)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
+def clean_stale_temporaries(folder: "str | Path", subfolders: "tuple[str, ...]" = ()) -> list[Path]:
+    """Remove ``.<name>.<random>.tmp`` files (:func:`csc_env.runs.files.atomic_write`) in ``folder`` and
+    in the named ``subfolders`` of it (e.g. ``checkpoints`` of a training run); never deeper.
+
+    Only call this while owning the folder: a live writer's temporary looks the same.
+    """
+    gone = []
+    root = Path(folder)
+    for d in (root, *(root / s for s in subfolders)):
+        if not d.is_dir() or d.is_symlink() and d != root:
+            continue
+        for p in d.glob(".*.tmp"):
+            try:
+                if p.is_file() and not p.is_symlink():
+                    p.unlink()
+                    gone.append(p)
+            except OSError:
+                pass
+    return gone
+
+
+def usable_cpus() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+def cap_workers(requested: int, n_tasks: Optional[int] = None, *, flag: str = "--workers",
+                note: Callable[[str], None] = lambda s: print(s, file=sys.stderr)) -> int:
+    """``requested`` capped at ``n_tasks`` and the usable CPUs; a note says when it was capped.
+
+    Raises:
+        ConfigError: ``requested`` is not an integer >= 1.
+    """
+    if isinstance(requested, bool) or not isinstance(requested, int) or requested < 1:
+        raise ConfigError(f"{flag} must be an integer >= 1, got {requested!r}")
+    cpus = usable_cpus()
+    limit = cpus if n_tasks is None else max(1, min(cpus, int(n_tasks)))
+    if requested > limit:
+        why = (f"{n_tasks} task(s)" if n_tasks is not None and int(n_tasks) < cpus
+               else f"{cpus} usable CPU(s)")
+        note(f"note: {flag} {requested} capped at {limit} ({why})")
+        return limit
+    return requested
+
+
+def _host_port(address: str) -> Optional[tuple[str, int]]:
+    a = address
+    for prefix in ("ray://", "http://", "https://"):
+        if a.startswith(prefix):
+            a = a[len(prefix):]
+    a = a.rstrip("/")
+    host, sep, port = a.rpartition(":")
+    if not sep or not port.isdigit():
+        return None
+    return host.strip("[]") or "127.0.0.1", int(port)
+
+
+def connect_ray(address: Optional[str], timeout_s: float = 30.0, **init_kwargs: Any):
+    """``ray.init`` with a timeout: join ``address`` (or start a local instance if ``None``).
+
+    ``host:port`` / ``ray://host:port`` addresses are first probed with a TCP connection of
+    ``timeout_s`` (an unreachable cluster used to hang past two minutes inside ``ray.init``);
+    Ray's own GCS connection timeout is set to the same budget.
+
+    Raises:
+        ConfigError: ray not installed, address malformed, unreachable, or not answering in time.
+    """
+    try:
+        import ray
+    except ImportError:
+        raise ConfigError("--executor ray needs ray: pip install 'csc-env[ray]'") from None
+    if address:
+        hp = _host_port(address)
+        if hp is None and address != "auto":
+            raise ConfigError(f"--address {address!r}: expected auto, HOST:PORT or ray://HOST:PORT")
+        if hp is not None:
+            try:
+                socket.create_connection(hp, timeout=timeout_s).close()
+            except OSError as exc:
+                raise ConfigError(f"--address {address}: Ray cluster unreachable within {timeout_s:g} s "
+                                  f"({exc.strerror or exc})") from None
+        init_kwargs = {"address": address, **init_kwargs}
+    # ray's own wait for the GCS (default 60 s and retries) gets the same budget
+    os.environ.setdefault("RAY_gcs_rpc_server_connect_timeout_s", str(max(1, int(timeout_s))))
+    try:
+        return ray.init(**init_kwargs)
+    except Exception as exc:  # noqa: BLE001 - ray raises ConnectionError, RuntimeError, ...
+        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+        raise ConfigError(f"--address {address or 'local'}: cannot connect to Ray: {first}") from None

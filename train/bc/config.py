@@ -1,0 +1,101 @@
+"""The behaviour-cloning run config (``configs/bc_small.yaml``, ``csc train --config ...``): its
+schema and loader, which need no torch, so a ``bc_*.yaml`` validates with the base install."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Dict, List, Literal, Mapping, Optional
+
+from pydantic import Field, ValidationError, model_validator
+
+from csc_env.config import ConfigError, FrozenModel, format_validation_error, load_config
+from csc_env.policy import make_policy
+from csc_train.config import HeldOutWorlds, config_tree, load_train_config
+
+__all__ = ["BCConfig", "BCEval", "load_bc_config"]
+
+
+class BCEval(HeldOutWorlds):
+    """The student's evaluation after every round (the learning curve), on held-out worlds
+    ``first_world_seed .. first_world_seed + worlds - 1`` (below ``2**31``: never trained on)."""
+
+    config: Optional[str] = Field(None, description="env config flown (default: the first data "
+                                                    "config), relative to the YAML file")
+
+
+class BCConfig(FrozenModel):
+    """A behaviour-cloning run (``configs/bc_small.yaml``): the fields of :class:`BCArgs`.
+
+    Paths (``train_config``, ``data_configs``, ``eval.config``) are relative to the YAML file or
+    name a shipped preset.
+    """
+
+    algo: Literal["bc"] = Field("bc", description="names the trainer: csc train --config alone")
+    train_config: str = Field("ppo_small.yaml", description="PPO training config: network and "
+                                                            "observation")
+    env_overrides: Dict[str, Any] = Field(default_factory=dict)
+    data_configs: List[str] = Field(default_factory=list)
+    keep_fraction: List[float] = Field(default_factory=list)
+    teacher: str = "greedy"
+    episodes: int = Field(64, ge=1)
+    dagger_rounds: int = Field(2, ge=0, le=1000)
+    dagger_episodes: Optional[int] = Field(None, ge=1)
+    copies: int = Field(16, ge=1, le=4096)
+    epochs: int = Field(8, ge=1, le=10_000)
+    batch_size: int = Field(512, ge=1)
+    learning_rate: float = Field(1e-3, gt=0, le=1)
+    seed: int = Field(1, ge=0)
+    torch_threads: int = Field(1, ge=1, le=64)
+    eval: BCEval = Field(default_factory=BCEval)
+    source_dir: str = Field(".", description="directory the paths are relative to (set by the "
+                                             "loader)")
+
+    @model_validator(mode="after")
+    def _keep(self) -> "BCConfig":
+        n = len(self.data_configs) or 1
+        if self.keep_fraction and (len(self.keep_fraction) != n
+                                   or not all(0.0 < k <= 1.0 for k in self.keep_fraction)):
+            raise ValueError(f"keep_fraction must hold one value in (0, 1] per data config "
+                             f"({n}), got {self.keep_fraction}")
+        return self
+
+    def path(self, p: str) -> str:
+        """``p`` relative to the YAML file when that file exists, else as given (a preset)."""
+        q = Path(p)
+        if q.is_absolute():
+            return str(q)
+        here = Path(self.source_dir) / q
+        return str(here) if here.is_file() else p
+
+
+def load_bc_config(source: "str | Path | Mapping[str, Any]",
+                   overrides: Optional[Mapping[str, Any]] = None) -> BCConfig:
+    """Load and validate a behaviour-cloning config (YAML path or mapping), then the configs it
+    names.
+
+    Raises:
+        ConfigError: unknown key, bad value (naming the field), missing file, bad teacher, or an
+            invalid training / data / evaluation config.
+    """
+
+    tree = config_tree(source, overrides, "bc config")
+    try:
+        bc = BCConfig.model_validate(tree)
+    except ValidationError as err:
+        raise ConfigError(format_validation_error(err, BCConfig, "bc config")) from None
+    tc = load_train_config(bc.path(bc.train_config))
+    tc.model_copy(update={"env_overrides": {**tc.env_overrides, **bc.env_overrides}}) \
+        .load_env_config()  # a bad override fails here, naming the field
+    for i, c in enumerate(bc.data_configs):
+        try:
+            load_config(bc.path(c))
+        except ConfigError as exc:
+            raise ConfigError(f"bc config: data_configs[{i}]: {exc}") from None
+    try:
+        make_policy(bc.teacher, load_config(bc.path(bc.data_configs[0])) if bc.data_configs
+                    else tc.load_env_config())
+    except ConfigError as exc:
+        raise ConfigError(f"bc config: teacher: {exc}") from None
+    if bc.eval.config is not None:
+        load_config(bc.path(bc.eval.config))
+    return bc
