@@ -89,7 +89,7 @@ def _train_bc(args) -> int:
                           "--set, --name, --runs-dir, --out")
 
     require_rl("csc train --algo bc")
-    from csc_train.bc.imitation import train_bc_run
+    from csc_train.bc.imitation import train_bc_run  # torch: only for a bc run
 
     over = parse_overrides(args.set) or {}
     if args.seed is not None:
@@ -97,7 +97,7 @@ def _train_bc(args) -> int:
         over["seed"] = int(args.seed)
     bc = load_bc_config(args.config, overrides=over)
     if args.name is not None:
-        from csc_train.sb3.ppo import check_run_name
+        from csc_train.sb3.ppo import check_run_name  # torch: only for a bc run
 
         check_run_name(args.name)
     if args.out is not None:
@@ -134,7 +134,7 @@ def _train(args) -> int:
 
     require_rl("csc train")
 
-    from csc_train.sb3.ppo import Args, check_run_name, train
+    from csc_train.sb3.ppo import Args, check_run_name, train  # torch: only for a ppo run
 
     if args.total_steps is not None:
         check_range("--total-steps", args.total_steps, 1, MAX_TOTAL_STEPS)

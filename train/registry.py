@@ -24,7 +24,7 @@ def require_rl(what: str) -> None:
 
 def _ppo(arg, cfg):
     require_rl(f"policy 'ppo:{arg}'")
-    from csc_train.sb3.policy import SB3Policy
+    from csc_train.sb3.policy import SB3Policy  # torch: only when a ppo: policy is built
 
     return SB3Policy.load(resolve_checkpoint(arg), cfg)
 
@@ -86,7 +86,7 @@ def learned_checkpoint(cfg) -> str:
 
 def _learned(arg, cfg):
     require_rl("policy 'learned'")
-    from csc_train.sb3.policy import SB3Policy
+    from csc_train.sb3.policy import SB3Policy  # torch: only when the policy is built
 
     return SB3Policy.load(shipped_checkpoint(learned_checkpoint(cfg)), cfg, name="learned")
 
