@@ -280,6 +280,19 @@ class RewardConfig(FrozenModel):
     w_detection: Float = Field(0.0, ge=0, description="bonus per newly detected target")
     w_outside: Float = Field(0.0, ge=0, description="penalty per step outside own sub-area")
     team_credit: Float = Field(1.0, ge=0, le=1, description="1 = team reward, 0 = individual credit")
+    credit: Literal["team", "difference"] = Field(
+        "team", description="uncertainty term: team = the team's drop (blended by team_credit; "
+                            "returns add up to f2), difference = the team's drop minus the drop "
+                            "without the agent's own looks of the step")
+
+    @model_validator(mode="after")
+    def _one_credit(self) -> "RewardConfig":
+        # team_credit blends the team's drop with a look-share split of it; the difference
+        # reward replaces both, so a blend next to it would have no meaning
+        if self.credit == "difference" and self.team_credit != 1.0:
+            raise ValueError(f"team_credit = {self.team_credit:g} cannot be combined with credit: "
+                             "difference (team_credit blends team credit only; leave it at 1)")
+        return self
 
 
 class EnvConfig(FrozenModel):

@@ -10,6 +10,10 @@ Terms, each weighted from :class:`~csc_env.config.RewardConfig` and reported by 
   a mission equals its team's ``q_Si`` and the teams' returns add up to ``f2``. With
   ``team_credit = c < 1`` an agent gets ``c * team + (1 - c) * own`` where ``own`` is the team's
   drop times the agent's share of the team's looks this step (the shares add up to the team's).
+  With ``credit: difference`` an agent gets its difference reward instead: the team's drop
+  minus the drop had the agent's own looks of this step been absent
+  (:meth:`~csc_env.core.Simulation.difference_credit`, over ``Phi_O(0)``); returns then no
+  longer add up to ``q_Si`` or ``f2``.
 * ``detection``: per target newly sighted (first ``Z = 1``) by the agent's team this step.
 * ``outside``: ``-1`` per step the agent spends outside its own sub-area.
 """
@@ -61,7 +65,9 @@ class SearchTask:
         self._prev_sum = cur.copy()  # the core updates team_phi_sum in place
         unc = drop[:, team]
         c = self.cfg.team_credit
-        if c < 1.0:
+        if self.cfg.credit == "difference":
+            unc = sim.difference_credit() / sim.region_phi_sum0[:, None]
+        elif c < 1.0:
             looks = sim.looks.astype(np.float64)
             team_looks = np.zeros((B, T))
             for t in range(T):

@@ -324,3 +324,67 @@ def observation(sim, b, i, K, G, speed_max):
     state = [x / g.width, y / g.height, c, s, sim.speed / speed_max,
              (sim.n_steps - sim.k) / sim.n_steps]
     return np.concatenate([win.ravel(), coarse.ravel(), state])
+
+
+# ----------------------------------------------------------------------------- difference credit
+def reference_team_phi_sums(sim, prev_log_odds, without=None):
+    """``(B, T)`` summed team uncertainty after re-running the step's sensing and fusion of
+    ``sim`` (already stepped to ``sim.k``) from ``prev_log_odds`` with agent ``without``'s looks
+    left out (its increments set to 0; it still fuses its map and its weights stay): the
+    counterfactual of the difference reward, computed from scratch."""
+    B, N = sim.batch, sim.n_agents
+    lay = sim.layout
+    ny, nx = sim.grid.ny, sim.grid.nx
+    Q = prev_log_odds.copy()
+    for b in range(B):
+        inc = np.zeros((N, ny, nx))
+        for i in range(N):
+            if i == without:
+                continue
+            for iy, ix, z, _ in agent_looks(sim, b, i, sim.pos[b, i]):
+                inc[i, iy, ix] += look_increment(z, sim.p, sim.q)
+        for t in range(lay.n_teams):
+            members = [i for i in range(N) if lay.team_of_agent[i] == t]
+            ix0, ix1, iy0, iy1 = lay.rects[t]
+            if sim.shared:
+                scale = 1.0 / len(members) if sim.fusion == "consensus" else 1.0
+                for i in members:
+                    Q[b, 0, iy0:iy1, ix0:ix1] += scale * inc[i, iy0:iy1, ix0:ix1]
+                continue
+            adj = neighbours(sim.pos[b, members], sim.comm_range)
+            w = consensus_weights(adj)
+            new = {}
+            for a, i in enumerate(members):
+                if sim.fusion == "none":
+                    new[i] = Q[b, i] + inc[i]
+                    continue
+                acc = Q[b, i].copy() if sim.fusion == "sum" else np.zeros((ny, nx))
+                for c, j in enumerate(members):
+                    if sim.fusion == "sum" and adj[a][c]:
+                        acc = acc + inc[j]
+                    elif sim.fusion == "consensus":
+                        acc = acc + w[a][c] * (Q[b, j] + inc[j])
+                new[i] = acc
+            for i in members:
+                Q[b, i, iy0:iy1, ix0:ix1] = new[i][iy0:iy1, ix0:ix1]
+    team_phi = np.exp(-sim.k_phi * np.abs(team_map(sim, Q)))
+    sums = np.zeros((B, lay.n_teams))
+    for b in range(B):
+        for t, (ix0, ix1, iy0, iy1) in enumerate(lay.rects):
+            sums[b, t] = sum(team_phi[b, iy, ix] for iy in range(iy0, iy1)
+                             for ix in range(ix0, ix1))
+    return sums
+
+
+def reference_difference_credit(sim, prev_log_odds):
+    """``(B, N)`` difference reward of the step just taken, over ``Phi_O(0)``: agent ``i``'s
+    team's summed uncertainty with ``i``'s looks left out minus with every look, both re-fused
+    from ``prev_log_odds`` (the maps before the step) by :func:`reference_team_phi_sums`."""
+    team = sim.layout.team_of_agent
+    full = reference_team_phi_sums(sim, prev_log_odds)
+    out = np.zeros((sim.batch, sim.n_agents))
+    for i in range(sim.n_agents):
+        cf = reference_team_phi_sums(sim, prev_log_odds, without=i)
+        for b in range(sim.batch):
+            out[b, i] = (cf[b, team[i]] - full[b, team[i]]) / sim.region_phi_sum0[b]
+    return out

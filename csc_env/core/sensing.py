@@ -9,7 +9,9 @@ to the log-odds ``Q`` (eq. 4).
 * :func:`sense_shared`: teams that share one map (the paper's fully connected consensus or
   ``sum``), fused and ``phi``-updated look by look;
 * :func:`sense_per_agent`: the looks into per-agent increment maps, fused afterwards by
-  :class:`~csc_env.core.Simulation` (finite range, or no fusion).
+  :class:`~csc_env.core.Simulation` (finite range, or no fusion);
+* :func:`look_credit`: after a step, what each agent's looks of that step removed from its team's
+  map (the difference reward, :meth:`~csc_env.core.Simulation.difference_credit`).
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from ._jit import inline, kernel
 
 from .rng import agent_stream, cell_uniform
 
-__all__ = ["footprint", "observe", "sense_shared", "sense_per_agent"]
+__all__ = ["footprint", "observe", "sense_shared", "sense_per_agent", "look_credit"]
 
 
 @inline
@@ -181,3 +183,41 @@ def sense_per_agent(step, keys, pos, team_of_agent, rects, dx, dy, r2, target_id
                     first_sight[b, tid] = step
                 increments[b, i, iy, ix] += inc_hit if hit else inc_miss
             looks[b, i] = n
+
+
+@kernel
+def look_credit(step, keys, pos, team_of_agent, rects, dx, dy, r2, target_id, p, q,
+                inc_hit, inc_miss, weight, k_phi, team_log_odds, credit):
+    """Each agent's difference credit of step ``step``: its team's summed uncertainty had its
+    own looks of this step been absent, minus the actual one (eq. 6 on the fused team map).
+
+    The fused team map is linear in each look (eq. 5): without agent ``i``'s looks the team map
+    is ``Q_team - a_i v_i`` on ``i``'s footprint and unchanged elsewhere, with ``a_i`` the weight
+    of ``i``'s increment in the team map (``weight``, from :meth:`Simulation.difference_credit`).
+    So ``D_i = sum_{c in F_i} exp(-k_phi |Q_c - a_i v_i,c|) - exp(-k_phi |Q_c|)``, exactly,
+    including cells that teammates saw too (their looks stay in ``Q_c``). The looks are redrawn
+    from the counter-based generator: the same cells and ``Z`` as the step's sensing kernel.
+
+    Args:
+        weight: ``(B, N)`` ``a_i``.
+        team_log_odds: ``(B, ny, nx)`` each team's fused map after the step.
+        credit: ``(B, N)`` output ``D_i`` (summed uncertainty, not yet divided by ``Phi_O(0)``).
+        Others as in :func:`sense_shared`; ``pos`` the positions the step sensed from.
+    """
+    nx = team_log_odds.shape[2]
+    cells_y, cells_x = _footprint_buffers(r2, dx, dy)
+    for b in range(pos.shape[0]):
+        for i in range(pos.shape[1]):
+            t = team_of_agent[i]
+            a = weight[b, i]
+            h = agent_stream(keys[b], step, i)
+            n = footprint(pos[b, i, 0], pos[b, i, 1], rects[t, 0], rects[t, 1], rects[t, 2],
+                          rects[t, 3], dx, dy, r2, cells_y, cells_x)
+            acc = 0.0
+            for c in range(n):
+                iy, ix = cells_y[c], cells_x[c]
+                hit = observe(h, iy * nx + ix, target_id[b, iy, ix], p, q)
+                q_all = team_log_odds[b, iy, ix]
+                q_without = q_all - a * (inc_hit if hit else inc_miss)
+                acc += math.exp(-k_phi * abs(q_without)) - math.exp(-k_phi * abs(q_all))
+            credit[b, i] = acc

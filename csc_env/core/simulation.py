@@ -25,7 +25,7 @@ import numpy as np
 from ..config import CSCConfig, DesignConfig
 from ._jit import announce_compile
 from .kinematics import unicycle_step
-from .sensing import sense_per_agent, sense_shared
+from .sensing import look_credit, sense_per_agent, sense_shared
 from .voronoi import voronoi_mass_centroid, voronoi_owner
 from .layout import Layout, make_layout
 from .models import (consensus_weights, log_odds_from_prob, look_increments, neighbour_graph,
@@ -324,6 +324,58 @@ class Simulation:
                 # maps change only on the team's own sub-area (elsewhere they stay the prior)
                 self.phi[b, idx, iy0:iy1, ix0:ix1] = uncertainty(new, self.k_phi)
         self.team_phi_sum[...] = self._team_sums(uncertainty(self.team_log_odds(), self.k_phi))
+
+    def look_weights(self) -> np.ndarray:
+        """``(B, N)`` ``a_i``: the weight of agent ``i``'s look increment ``v_i`` in its team's
+        map after the step just taken (eq. 5, at the positions sensed from).
+
+        The team map is the mean of its ``n`` members' maps, ``Q_team = (1/n) sum_j Q_j``, and
+        each ``Q_j`` takes ``v_i`` with the fusion weight ``F_ji``, so ``a_i = (1/n) sum_j F_ji``:
+
+        * consensus, ``F = W`` (eq. 5): ``a_i = (1/n) sum_j w_ji``; ``1/n`` when every member
+          is in range (the shared map's ``Q_team += (1/n) sum_j v_j``) and whenever ``W`` is
+          symmetric (its columns then sum to 1 like its rows);
+        * sum, ``F`` = the adjacency with self: ``a_i = n_i / n``, ``n_i`` the neighbours of
+          ``i`` including itself (1 with unlimited range);
+        * none, ``F = I``: ``a_i = 1/n``.
+        """
+        lay = self.layout
+        team = lay.team_of_agent
+        if self.shared:
+            return np.repeat(self._scale[team][None], self.batch, axis=0)
+        out = np.empty((self.batch, self.n_agents))
+        for t in range(self.n_teams):
+            idx = self.team_members[t][self.team_members[t] >= 0]
+            n = len(idx)
+            for b in range(self.batch):
+                if self.fusion == "none":
+                    out[b, idx] = 1.0 / n
+                    continue
+                adj = neighbour_graph(self.pos[b, idx], self.comm_range)
+                f = adj.astype(np.float64) if self.fusion == "sum" else consensus_weights(adj)
+                out[b, idx] = f.sum(axis=0) / n
+        return out
+
+    def difference_credit(self) -> np.ndarray:
+        """``(B, N)`` each agent's difference credit of the step just taken (``k >= 1``).
+
+        ``D_i = Phi_team(i)^{-i} - Phi_team(i)``: the summed uncertainty of agent ``i``'s team
+        over its sub-area had ``i``'s looks of this step been absent (every other look, and every
+        earlier look, kept), minus the actual one. Equivalently the team's drop this step minus
+        the drop without ``i``'s look (Tumer and Agogino's difference reward). Only the cells of
+        ``i``'s footprint differ, by ``a_i v_i`` (:meth:`look_weights`), so the kernel
+        (:func:`~csc_env.core.sensing.look_credit`) walks the footprint once.
+        """
+        if self.k < 1:
+            raise RuntimeError("difference_credit: no step taken since reset()")
+        announce_compile([look_credit])
+        g, lay = self.grid, self.layout
+        out = np.empty((self.batch, self.n_agents))
+        look_credit(self.k, self.keys, self.pos, lay.team_of_agent, lay.rects, g.dx, g.dy,
+                    self.footprint_radius ** 2, self.target_id, self.p, self.q,
+                    self.inc_hit, self.inc_miss, self.look_weights(), self.k_phi,
+                    np.ascontiguousarray(self.team_log_odds()), out)
+        return out
 
     # ------------------------------------------------------------------ views
     def team_log_odds(self) -> np.ndarray:
