@@ -20,7 +20,7 @@ from csc_env.config import (Bool, ConfigError, CSCConfig, Float, FrozenModel, In
                             load_config, read_yaml_file)
 from csc_env.core.simulation import STREAM_SEED_FLOOR
 
-__all__ = ["PPOHyper", "EvalSettings", "TrainConfig", "load_train_config", "Args"]
+__all__ = ["PPOHyper", "EvalSettings", "FinetuneSettings", "TrainConfig", "load_train_config", "Args"]
 
 
 class PPOHyper(FrozenModel):
@@ -90,6 +90,22 @@ class EvalSettings(HeldOutWorlds):
     worlds: Int = Field(8, ge=1, le=10_000)
 
 
+class FinetuneSettings(FrozenModel):
+    """PPO started from a behaviour clone (``configs/ft_paper.yaml``; :mod:`train.finetune`).
+
+    The run's network takes the clone's weights (actor and critic); the first
+    ``critic_warmup_updates`` PPO updates train the critic's own layers only (the actor and any
+    trunk it shares stay as cloned), then every update adds ``kl_coef(t) * KL(clone || policy)``
+    (mean over the minibatch's states) to the PPO loss, ``kl_coef(t) = kl_coef * max(0, 1 - t /
+    (kl_anneal_fraction * total_timesteps))`` with ``t`` the agent-steps done.
+    """
+
+    checkpoint: str = Field(..., description="the clone's SB3 zip, relative to this file (or absolute)")
+    critic_warmup_updates: Int = Field(10, ge=0, le=100_000, description="critic-only PPO updates (rollouts) first")
+    kl_coef: Float = Field(0.5, ge=0, le=1000, description="initial weight of KL(clone || policy)")
+    kl_anneal_fraction: Float = Field(0.5, gt=0, le=1, description="fraction of total_timesteps over which kl_coef falls linearly to 0")
+
+
 class TrainConfig(FrozenModel):
     """One PPO training run (parameter sharing over all UAVs of all copies)."""
 
@@ -105,7 +121,15 @@ class TrainConfig(FrozenModel):
     deterministic_torch: Bool = Field(True, description="torch.use_deterministic_algorithms")
     ppo: PPOHyper = Field(default_factory=PPOHyper)
     eval: EvalSettings = Field(default_factory=EvalSettings)
+    finetune: Optional[FinetuneSettings] = Field(None, description="start from a behaviour clone (null: from scratch)")
     source_dir: str = Field(".", description="directory env_config is relative to (set by the loader)")
+
+    def finetune_checkpoint_path(self) -> Optional[Path]:
+        """``finetune.checkpoint`` resolved against the YAML's folder (``None`` from scratch)."""
+        if self.finetune is None:
+            return None
+        p = Path(self.finetune.checkpoint)
+        return p if p.is_absolute() else Path(self.source_dir) / p
 
     def env_config_path(self) -> Path:
         p = Path(self.env_config)
@@ -166,6 +190,13 @@ def load_train_config(source: "str | Path | Mapping[str, Any]",
     except ValidationError as err:
         raise ConfigError(_format_error(err).replace("csc-env config", "training config")) from None
     env_cfg = tc.load_env_config()  # fail now, not after the first rollout
+    if tc.finetune is not None:
+        from .sb3_policy import check_checkpoint_file
+
+        try:
+            check_checkpoint_file(tc.finetune_checkpoint_path())
+        except ConfigError as exc:
+            raise ConfigError(f"training config: finetune.checkpoint: {exc}") from None
     rollout = tc.ppo.n_steps * tc.n_copies * env_cfg.n_agents
     if tc.ppo.batch_size > rollout:
         raise ConfigError(f"ppo.batch_size ({tc.ppo.batch_size}) exceeds one rollout of "

@@ -123,6 +123,8 @@ def _make_callback(run: Path, tc: TrainConfig, env_cfg, base_env, state: dict, t
             self._next_eval = state.get("next_eval", tc.eval.every_steps)
             self._next_ckpt = state.get("next_ckpt", tc.checkpoint_every_steps)
             self._bar = None
+            if tc.finetune is not None and not state.get("evaluations"):
+                self._evaluate(self.num_timesteps)  # the clone itself: the curve's first point
             if progress:
                 from tqdm.auto import tqdm
 
@@ -308,12 +310,12 @@ def _load_resume(run: Path) -> tuple:
     return tc, state
 
 
-def _load_last(last: Path, **kw):
-    """``PPO.load(last)``, or a one-line :class:`ConfigError` naming the file."""
+def _load_last(last: Path, cls=None, **kw):
+    """``PPO.load(last)`` (or ``cls.load``), or a one-line :class:`ConfigError` naming the file."""
     from stable_baselines3 import PPO
 
     try:
-        return PPO.load(str(last), device="cpu", **kw)
+        return (cls or PPO).load(str(last), device="cpu", **kw)
     except (KeyboardInterrupt, MemoryError):
         raise
     except Exception as exc:  # SB3/torch raise anything on damaged contents
@@ -412,7 +414,13 @@ def _train(args: Args, run: Path, tc: TrainConfig, state: dict, env_cfg, log):
     venv, base = make_vec_env(tc, seed=tc.seed)
     p = tc.ppo
     if args.resume is not None:
-        model = _load_last(run / "checkpoints" / "last.zip", env=venv)
+        if tc.finetune is not None:
+            from .finetune import GuidedPPO, attach_clone, load_clone
+
+            model = _load_last(run / "checkpoints" / "last.zip", env=venv, cls=GuidedPPO)
+            attach_clone(model, load_clone(tc.finetune_checkpoint_path()))
+        else:
+            model = _load_last(run / "checkpoints" / "last.zip", env=venv)
         # continue the training stream where the checkpoint left it (a partial episode is lost)
         base.seed(state["stream_seed"])
         if getattr(base, "resumes_stream", True) and state.get("next_episode") is not None:
@@ -424,15 +432,28 @@ def _train(args: Args, run: Path, tc: TrainConfig, state: dict, env_cfg, log):
         from .policies import policy_kwargs
 
         lr = p.learning_rate if p.lr_schedule == "constant" else _LinearSchedule(p.learning_rate)
-        model = PPO(
+        algo, extra = PPO, {}
+        if tc.finetune is not None:
+            from .finetune import GuidedPPO
+
+            ft = tc.finetune
+            algo = GuidedPPO
+            extra = {"critic_warmup_updates": ft.critic_warmup_updates, "kl_coef": ft.kl_coef,
+                     "kl_anneal_timesteps": int(round(ft.kl_anneal_fraction * tc.total_timesteps))}
+        model = algo(
             "MlpPolicy", venv, learning_rate=lr, n_steps=p.n_steps,
             batch_size=p.batch_size, n_epochs=p.n_epochs, gamma=p.gamma, gae_lambda=p.gae_lambda,
             clip_range=p.clip_range, ent_coef=p.ent_coef, vf_coef=p.vf_coef,
             max_grad_norm=p.max_grad_norm, target_kl=p.target_kl,
             normalize_advantage=p.normalize_advantage, seed=tc.seed, device="cpu", verbose=0,
-            policy_kwargs=policy_kwargs(p.net_arch, p.activation, p.log_std_init, p.shared_trunk))
+            policy_kwargs=policy_kwargs(p.net_arch, p.activation, p.log_std_init, p.shared_trunk),
+            **extra)
         # saved with every checkpoint: the policy later builds the observations it was trained on
         model.csc_observation, model.csc_normalisation = observation_record(env_cfg)
+        if tc.finetune is not None:
+            from .finetune import start_from_clone
+
+            start_from_clone(model, tc.finetune_checkpoint_path(), model.csc_observation)
     csv_name = "progress.csv" if state["timesteps"] == 0 else f"progress_from_{state['timesteps']}.csv"
     # SB3's CSV writer truncates its file, so a resumed leg writes its own progress CSV
     model.set_logger(Logger(str(run), [make_output_format("tensorboard", str(run / "tb")),
