@@ -10,9 +10,10 @@ env_overrides:                # the clone's observation and action space (config
   env.reward.credit: team
 adapter: batched
 n_copies: 4                   # 4 x 54 UAVs = 216 SB3 envs
-total_timesteps: 6220800      # agent-steps: 240 rollouts of one 120-step mission x 4 copies
+total_timesteps: 3732480      # agent-steps: 144 rollouts of one 120-step mission x 4 copies
+                              # (about 65 min with two runs sharing one core)
 seed: 0
-checkpoint_every_steps: 1555200
+checkpoint_every_steps: 933120
 torch_threads: 1
 deterministic_torch: true
 ppo:
@@ -36,10 +37,10 @@ ppo:
   reward_scale: 10.0          # as configs/ppo_paper.yaml
 finetune:
   checkpoint: ../train/checkpoints/learned_paper.zip
-  critic_warmup_updates: 10   # 10 rollouts (259 200 agent-steps) fit the untrained critic first
+  critic_warmup_updates: 16   # 16 rollouts (414 720 agent-steps) fit the untrained critic first
   kl_coef: 0.5                # weight of KL(clone || policy) after the warm-up ...
   kl_anneal_fraction: 0.5     # ... falling linearly to 0 at half the run
 eval:
-  every_steps: 518400         # 20 rollouts
+  every_steps: 311040         # 12 rollouts
   worlds: 8                   # held-out paper world seeds 10000..10007 (< 2**31, never trained on)
   first_world_seed: 10000
