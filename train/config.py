@@ -100,7 +100,8 @@ class FinetuneSettings(FrozenModel):
     (kl_anneal_fraction * total_timesteps))`` with ``t`` the agent-steps done.
     """
 
-    checkpoint: str = Field(..., description="the clone's SB3 zip, relative to this file (or absolute)")
+    checkpoint: str = Field(..., description="the clone's SB3 zip: a path (relative to this file) "
+                                              "or a shipped checkpoint's name (learned_paper)")
     critic_warmup_updates: Int = Field(10, ge=0, le=100_000, description="critic-only PPO updates (rollouts) first")
     kl_coef: Float = Field(0.5, ge=0, le=1000, description="initial weight of KL(clone || policy)")
     kl_anneal_fraction: Float = Field(0.5, gt=0, le=1, description="fraction of total_timesteps over which kl_coef falls linearly to 0")
@@ -125,11 +126,15 @@ class TrainConfig(FrozenModel):
     source_dir: str = Field(".", description="directory env_config is relative to (set by the loader)")
 
     def finetune_checkpoint_path(self) -> Optional[Path]:
-        """``finetune.checkpoint`` resolved against the YAML's folder (``None`` from scratch)."""
+        """``finetune.checkpoint``: a file relative to the YAML's folder, else a shipped checkpoint
+        by name (``csc_env.presets.resolve_checkpoint``); ``None`` from scratch."""
         if self.finetune is None:
             return None
+        from csc_env.presets import resolve_checkpoint
+
         p = Path(self.finetune.checkpoint)
-        return p if p.is_absolute() else Path(self.source_dir) / p
+        here = p if p.is_absolute() else Path(self.source_dir) / p
+        return here if here.is_file() else resolve_checkpoint(self.finetune.checkpoint)
 
     def env_config_path(self) -> Path:
         p = Path(self.env_config)

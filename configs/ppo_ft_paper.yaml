@@ -1,8 +1,8 @@
 # PPO fine-tuning of the shipped paper clone (train/checkpoints/learned_paper.zip, a behaviour
 # clone of greedy) at paper scale (200 x 200 cells, 54 UAVs, 120 steps), with the difference
 # reward: each UAV is paid its team's uncertainty drop minus the drop without its own looks.
-# `csc train --config configs/ft_paper.yaml`; every key is validated (train/config.py).
-# configs/ft_paper_team.yaml is the same run with the team reward (the ablation).
+# `csc train --config configs/ppo_ft_paper.yaml`; every key is validated (train/config.py).
+# configs/ppo_ft_paper_team.yaml is the same run with the team reward (the ablation).
 env_config: paper.yaml        # relative to this file
 env_overrides:                # the clone's observation and action space (configs/bc_paper.yaml)
   env.action_mode: discrete
@@ -38,7 +38,7 @@ ppo:
   reward_scale: 100.0         # a UAV's difference reward is about 1/N_t of its team's drop
                               # (consensus), so 10x the team run's scale keeps returns near 1
 finetune:
-  checkpoint: ../train/checkpoints/learned_paper.zip
+  checkpoint: learned_paper   # a shipped checkpoint (train/checkpoints/), or a path relative to this file
   critic_warmup_updates: 16   # 16 rollouts (414 720 agent-steps) fit the untrained critic first
   kl_coef: 0.5                # weight of KL(clone || policy) after the warm-up ...
   kl_anneal_fraction: 0.5     # ... falling linearly to 0 at half the run

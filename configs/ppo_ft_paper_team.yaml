@@ -1,7 +1,7 @@
 # PPO fine-tuning of the shipped paper clone (train/checkpoints/learned_paper.zip, a behaviour
 # clone of greedy) at paper scale with the team reward (every UAV is paid its team's whole
-# uncertainty drop): the ablation of configs/ft_paper.yaml (difference reward), otherwise the same.
-# `csc train --config configs/ft_paper_team.yaml`; every key is validated (train/config.py).
+# uncertainty drop): the ablation of configs/ppo_ft_paper.yaml (difference reward), otherwise the same.
+# `csc train --config configs/ppo_ft_paper_team.yaml`; every key is validated (train/config.py).
 env_config: paper.yaml        # relative to this file
 env_overrides:                # the clone's observation and action space (configs/bc_paper.yaml)
   env.action_mode: discrete
@@ -36,7 +36,7 @@ ppo:
   shared_trunk: 1
   reward_scale: 10.0          # as configs/ppo_paper.yaml
 finetune:
-  checkpoint: ../train/checkpoints/learned_paper.zip
+  checkpoint: learned_paper   # a shipped checkpoint (train/checkpoints/), or a path relative to this file
   critic_warmup_updates: 16   # 16 rollouts (414 720 agent-steps) fit the untrained critic first
   kl_coef: 0.5                # weight of KL(clone || policy) after the warm-up ...
   kl_anneal_fraction: 0.5     # ... falling linearly to 0 at half the run
