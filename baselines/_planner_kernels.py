@@ -14,7 +14,8 @@ from csc_env.core.sensing import _index_range as _bbox  # cell range of a footpr
 
 from ._greedy_kernels import _expected, _move, plan_footprint_path
 
-__all__ = ["plan_value", "improve_team_plans", "greedy_rollout", "REL_TOL"]
+__all__ = ["plan_value", "improve_team_plans", "greedy_rollout", "value_table", "REL_TOL",
+           "TABLE_LOOKS"]
 
 #: A move is taken only if it raises the team's score by more than this fraction of it: equal
 #: look sets summed in another order differ by rounding only.
@@ -60,18 +61,32 @@ def plan_value(log_odds, counts, touched, n_touched, v_miss, c_slope, k_phi, pow
     return g
 
 
+@njit(cache=True, inline="always")
+def _row_range(x, ddy, r2, xa, xb, dx):
+    """The cells ``[a, e)`` of a footprint row at ``ddy`` from the centre that can lie within
+    ``R_s`` of ``x`` (one spare each side; the exact test decides), as in
+    ``csc_env.core.sensing.footprint``; empty if the row misses the disc."""
+    rem = r2 - ddy * ddy
+    if rem < 0.0:
+        return 0, 0
+    hw = math.sqrt(rem)
+    return (max(xa, int(math.floor((x - hw) / dx - 0.5))),
+            min(xb, int(math.floor((x + hw) / dx - 0.5)) + 2))
+
+
 @njit(cache=True)
-def _add_path(path, n_steps, rect, dx, dy, r, r2, sign, delta, touched, n_touched, seen):
-    """Add ``sign`` to ``delta`` for every look of ``path`` in ``rect``; cells first seen
-    (``seen`` stamp) are appended to ``touched``."""
-    for s in range(n_steps):
+def _add_path(path, s0, s1, rect, dx, dy, r, r2, sign, delta, touched, n_touched, seen):
+    """Add ``sign`` to ``delta`` for every look of ``path[s0:s1]`` in ``rect`` (eq. 1); cells
+    first seen (``seen`` flag) are appended to ``touched``. Returns the new ``n_touched``."""
+    for s in range(s0, s1):
         x = path[s, 0]
         y = path[s, 1]
         ix0, ix1 = _bbox(x, rect[0], rect[1], dx, r)
         iy0, iy1 = _bbox(y, rect[2], rect[3], dy, r)
         for iy in range(iy0, iy1):
             ddy = (iy + 0.5) * dy - y
-            for ix in range(ix0, ix1):
+            a, e = _row_range(x, ddy, r2, ix0, ix1, dx)
+            for ix in range(a, e):
                 ddx = (ix + 0.5) * dx - x
                 if ddx * ddx + ddy * ddy <= r2:
                     if not seen[iy, ix]:
@@ -84,9 +99,70 @@ def _add_path(path, n_steps, rect, dx, dy, r, r2, sign, delta, touched, n_touche
 
 
 @njit(cache=True)
+def _count_path(path, s0, s1, rect, dx, dy, r, r2, counts):
+    """Add one look to ``counts`` for every look of ``path[s0:s1]`` in ``rect``."""
+    for s in range(s0, s1):
+        x = path[s, 0]
+        y = path[s, 1]
+        ix0, ix1 = _bbox(x, rect[0], rect[1], dx, r)
+        iy0, iy1 = _bbox(y, rect[2], rect[3], dy, r)
+        for iy in range(iy0, iy1):
+            ddy = (iy + 0.5) * dy - y
+            a, e = _row_range(x, ddy, r2, ix0, ix1, dx)
+            for ix in range(a, e):
+                ddx = (ix + 0.5) * dx - x
+                if ddx * ddx + ddy * ddy <= r2:
+                    counts[iy, ix] += 1
+
+
+@njit(cache=True, inline="always")
+def _fly(states, path, plan, s0, s1, step, dt, width, height, reflect):
+    """Fly steps ``s0 .. s1 - 1`` of ``plan`` from ``states[s0] = (x, y, psi)``: the state
+    after step ``s`` into ``states[s + 1]``, its position into ``path[s]``."""
+    x = states[s0, 0]
+    y = states[s0, 1]
+    psi = states[s0, 2]
+    for s in range(s0, s1):
+        x, y, psi = _move(x, y, psi, plan[s], step, dt, width, height, reflect)
+        states[s + 1, 0] = x
+        states[s + 1, 1] = y
+        states[s + 1, 2] = psi
+        path[s, 0] = x
+        path[s, 1] = y
+
+
+@njit(cache=True)
+def _fill_value(iy, ix, n, log_odds, rect, table, v_miss, c_slope, k_phi, pow_p, pow_q, rp, rq,
+                ratio_pos, ratio_neg):
+    """``E[phi_c | n]`` of cell ``(iy, ix)``, kept in ``table[iy - rect[2], ix - rect[0], n]``
+    if ``n`` is within its last axis (the search's look-ups read the table first: the map does
+    not change during a search, so each value is computed once)."""
+    qv = log_odds[iy, ix]
+    prob = 1.0 / (1.0 + math.exp(qv))
+    v = _expected(qv, prob, n, v_miss, c_slope, k_phi, pow_p[n], pow_q[n], rp, rq, ratio_pos,
+                  ratio_neg)
+    if n < table.shape[2]:
+        table[iy - rect[2], ix - rect[0], n] = v
+    return v
+
+
+#: Looks per cell whose expectations :func:`improve_team_plans` keeps (more are computed
+#: each time they are needed).
+TABLE_LOOKS = 32
+
+
+def value_table(rect: np.ndarray) -> tuple:
+    """An empty table of ``E[phi_c | n]`` for the cells of ``rect`` (``[ix0, ix1, iy0, iy1]``)
+    to pass to :func:`improve_team_plans` (and back at the next step): ``(table (ny, nx,
+    TABLE_LOOKS), table_q (ny, nx))``, ``table_q`` the log-odds each row was computed on."""
+    shape = (max(int(rect[3] - rect[2]), 0), max(int(rect[1] - rect[0]), 0))
+    return np.full(shape + (TABLE_LOOKS,), -1.0), np.full(shape, np.nan)
+
+
+@njit(cache=True)
 def improve_team_plans(pos, heading, plans, horizon, log_odds, rect, dx, dy, r2, speed, dt,
                        width, height, reflect, levels, blocks, sweeps, p, q, inc_hit,
-                       inc_miss, scale, k_phi):
+                       inc_miss, scale, k_phi, table, table_q):
     """Local search on one team's plans; returns the team's score after it.
 
     ``plans (Nt, >= horizon)`` (turn rates, changed in place): agent ``m`` flies
@@ -96,31 +172,58 @@ def improve_team_plans(pos, heading, plans, horizon, log_odds, rect, dx, dy, r2,
     ``block`` consecutive steps of one agent's plan (blocks aligned at step 0) to one of
     ``levels``; for each block size of ``blocks`` in turn, each agent and each block, the best
     level is taken if it raises the score by more than :data:`REL_TOL`. ``sweeps`` repeats it.
+
+    Incremental: a move on the block starting at step ``a`` changes the agent's path from
+    ``a`` on only, so its gain is ``sum_c E[phi_c | n_c] - E[phi_c | n'_c]`` over the cells
+    of the agent's old and new looks from ``a`` (``n`` the team's looks, ``n'`` with the
+    agent's tail replaced). ``E[phi_c | n]`` is computed once per cell and look count and kept
+    in ``table`` (:func:`value_table`, the team's ``rect``): a row stays valid while its cell's
+    log-odds equal ``table_q``'s, so from step to step only the cells just observed are
+    recomputed (the team's ``scale`` never changes).
     """
     nt = pos.shape[0]
     ny, nx = log_odds.shape
+    h1 = max(horizon, 1)
     r = math.sqrt(r2)
+    step = speed * dt
     v_miss = scale * inc_miss
     c_slope = scale * (inc_hit - inc_miss)
     pow_p, pow_q, rp, rq, ratio_pos, ratio_neg = _constants(p, q, k_phi, c_slope,
                                                            nt * horizon + 1)
+    rny = max(rect[3] - rect[2], 0)
+    rnx = max(rect[1] - rect[0], 0)
+    cap = table.shape[2]
+    for ly in range(rny):
+        for lx in range(rnx):
+            qv = log_odds[rect[2] + ly, rect[0] + lx]
+            if table_q[ly, lx] != qv:           # observed since (or never computed)
+                table_q[ly, lx] = qv
+                for j in range(cap):
+                    table[ly, lx, j] = -1.0
     counts = np.zeros((ny, nx), dtype=np.int64)
-    delta = np.zeros((ny, nx), dtype=np.int64)
-    seen = np.zeros((ny, nx), dtype=np.bool_)
-    touched = np.empty((ny * nx, 2), dtype=np.int64)
-    paths = np.empty((nt, max(horizon, 1), 2))
-    cand = np.empty((max(horizon, 1), 2))
-    trial = np.empty(max(horizon, 1))
+    old = np.zeros((ny, nx), dtype=np.int64)     # the moved agent's looks from the block on
+    new = np.zeros((ny, nx), dtype=np.int64)     # a trial's looks from the block on
+    seen_old = np.zeros((ny, nx), dtype=np.bool_)
+    seen_new = np.zeros((ny, nx), dtype=np.bool_)
+    t_old = np.empty((ny * nx, 2), dtype=np.int64)
+    t_new = np.empty((ny * nx, 2), dtype=np.int64)
+    states = np.empty((nt, h1 + 1, 3))
+    paths = np.empty((nt, h1, 2))
+    c_states = np.empty((h1 + 1, 3))
+    c_path = np.empty((h1, 2))
+    trial = np.empty(h1)
     # the team's looks now
     n_all = 0
     for m in range(nt):
-        plan_footprint_path(pos[m, 0], pos[m, 1], heading[m], plans[m], horizon, speed, dt,
-                            width, height, reflect, paths[m])
-        n_all = _add_path(paths[m], horizon, rect, dx, dy, r, r2, 1, counts, touched,
-                          n_all, seen)
+        states[m, 0, 0] = pos[m, 0]
+        states[m, 0, 1] = pos[m, 1]
+        states[m, 0, 2] = heading[m]
+        _fly(states[m], paths[m], plans[m], 0, horizon, step, dt, width, height, reflect)
+        n_all = _add_path(paths[m], 0, horizon, rect, dx, dy, r, r2, 1, counts, t_old, n_all,
+                          seen_old)
     for e in range(n_all):
-        seen[touched[e, 0], touched[e, 1]] = False
-    score = plan_value(log_odds, counts, touched, n_all, v_miss, c_slope, k_phi, pow_p, pow_q,
+        seen_old[t_old[e, 0], t_old[e, 1]] = False
+    score = plan_value(log_odds, counts, t_old, n_all, v_miss, c_slope, k_phi, pow_p, pow_q,
                        p, q)
     for _ in range(sweeps):
         for bi in range(blocks.shape[0]):
@@ -128,6 +231,25 @@ def improve_team_plans(pos, heading, plans, horizon, log_odds, rect, dx, dy, r2,
             for m in range(nt):
                 for a in range(0, horizon, size):
                     b_end = min(horizon, a + size)
+                    # the agent's looks from a on out of the team's: what they were worth
+                    n_old = _add_path(paths[m], a, horizon, rect, dx, dy, r, r2, 1, old, t_old,
+                                      0, seen_old)
+                    lost = 0.0
+                    for e in range(n_old):
+                        iy = t_old[e, 0]
+                        ix = t_old[e, 1]
+                        n0 = counts[iy, ix]
+                        n1 = n0 - old[iy, ix]
+                        e0 = table[iy - rect[2], ix - rect[0], n0] if n0 < cap else -1.0
+                        if e0 < 0.0:
+                            e0 = _fill_value(iy, ix, n0, log_odds, rect, table, v_miss, c_slope,
+                                             k_phi, pow_p, pow_q, rp, rq, ratio_pos, ratio_neg)
+                        e1 = table[iy - rect[2], ix - rect[0], n1] if n1 < cap else -1.0
+                        if e1 < 0.0:
+                            e1 = _fill_value(iy, ix, n1, log_odds, rect, table, v_miss, c_slope,
+                                             k_phi, pow_p, pow_q, rp, rq, ratio_pos, ratio_neg)
+                        lost += e1 - e0
+                        counts[iy, ix] = n1
                     best_gain = 0.0
                     best_u = 0.0
                     found = False
@@ -140,52 +262,55 @@ def improve_team_plans(pos, heading, plans, horizon, log_odds, rect, dx, dy, r2,
                                 break
                         if same:
                             continue
-                        for s in range(horizon):
+                        for s in range(a, horizon):
                             trial[s] = plans[m, s]
                         for s in range(a, b_end):
                             trial[s] = u
-                        plan_footprint_path(pos[m, 0], pos[m, 1], heading[m], trial, horizon,
-                                            speed, dt, width, height, reflect, cand)
-                        n_t = _add_path(cand, horizon, rect, dx, dy, r, r2, 1, delta,
-                                        touched, 0, seen)
-                        n_t = _add_path(paths[m], horizon, rect, dx, dy, r, r2, -1,
-                                        delta, touched, n_t, seen)
-                        gain = 0.0
-                        for e in range(n_t):
-                            iy = touched[e, 0]
-                            ix = touched[e, 1]
-                            d = delta[iy, ix]
-                            if d != 0:
-                                qv = log_odds[iy, ix]
-                                prob = 1.0 / (1.0 + math.exp(qv))
-                                n0 = counts[iy, ix]
-                                n1 = n0 + d
-                                gain += (_expected(qv, prob, n0, v_miss, c_slope, k_phi,
-                                                   pow_p[n0], pow_q[n0], rp, rq, ratio_pos,
-                                                   ratio_neg)
-                                         - _expected(qv, prob, n1, v_miss, c_slope, k_phi,
-                                                     pow_p[n1], pow_q[n1], rp, rq, ratio_pos,
-                                                     ratio_neg))
-                            delta[iy, ix] = 0
-                            seen[iy, ix] = False
+                        c_states[a, 0] = states[m, a, 0]
+                        c_states[a, 1] = states[m, a, 1]
+                        c_states[a, 2] = states[m, a, 2]
+                        _fly(c_states, c_path, trial, a, horizon, step, dt, width, height,
+                             reflect)
+                        n_new = _add_path(c_path, a, horizon, rect, dx, dy, r, r2, 1, new,
+                                          t_new, 0, seen_new)
+                        gain = -lost
+                        for e in range(n_new):
+                            iy = t_new[e, 0]
+                            ix = t_new[e, 1]
+                            n0 = counts[iy, ix]
+                            n1 = n0 + new[iy, ix]
+                            e0 = table[iy - rect[2], ix - rect[0], n0] if n0 < cap else -1.0
+                            if e0 < 0.0:
+                                e0 = _fill_value(iy, ix, n0, log_odds, rect, table, v_miss,
+                                                 c_slope, k_phi, pow_p, pow_q, rp, rq,
+                                                 ratio_pos, ratio_neg)
+                            e1 = table[iy - rect[2], ix - rect[0], n1] if n1 < cap else -1.0
+                            if e1 < 0.0:
+                                e1 = _fill_value(iy, ix, n1, log_odds, rect, table, v_miss,
+                                                 c_slope, k_phi, pow_p, pow_q, rp, rq,
+                                                 ratio_pos, ratio_neg)
+                            gain += e0 - e1
+                            new[iy, ix] = 0
+                            seen_new[iy, ix] = False
                         if gain > best_gain + REL_TOL * abs(score):
                             best_gain = gain
                             best_u = u
                             found = True
                     if found:
-                        # take the move: the agent's old looks out, the new ones in
+                        # take the move: the agent's new looks from a on into the team's
                         for s in range(a, b_end):
                             plans[m, s] = best_u
-                        n_t = _add_path(paths[m], horizon, rect, dx, dy, r, r2, -1,
-                                        counts, touched, 0, seen)
-                        plan_footprint_path(pos[m, 0], pos[m, 1], heading[m], plans[m],
-                                            horizon, speed, dt, width, height, reflect,
-                                            paths[m])
-                        n_t = _add_path(paths[m], horizon, rect, dx, dy, r, r2, 1,
-                                        counts, touched, n_t, seen)
-                        for e in range(n_t):
-                            seen[touched[e, 0], touched[e, 1]] = False
+                        _fly(states[m], paths[m], plans[m], a, horizon, step, dt, width,
+                             height, reflect)
+                        _count_path(paths[m], a, horizon, rect, dx, dy, r, r2, counts)
                         score += best_gain
+                    for e in range(n_old):
+                        iy = t_old[e, 0]
+                        ix = t_old[e, 1]
+                        if not found:
+                            counts[iy, ix] += old[iy, ix]
+                        old[iy, ix] = 0
+                        seen_old[iy, ix] = False
     return score
 
 
@@ -230,7 +355,7 @@ def greedy_rollout(pos, heading, plans, horizon, log_odds, rect, dx, dy, r2, spe
             for c in range(nu):
                 plan_footprint_path(xs[m], ys[m], psis[m], cands[c], h, speed, dt, width,
                                     height, reflect, path)
-                n_t = _add_path(path, h, rect, dx, dy, r, r2, 1, delta, touched, 0,
+                n_t = _add_path(path, 0, h, rect, dx, dy, r, r2, 1, delta, touched, 0,
                                 seen)
                 g = 0.0
                 for e in range(n_t):
@@ -253,7 +378,7 @@ def greedy_rollout(pos, heading, plans, horizon, log_odds, rect, dx, dy, r2, spe
                         best_path[m, t, 0] = path[t, 0]
                         best_path[m, t, 1] = path[t, 1]
             plans[m, s] = cands[best_c, 0]
-            n_w = _add_path(best_path[m], h, rect, dx, dy, r, r2, 1, windows,
+            n_w = _add_path(best_path[m], 0, h, rect, dx, dy, r, r2, 1, windows,
                             w_touched, n_w, w_seen)
         for e in range(n_w):
             windows[w_touched[e, 0], w_touched[e, 1]] = 0
@@ -263,7 +388,7 @@ def greedy_rollout(pos, heading, plans, horizon, log_odds, rect, dx, dy, r2, spe
                                           height, reflect)
             step_pt[0, 0] = xs[m]
             step_pt[0, 1] = ys[m]
-            n_t = _add_path(step_pt, 1, rect, dx, dy, r, r2, 1, counts, touched, 0,
+            n_t = _add_path(step_pt, 0, 1, rect, dx, dy, r, r2, 1, counts, touched, 0,
                             seen)
             for e in range(n_t):
                 seen[touched[e, 0], touched[e, 1]] = False

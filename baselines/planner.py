@@ -1,14 +1,16 @@
-"""Team planner: receding-horizon local search over each team's whole remaining mission.
+"""Team planner: receding-horizon local search over each team's plans.
 
 Where ``greedy`` looks a few steps ahead, each team here keeps a plan for every member (one turn
-rate per remaining step, to ``t_f``) and, every step, improves it by local search on the same
+rate per step, over the next ``horizon`` steps or to ``t_f``) and improves it by local search
+(every ``sweep_every`` steps; the plan is flown between) on the same
 objective greedy scores a path with: the expected uncertainty the team's looks remove from its
 map over its own domain, ``sum_c E[phi_c | 0] - E[phi_c | n_c]`` with ``n_c`` the looks of all
 members' planned paths on cell ``c`` and the exact binomial expectation of
 :func:`baselines._greedy_kernels.expected_uncertainty` (one look moves the team's map by
 ``1/N_t`` of a full update under consensus). Members fly the first step of their plans; the
 rest is the next step's starting point, so the plan follows the map as looks come in (the
-expectation is re-taken on the map as it is).
+expectation is re-taken on the map as it is). With a bounded ``horizon`` the step entering the
+plan's window is straight until the search turns it.
 
 The move of the search: set ``b`` consecutive steps of one member's plan to one of ``n_turns``
 evenly spaced turn rates (``b`` from ``blocks``, largest first, blocks aligned at the current
@@ -47,43 +49,57 @@ class PlannerPolicy(Policy):
         first_sweeps: passes at the mission's first step.
         init_look: look-ahead (steps) of the greedy flown forward on the expected map that gives
             the first plan (0: the first plan is straight).
+        horizon: steps planned and scored ahead (0: to ``t_f``).
+        sweep_every: the local search runs every this many steps (at the first step always).
 
-    Attribute after :meth:`act`: ``last_scores (B, T)`` each team's planned score.
+    Attribute after :meth:`act`: ``last_scores (B, T)`` each team's planned score (NaN on a
+    step without a search).
     """
 
     name = "planner"
     uses_observations = False
 
     def __init__(self, n_turns: int = 5, blocks: Sequence[int] = (8, 4, 2), sweeps: int = 1,
-                 first_sweeps: int = 4, init_look: int = 6):
+                 first_sweeps: int = 4, init_look: int = 6, horizon: int = 0,
+                 sweep_every: int = 1):
         if int(n_turns) != n_turns or n_turns < 3 or n_turns % 2 == 0:
             raise ValueError(f"planner: n_turns must be an odd integer >= 3, got {n_turns}")
         blocks = tuple(int(b) for b in blocks)
         if not blocks or min(blocks) < 1:
             raise ValueError(f"planner: blocks must be integers >= 1, got {blocks}")
-        for key, v in (("sweeps", sweeps), ("first_sweeps", first_sweeps)):
+        for key, v in (("sweeps", sweeps), ("first_sweeps", first_sweeps),
+                       ("sweep_every", sweep_every)):
             if int(v) != v or v < 1:
                 raise ValueError(f"planner: {key} must be an integer >= 1, got {v}")
         if int(init_look) != init_look or init_look < 0:
             raise ValueError(f"planner: init_look must be an integer >= 0, got {init_look}")
+        if int(horizon) != horizon or horizon < 0:
+            raise ValueError(f"planner: horizon must be an integer >= 0, got {horizon}")
         self.n_turns = int(n_turns)
         self.blocks = np.array(blocks, dtype=np.int64)
         self.sweeps = int(sweeps)
         self.first_sweeps = int(first_sweeps)
         self.init_look = int(init_look)
+        self.horizon = int(horizon)
+        self.sweep_every = int(sweep_every)
         self._plans: Optional[np.ndarray] = None
+        self._tables: dict = {}
         self.last_scores: Optional[np.ndarray] = None
 
     @classmethod
     def from_config(cls, cfg) -> "PlannerPolicy":
         """The settings of ``cfg.controller`` (``planner_turns``, ``planner_blocks``,
-        ``planner_sweeps``, ``planner_first_sweeps``, ``planner_init_look``)."""
+        ``planner_sweeps``, ``planner_first_sweeps``, ``planner_init_look``,
+        ``planner_horizon``, ``planner_sweep_every``)."""
         c = cfg.controller
         return cls(c.planner_turns, c.planner_blocks, c.planner_sweeps, c.planner_first_sweeps,
-                   c.planner_init_look)
+                   c.planner_init_look, c.planner_horizon, c.planner_sweep_every)
 
     def reset(self, sim: SimView, seed: Optional[int] = None) -> None:
         self._plans = np.zeros((sim.batch, sim.n_agents, sim.n_steps))
+        # per (copy, team's first member): the team's table of E[phi_c | n], kept from step to
+        # step (kernel's improve_team_plans)
+        self._tables = {}
 
     def act(self, sim: SimView, obs: Optional[np.ndarray] = None) -> np.ndarray:
         if self._plans is None or self._plans.shape != (sim.batch, sim.n_agents, sim.n_steps):
@@ -112,16 +128,26 @@ class PlannerPolicy(Policy):
                    sensor: tuple, levels: np.ndarray, cands: np.ndarray) -> float:
         """Improve copy ``b``'s plans of the team of agents ``idx`` (in place); its score."""
         k = sim.k
-        horizon = sim.n_steps - k
-        plans = np.ascontiguousarray(self._plans[b, idx, k:])
+        horizon = self.plan_steps(sim)
+        plans = np.ascontiguousarray(self._plans[b, idx, k:k + horizon])
         pos = np.ascontiguousarray(sim.pos[b, idx])
         heading = np.ascontiguousarray(sim.heading[b, idx])
         qmap = np.ascontiguousarray(sim.log_odds[b, sim.map_of_agent[idx[0]]])
         if k == 0 and self.init_look > 0:
             kern.greedy_rollout(pos, heading, plans, horizon, qmap, rect, *world, cands,
                                 self.init_look, *sensor)
+        if k % self.sweep_every != 0:
+            return np.nan  # no search this step: the plan is flown on
+        key = (b, int(idx[0]))
+        if key not in self._tables:
+            self._tables[key] = kern.value_table(rect)
         score = kern.improve_team_plans(pos, heading, plans, horizon, qmap, rect, *world, levels,
                                         self.blocks, self.first_sweeps if k == 0 else self.sweeps,
-                                        *sensor)
-        self._plans[b, idx, k:] = plans
+                                        *sensor, *self._tables[key])
+        self._plans[b, idx, k:k + horizon] = plans
         return score
+
+    def plan_steps(self, sim: SimView) -> int:
+        """Steps planned at this step: to ``t_f``, or ``horizon`` of them if that is sooner."""
+        left = sim.n_steps - sim.k
+        return left if self.horizon == 0 else min(self.horizon, left)

@@ -109,9 +109,11 @@ class ReferencePlannerPolicy(Policy):
 
     name = "planner-reference"
 
-    def __init__(self, n_turns=5, blocks=(8, 4, 2), sweeps=1, first_sweeps=4, init_look=6):
+    def __init__(self, n_turns=5, blocks=(8, 4, 2), sweeps=1, first_sweeps=4, init_look=6,
+                 horizon=0, sweep_every=1):
         self.n_turns, self.blocks, self.sweeps = n_turns, tuple(blocks), sweeps
         self.first_sweeps, self.init_look = first_sweeps, init_look
+        self.horizon, self.sweep_every = horizon, sweep_every
         self.plans: Optional[np.ndarray] = None
 
     def reset(self, sim, seed=None):
@@ -119,7 +121,8 @@ class ReferencePlannerPolicy(Policy):
 
     def act(self, sim, obs=None):
         k = sim.k
-        horizon = sim.n_steps - k
+        # the plan covers the next `horizon` steps (0: to t_f)
+        horizon = sim.n_steps - k if self.horizon == 0 else min(self.horizon, sim.n_steps - k)
         u_max = sim.cfg.uav.turn_rate_max_rad_s
         levels = np.sort(candidate_turn_rates(self.n_turns, u_max))
         cands = candidate_plans(self.n_turns, max(1, self.init_look), u_max)
@@ -129,12 +132,13 @@ class ReferencePlannerPolicy(Policy):
                 idx = np.flatnonzero(sim.layout.team_of_agent == t)
                 states = [(*sim.pos[b, j], sim.heading[b, j]) for j in idx]
                 qmap = sim.log_odds[b, sim.map_of_agent[idx[0]]]
-                plans = self.plans[b, idx, k:].copy()
+                plans = self.plans[b, idx, k:k + horizon].copy()
                 if k == 0 and self.init_look > 0:
                     plans = rollout_reference(sim, t, states, horizon, qmap, cands,
                                               self.init_look)
-                improve_reference(sim, t, states, plans, qmap, levels, self.blocks,
-                                  self.first_sweeps if k == 0 else self.sweeps)
-                self.plans[b, idx, k:] = plans
+                if k % self.sweep_every == 0:
+                    improve_reference(sim, t, states, plans, qmap, levels, self.blocks,
+                                      self.first_sweeps if k == 0 else self.sweeps)
+                self.plans[b, idx, k:k + horizon] = plans
                 out[b, idx] = plans[:, 0]
         return out

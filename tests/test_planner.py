@@ -65,13 +65,16 @@ def test_plan_value_by_hand():
     assert v2 == pytest.approx(1 - (0.82 * 9 ** -0.75 + 0.18), rel=1e-12)
 
 
-@pytest.mark.parametrize("overrides, segregated", [
-    ({"mission.duration_s": 14.0}, True),
-    ({"mission.duration_s": 10.0, "mission.design.team_sizes": [3, 1, 2, 2]}, True),
-    ({"mission.duration_s": 10.0, "uav.boundary": "none"}, True),
-    ({"mission.duration_s": 10.0, "fusion.mode": "sum"}, False),
+@pytest.mark.parametrize("overrides, segregated, spare", [
+    ({"mission.duration_s": 14.0}, True, 0),
+    ({"mission.duration_s": 10.0, "mission.design.team_sizes": [3, 1, 2, 2]}, True, 0),
+    ({"mission.duration_s": 10.0, "uav.boundary": "none"}, True, 0),
+    ({"mission.duration_s": 10.0, "fusion.mode": "sum"}, False, 0),
+    ({"mission.duration_s": 12.0, "mission.design.team_sizes": [1, 3, 2, 1]}, False, 0),
+    # a plan longer than the horizon: the steps beyond it are neither scored nor changed
+    ({"mission.duration_s": 12.0, "uav.boundary": "none", "fusion.mode": "sum"}, True, 5),
 ])
-def test_local_search_equals_twin(overrides, segregated):
+def test_local_search_equals_twin(overrides, segregated, spare):
     cfg = small(**overrides)
     rng = np.random.default_rng(len(str(overrides)))
     sim = Simulation(cfg, batch=1, segregated=segregated)
@@ -81,11 +84,13 @@ def test_local_search_equals_twin(overrides, segregated):
     blocks = np.array([4, 2], dtype=np.int64)
     for t in range(len(sim.layout.rects)):
         idx, pos, heading, qmap, rect, world, sensor = team_args(sim, 0, t)
-        H = sim.n_steps
-        start = rng.choice(levels, size=(len(idx), H))
+        H = sim.n_steps - spare
+        start = rng.choice(levels, size=(len(idx), H + spare))
         plans = start.copy()
         score = kern.improve_team_plans(pos, heading, plans, H, qmap, rect, *world, levels,
-                                        blocks, 2, *sensor)
+                                        blocks, 2, *sensor, *kern.value_table(rect))
+        np.testing.assert_array_equal(plans[:, H:], start[:, H:])
+        plans, start = plans[:, :H], start[:, :H]
         ref = start.copy()
         states = [(*pos[m], heading[m]) for m in range(len(idx))]
         ref_score = improve_reference(sim, t, states, ref, qmap, levels, (4, 2), 2)
@@ -134,14 +139,20 @@ def test_rollout_spreads_a_team():
     assert not np.array_equal(plans[0], plans[1])
 
 
-@pytest.mark.parametrize("overrides, segregated", [
-    ({"mission.duration_s": 8.0}, True),
-    ({"mission.duration_s": 6.0, "fusion.mode": "none"}, True),
-    ({"mission.duration_s": 6.0}, False),
+@pytest.mark.parametrize("overrides, segregated, kw", [
+    ({"mission.duration_s": 8.0}, True, {}),
+    ({"mission.duration_s": 6.0, "fusion.mode": "none"}, True, {}),
+    ({"mission.duration_s": 6.0}, False, {}),
+    # a bounded horizon and a search every other step: the kernel keeps its table of
+    # expectations from step to step, the twin recomputes everything
+    ({"mission.duration_s": 12.0}, True, {"horizon": 5, "sweep_every": 2}),
+    ({"mission.duration_s": 9.0, "uav.boundary": "none", "fusion.mode": "sum",
+      "mission.design.team_sizes": [3, 1, 2, 2]}, True, {"horizon": 4}),
+    ({"mission.duration_s": 9.0}, False, {"horizon": 6, "sweep_every": 3}),
 ])
-def test_missions_equal_twin(overrides, segregated):
+def test_missions_equal_twin(overrides, segregated, kw):
     cfg = small(**overrides)
-    kw = dict(blocks=(4, 2), first_sweeps=2)
+    kw = dict(blocks=(4, 2), first_sweeps=2, **kw)
     fast = run_missions(cfg, PlannerPolicy(**kw), world_seeds=[3], segregated=segregated)
     slow = run_missions(cfg, ReferencePlannerPolicy(**kw), world_seeds=[3],
                         segregated=segregated)
@@ -149,12 +160,46 @@ def test_missions_equal_twin(overrides, segregated):
     assert fast.metrics[0].f2 == slow.metrics[0].f2
 
 
-def test_missions_are_batch_invariant():
+@pytest.mark.parametrize("kw", [{}, {"horizon": 7, "sweep_every": 2}])
+def test_missions_are_batch_invariant(kw):
     cfg = small(**{"mission.duration_s": 20.0})
-    batch = run_missions(cfg, PlannerPolicy(), world_seeds=[0, 1, 2])
-    alone = run_missions(cfg, PlannerPolicy(), world_seeds=[2])
+    batch = run_missions(cfg, PlannerPolicy(**kw), world_seeds=[0, 1, 2])
+    alone = run_missions(cfg, PlannerPolicy(**kw), world_seeds=[2])
     np.testing.assert_array_equal(batch.paths[2], alone.paths[0])
     assert batch.metrics[2].f2 == alone.metrics[0].f2
+
+
+def test_a_kept_table_is_refreshed_where_the_map_changed():
+    # the table of expectations filled on one map, then passed with another map that differs
+    # in some cells, gives the search a fresh table gives (and the twin)
+    cfg = small(**{"mission.duration_s": 10.0})
+    rng = np.random.default_rng(11)
+    sim = Simulation(cfg, batch=1)
+    sim.reset(world_seeds=[2])
+    randomise(sim, rng)
+    levels = np.sort(candidate_turn_rates(5, cfg.uav.turn_rate_max_rad_s))
+    blocks = np.array([4, 2], dtype=np.int64)
+    idx, pos, heading, qmap, rect, world, sensor = team_args(sim, 0, 0)
+    H = sim.n_steps
+    start = rng.choice(levels, size=(len(idx), H))
+    kept = kern.value_table(rect)
+    kern.improve_team_plans(pos, heading, start.copy(), H, qmap, rect, *world, levels, blocks, 2,
+                            *sensor, *kept)
+    assert (kept[0] >= 0).any()
+    qmap2 = qmap.copy()
+    qmap2[rng.random(qmap.shape) < 0.5] += 0.7
+    a, b = start.copy(), start.copy()
+    sa = kern.improve_team_plans(pos, heading, a, H, qmap2, rect, *world, levels, blocks, 2,
+                                 *sensor, *kept)
+    sb = kern.improve_team_plans(pos, heading, b, H, qmap2, rect, *world, levels, blocks, 2,
+                                 *sensor, *kern.value_table(rect))
+    np.testing.assert_array_equal(a, b)
+    assert sa == sb
+    ref = start.copy()
+    states = [(*pos[m], heading[m]) for m in range(len(idx))]
+    ref_score = improve_reference(sim, 0, states, ref, qmap2, levels, (4, 2), 2)
+    np.testing.assert_array_equal(a, ref)
+    assert sa == pytest.approx(ref_score, rel=1e-9, abs=1e-12)
 
 
 def test_plans_start_from_the_rollout_and_improve_it():
@@ -173,9 +218,10 @@ def test_plans_start_from_the_rollout_and_improve_it():
         plans = np.zeros((len(idx), sim.n_steps))
         kern.greedy_rollout(pos, heading, plans, sim.n_steps, qmap, rect, *world, cands, 6,
                             *sensor)
+        # 0 sweeps: the rollout's own score
         rollout = kern.improve_team_plans(pos, heading, plans.copy(), sim.n_steps, qmap, rect,
                                           *world, levels, np.array([1], dtype=np.int64), 0,
-                                          *sensor)  # 0 sweeps: the rollout's own score
+                                          *sensor, *kern.value_table(rect))
         assert pol.last_scores[0, t] >= rollout > 0
 
 
@@ -183,7 +229,10 @@ def test_plans_start_from_the_rollout_and_improve_it():
                                            ({"blocks": ()}, "blocks"), ({"blocks": (0,)}, "blocks"),
                                            ({"sweeps": 0}, "sweeps"),
                                            ({"first_sweeps": 1.5}, "first_sweeps"),
-                                           ({"init_look": -1}, "init_look")])
+                                           ({"init_look": -1}, "init_look"),
+                                           ({"horizon": -1}, "horizon"),
+                                           ({"horizon": 2.5}, "horizon"),
+                                           ({"sweep_every": 0}, "sweep_every")])
 def test_bad_arguments(kwargs, field):
     with pytest.raises(ValueError, match=f"planner: {field}"):
         PlannerPolicy(**kwargs)
@@ -198,11 +247,17 @@ def test_registered():
 def test_settings_from_the_config():
     cfg = small(**{"controller.planner_blocks": [6, 3], "controller.planner_turns": 7,
                    "controller.planner_sweeps": 2, "controller.planner_first_sweeps": 3,
-                   "controller.planner_init_look": 0})
+                   "controller.planner_init_look": 0, "controller.planner_horizon": 9,
+                   "controller.planner_sweep_every": 3})
     pol = make_policy("planner", cfg)
-    assert (pol.n_turns, list(pol.blocks), pol.sweeps, pol.first_sweeps, pol.init_look) == \
-        (7, [6, 3], 2, 3, 0)
+    assert (pol.n_turns, list(pol.blocks), pol.sweeps, pol.first_sweeps, pol.init_look,
+            pol.horizon, pol.sweep_every) == (7, [6, 3], 2, 3, 0, 9, 3)
     from csc_env.config import ConfigError
+
+    with pytest.raises(ConfigError, match="planner_horizon"):
+        small(**{"controller.planner_horizon": -1})
+    with pytest.raises(ConfigError, match="planner_sweep_every"):
+        small(**{"controller.planner_sweep_every": 0})
 
     with pytest.raises(ConfigError, match="planner_turns must be odd"):
         small(**{"controller.planner_turns": 6})
