@@ -1,17 +1,19 @@
-"""Milliseconds per paper mission with the greedy planner (and the team planner), against the
+"""Milliseconds per paper mission with the team planner and the greedy planner, against the
 gradient controller.
 
-Target (issue 12): a segregated paper mission (54 UAVs, 200 x 200 cells, 120 steps) within 1 s
-on one core. Runs on one core (numba and BLAS threads pinned to 1 before import), after a
-warm-up mission that compiles (or loads) the kernels; reports the median over ``--repeats``
-missions flown alone, the split between the planner (``policy.act``) and the core's ``step``,
-and the gradient controller's time in the same run (the ratio is what survives a loaded machine).
+Targets: a segregated paper mission (54 UAVs, 200 x 200 cells, 120 steps) within 1 s on one
+core for greedy (issue 12), within 10 s for the team planner (issue 17, its paper.yaml
+settings). Runs on one core (numba and BLAS threads pinned to 1 before import; pin the process
+too, ``taskset -c 1``), after a warm-up mission that compiles (or loads) the kernels; reports
+the median over ``--repeats`` missions flown alone (worlds 1000, 1001, ...), the split between
+the planner (``policy.act``) and the core's ``step``, the gradient controller's time in the same
+run (the ratios are what survive a loaded machine) and the load average before and after.
 
 Usage::
 
-    python benchmarks/bench_greedy.py                       # paper.yaml, 5 repeats
-    python benchmarks/bench_greedy.py --horizon 4 --n-turns 7 --no-segregation
-    python benchmarks/bench_greedy.py --config configs/small.yaml --policies greedy,planner,gradient
+    taskset -c 1 python benchmarks/bench_greedy.py           # paper.yaml, planner, greedy, gradient
+    python benchmarks/bench_greedy.py --policies greedy --horizon 4 --n-turns 7 --no-segregation
+    python benchmarks/bench_greedy.py --config configs/small.yaml
 """
 
 from __future__ import annotations
@@ -43,7 +45,7 @@ def main(argv=None) -> int:
     ap.add_argument("--paths", default="constant", help="constant | turn-straight")
     ap.add_argument("--repeats", type=int, default=5, help="missions flown per policy")
     ap.add_argument("--no-segregation", action="store_true")
-    ap.add_argument("--policies", default="greedy,gradient",
+    ap.add_argument("--policies", default="planner,greedy,gradient",
                     help="comma-separated; greedy takes --horizon/--n-turns/--paths, the others "
                          "the config's settings (e.g. planner: cfg.controller.planner_*)")
     args = ap.parse_args(argv)
@@ -61,6 +63,11 @@ def main(argv=None) -> int:
                 else make_policy(n, cfg) for n in names}
     print(f"{args.config}, segregated={seg}, greedy horizon={args.horizon} "
           f"n_turns={args.n_turns} paths={args.paths}, one core, median of {args.repeats} missions")
+    if "planner" in policies:
+        c = cfg.controller
+        print(f"planner: horizon={c.planner_horizon} sweep_every={c.planner_sweep_every} "
+              f"blocks={list(c.planner_blocks)} n_turns={c.planner_turns}")
+    print(f"load average before: {os.getloadavg()[0]:.2f}")
     rows = {}
     for name, pol in policies.items():
         fly(cfg, pol, seg, 10_000)  # warm-up: compile or load the kernels
@@ -71,6 +78,9 @@ def main(argv=None) -> int:
     for name in rows:
         if name != "gradient":
             print(f"{name} / gradient: {rows[name] / rows['gradient']:.1f}x")
+    if "planner" in rows and "greedy" in rows:
+        print(f"planner / greedy: {rows['planner'] / rows['greedy']:.1f}x")
+    print(f"load average after: {os.getloadavg()[0]:.2f}")
     return 0
 
 

@@ -56,10 +56,12 @@ controller:
   greedy_paths: constant  # greedy: "constant" turn rates or "turn-straight"
   greedy_fallback: centroid  # greedy: a UAV whose paths all miss its sub-area turns to its centroid
   planner_turns: 5        # planner (docs/greedy.md): turn-rate levels of a move, odd
-  planner_blocks: [8, 4, 2]  # planner: block lengths (steps) of the local search's moves
-  planner_sweeps: 1       # planner: local-search passes per step
+  planner_blocks: [8]     # planner: block lengths (steps) of the local search's moves (small.yaml: [8, 4, 2])
+  planner_sweeps: 1       # planner: local-search passes per search
   planner_first_sweeps: 4 # planner: passes at the first step
   planner_init_look: 6    # planner: look-ahead of the greedy that gives the first plan
+  planner_horizon: 56     # planner: steps planned ahead, 0 = to t_f (tuned on worlds 1000..1005 for <= 10 s a mission; small.yaml: 0)
+  planner_sweep_every: 2  # planner: a local search every 2 steps, the plan flown between (small.yaml: 1)
 env:
   obs_window: 21
   obs_coarse: 8

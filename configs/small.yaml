@@ -27,6 +27,10 @@ bounds:
   team_size: [1, 4]
   psi0_deg: [0.0, 90.0]
   speed_m_s: [15.0, 30.0]
+controller:               # the team planner as tuned here (docs/greedy.md): whole-mission plans, blocks
+  planner_blocks: [8, 4, 2]   # of 8, 4 and 2 steps, a search every step (paper.yaml cuts these for speed)
+  planner_horizon: 0
+  planner_sweep_every: 1
 optimizer:
   population: 8
   generations: 3

@@ -258,12 +258,12 @@ class ControllerConfig(FrozenModel):
     greedy_paths: Literal["constant", "turn-straight"] = Field("constant")
     greedy_fallback: Literal["centroid", "straight"] = Field("centroid")
     planner_turns: Int = Field(5, ge=3, le=101, description="planner: turn-rate levels of a move (odd)")
-    planner_blocks: Tuple[Int, ...] = Field((8, 4, 2), min_length=1, description="planner: block lengths (steps) of the moves")
+    planner_blocks: Tuple[Int, ...] = Field((8,), min_length=1, description="planner: block lengths (steps) of the moves")
     planner_sweeps: Int = Field(1, ge=1, le=100, description="planner: local-search passes per step")
     planner_first_sweeps: Int = Field(4, ge=1, le=100, description="planner: passes at the first step")
     planner_init_look: Int = Field(6, ge=0, le=1000, description="planner: look-ahead of the first plan's forward greedy (0: straight)")
-    planner_horizon: Int = Field(0, ge=0, le=100_000, description="planner: steps planned ahead (0: to t_f)")
-    planner_sweep_every: Int = Field(1, ge=1, le=1000, description="planner: a local search every this many steps (the plan is flown between)")
+    planner_horizon: Int = Field(56, ge=0, le=100_000, description="planner: steps planned ahead (0: to t_f)")
+    planner_sweep_every: Int = Field(2, ge=1, le=1000, description="planner: a local search every this many steps (the plan is flown between)")
 
     @model_validator(mode="after")
     def _odd_turns(self) -> "ControllerConfig":
