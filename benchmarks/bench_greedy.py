@@ -6,8 +6,9 @@ core for greedy (issue 12), within 10 s for the team planner (issue 17, its pape
 settings). Runs on one core (numba and BLAS threads pinned to 1 before import; pin the process
 too, ``taskset -c 1``), after a warm-up mission that compiles (or loads) the kernels; reports
 the median over ``--repeats`` missions flown alone (worlds 1000, 1001, ...), the split between
-the planner (``policy.act``) and the core's ``step``, the gradient controller's time in the same
-run (the ratios are what survive a loaded machine) and the load average before and after.
+the planner (``policy.act``) and the core's ``step``, the CPU time (what time-sharing on a
+crowded core does not stretch), the gradient controller's time in the same run (the ratios are
+what survive a loaded machine) and the load average before and after.
 
 Usage::
 
@@ -24,17 +25,20 @@ for _v in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_
     os.environ.setdefault(_v, "1")
 
 import argparse  # noqa: E402
+import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
 
 def fly(cfg, policy, segregated, seed):
     """One mission flown alone (``bench_missions.fly`` on one world); (total s, policy s,
-    step s, f2)."""
+    step s, CPU s, f2). The CPU time of this (single-threaded) process is what a shared core
+    does not stretch by time-sharing."""
     from bench_missions import fly as fly_batch
 
+    cpu = time.process_time()
     total, t_pol, t_step, f2 = fly_batch(cfg, policy, segregated, [seed])
-    return total, t_pol, t_step, f2[0]
+    return total, t_pol, t_step, time.process_time() - cpu, f2[0]
 
 
 def main(argv=None) -> int:
@@ -71,15 +75,18 @@ def main(argv=None) -> int:
     rows = {}
     for name, pol in policies.items():
         fly(cfg, pol, seg, 10_000)  # warm-up: compile or load the kernels
-        runs = np.array([fly(cfg, pol, seg, 1000 + r)[:3] for r in range(args.repeats)])
-        tot, act, step = np.median(runs, axis=0) * 1e3
-        rows[name] = tot
-        print(f"{name:9s} {tot:8.1f} ms/mission  (act {act:7.1f} ms, step {step:6.1f} ms)")
+        runs = np.array([fly(cfg, pol, seg, 1000 + r)[:4] for r in range(args.repeats)])
+        tot, act, step, cpu = np.median(runs, axis=0) * 1e3
+        rows[name] = tot, cpu
+        print(f"{name:9s} {tot:8.1f} ms/mission  (act {act:7.1f} ms, step {step:6.1f} ms; "
+              f"CPU {cpu:8.1f} ms)")
     for name in rows:
         if name != "gradient":
-            print(f"{name} / gradient: {rows[name] / rows['gradient']:.1f}x")
+            print(f"{name} / gradient: {rows[name][0] / rows['gradient'][0]:.1f}x wall, "
+                  f"{rows[name][1] / rows['gradient'][1]:.1f}x CPU")
     if "planner" in rows and "greedy" in rows:
-        print(f"planner / greedy: {rows['planner'] / rows['greedy']:.1f}x")
+        print(f"planner / greedy: {rows['planner'][0] / rows['greedy'][0]:.1f}x wall, "
+              f"{rows['planner'][1] / rows['greedy'][1]:.1f}x CPU")
     print(f"load average after: {os.getloadavg()[0]:.2f}")
     return 0
 
