@@ -34,9 +34,9 @@ from typing import Optional
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from csc_env.policy import Policy
 from csc_env.core.models import wrap_angle
 from csc_env.core.simulation import Simulation
+from csc_env.policy import Policy
 
 __all__ = ["LawnmowerPolicy", "SweepPlan", "plan_sweep"]
 

@@ -12,8 +12,8 @@ from typing import Optional
 
 import numpy as np
 
-from csc_env.policy import Policy
 from csc_env.core.simulation import Simulation
+from csc_env.policy import Policy
 
 __all__ = ["RandomPolicy"]
 

@@ -1,6 +1,6 @@
 # The paper's setting (Ebrahimi, Roshanian, Bataleblu, JAST 2024) with the calibrated values
 # of docs/model.md §9 for what the paper does not state. Every key is optional: a missing key
-# takes the default in csc_env/config.py, which equals the value here.
+# takes the default in csc_env/config/schema.py, which equals the value here.
 region:
   width_m: 10000.0        # 10 x 10 km^2 surveillance area (paper, sec. 4)
   height_m: 10000.0
@@ -56,10 +56,12 @@ controller:
   greedy_paths: constant  # greedy: "constant" turn rates or "turn-straight"
   greedy_fallback: centroid  # greedy: a UAV whose paths all miss its sub-area turns to its centroid
   planner_turns: 5        # planner (docs/greedy.md): turn-rate levels of a move, odd
-  planner_blocks: [8, 4, 2]  # planner: block lengths (steps) of the local search's moves
-  planner_sweeps: 1       # planner: local-search passes per step
+  planner_blocks: [8]     # planner: block lengths (steps) of the local search's moves (small.yaml: [8, 4, 2])
+  planner_sweeps: 1       # planner: local-search passes per search
   planner_first_sweeps: 4 # planner: passes at the first step
   planner_init_look: 6    # planner: look-ahead of the greedy that gives the first plan
+  planner_horizon: 56     # planner: steps planned ahead, 0 = to t_f (tuned on worlds 1000..1005 for <= 10 s a mission; small.yaml: 0)
+  planner_sweep_every: 2  # planner: a local search every 2 steps, the plan flown between (small.yaml: 1)
 env:
   obs_window: 21
   obs_coarse: 8
