@@ -24,11 +24,11 @@ CLONE = str(shipped_checkpoint("learned_small"))
 ROLLOUT = 80  # 1 copy x 8 UAVs x 10 steps
 
 
-def _config(tmp_path, warmup=2, rollouts=3, credit="difference", **finetune):
+def _config(tmp_path, warmup=2, rollouts=3, credit="difference", env=None, **finetune):
     tree = {"env_config": SMALL,
             "env_overrides": {"mission.duration_s": 10.0, "env.action_mode": "discrete",
                               "env.n_discrete_actions": 5, "env.obs_window": 21,
-                              "env.reward.credit": credit},
+                              "env.reward.credit": credit, **(env or {})},
             "n_copies": 1, "total_timesteps": rollouts * ROLLOUT, "seed": 2,
             "checkpoint_every_steps": 10 * ROLLOUT,
             "ppo": {"n_steps": 10, "batch_size": 40, "n_epochs": 2, "learning_rate": 1e-3,
@@ -62,7 +62,20 @@ def _split(state):
 
 
 def test_warmup_leaves_the_actor_as_cloned_and_moves_the_critic(tmp_path):
-    model = _train(_config(tmp_path, warmup=2, rollouts=2), tmp_path / "run")
+    """Also: the run keeps the clone's speed normalisation (30 m/s, small.yaml's bound when it
+    was trained) though this env's bound is 40 m/s, so its first evaluation is the clone's."""
+    from stable_baselines3 import PPO
+
+    from train.ppo import evaluate_model
+
+    cfg_path = _config(tmp_path, warmup=2, rollouts=2, env={"bounds.speed_m_s": [15.0, 40.0]})
+    model = _train(cfg_path, tmp_path / "run")
+    tuned_model = PPO.load(model.csc_run_dir / "final.zip", device="cpu")
+    assert tuned_model.csc_normalisation == {"speed_max": 30.0}
+    clone_model = PPO.load(CLONE, device="cpu")
+    assert clone_model.csc_normalisation == {"speed_max": 30.0}
+    env_cfg = load_train_config(cfg_path).load_env_config()
+    clone_f2 = evaluate_model(clone_model, env_cfg, [700, 701])["f2_mean"]
     clone, tuned = _state(CLONE), _state(model.csc_run_dir / "final.zip")
     actor, critic = _split(clone)
     assert actor and critic
@@ -73,6 +86,7 @@ def test_warmup_leaves_the_actor_as_cloned_and_moves_the_critic(tmp_path):
     # the first point is the clone itself, and the actor did not move: the same f2
     assert [int(r["timesteps"]) for r in rows] == [0, 2 * ROLLOUT]
     assert rows[0]["f2_mean"] == rows[1]["f2_mean"]
+    assert float(rows[0]["f2_mean"]) == pytest.approx(clone_f2, rel=1e-12)
 
 
 def test_kl_to_the_clone_is_zero_at_the_start_and_its_weight_anneals(tmp_path):
@@ -88,6 +102,9 @@ def test_kl_to_the_clone_is_zero_at_the_start_and_its_weight_anneals(tmp_path):
                       device="cpu", kl_coef=0.5, kl_anneal_timesteps=4 * ROLLOUT,
                       policy_kwargs=policy_kwargs(p.net_arch, p.activation, p.log_std_init,
                                                   p.shared_trunk))
+    from stable_baselines3 import PPO
+
+    model.csc_normalisation = PPO.load(CLONE, device="cpu").csc_normalisation
     start_from_clone(model, tc.finetune_checkpoint_path(),
                      observation_record(tc.load_env_config())[0])
     obs = torch.as_tensor(venv.reset())
@@ -156,6 +173,19 @@ def test_bad_finetune_settings_name_the_field(tmp_path, finetune, words):
         load_train_config(_config(tmp_path, **finetune))
     for w in words:
         assert w in str(err.value)
+
+
+def test_a_clone_with_another_normalisation_is_refused(tmp_path):
+    from train.finetune import GuidedPPO, start_from_clone
+    from train.ppo import make_vec_env
+
+    tc = load_train_config(_config(tmp_path))
+    venv, _ = make_vec_env(tc, seed=0)
+    model = GuidedPPO("MlpPolicy", venv, n_steps=10, batch_size=40, device="cpu")
+    model.csc_normalisation = {"speed_max": 75.0}
+    with pytest.raises(ConfigError, match="finetune.checkpoint: .*normalises observations"):
+        start_from_clone(model, tc.finetune_checkpoint_path(), {"obs_window": 21, "obs_coarse": 8})
+    venv.close()
 
 
 def test_a_clone_with_another_observation_is_refused_before_training(tmp_path):

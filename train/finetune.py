@@ -81,14 +81,23 @@ def attach_clone(model: "GuidedPPO", clone) -> None:
     model.guide_policy = guide
 
 
-def start_from_clone(model: "GuidedPPO", path: "str | Path", observation: dict) -> None:
-    """Copy the clone's weights into ``model`` and attach it as the guide.
+def start_from_clone(model: "GuidedPPO", path: "str | Path", observation: dict,
+                     clone=None) -> None:
+    """Copy the clone's weights into ``model`` and attach it as the guide (``clone``: the loaded
+    checkpoint at ``path``, else it is loaded). The run must build the clone's observations,
+    its speed normalisation (``csc_normalisation``) included: pass the clone's ``speed_max`` to
+    the run's env (:func:`train.ppo.make_vec_env`) and record it in ``model``.
 
     Raises:
         ConfigError: naming ``finetune.checkpoint`` when the clone's observation or action space,
-            its recorded observation settings or its network differ from the run's.
+            its recorded observation settings or normalisation, or its network differ from the
+            run's.
     """
-    clone = load_clone(path)
+    clone = load_clone(path) if clone is None else clone
+    norm = getattr(clone, "csc_normalisation", None)
+    if norm is not None and dict(norm) != dict(getattr(model, "csc_normalisation", None) or {}):
+        raise ConfigError(f"finetune.checkpoint: {path} normalises observations with {dict(norm)}, "
+                          f"the run with {getattr(model, 'csc_normalisation', None)}")
     ours, theirs = model.observation_space, clone.observation_space
     if ours.shape != theirs.shape:
         raise ConfigError(f"finetune.checkpoint: {path} takes observations of shape "

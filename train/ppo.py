@@ -51,15 +51,21 @@ def set_torch_determinism(threads: int, deterministic: bool) -> None:
         torch.use_deterministic_algorithms(True)
 
 
-def make_vec_env(tc: TrainConfig, seed: int):
-    """The SB3 ``VecEnv`` of a run, with the reward scale applied; returns ``(venv, base)``."""
+def make_vec_env(tc: TrainConfig, seed: int, speed_max=None):
+    """The SB3 ``VecEnv`` of a run, with the reward scale applied; returns ``(venv, base)``.
+
+    ``speed_max`` normalises the speed in the observations (default the env config's bound; a
+    fine-tuning run passes its clone's, batched adapter only)."""
     from stable_baselines3.common.vec_env import VecEnvWrapper
 
     if tc.adapter == "batched":
         from .vec_env import CSCVecEnv
 
-        base = CSCVecEnv(tc.load_env_config(), n_copies=tc.n_copies, seed=seed)
+        base = CSCVecEnv(tc.load_env_config(), n_copies=tc.n_copies, seed=seed, speed_max=speed_max)
     else:
+        if speed_max is not None:
+            raise ConfigError("finetune: the supersuit adapter cannot keep the clone's speed "
+                              "normalisation; use adapter: batched")
         from .supersuit_env import make_supersuit_vec_env
 
         base = make_supersuit_vec_env(tc.load_env_config(), n_copies=tc.n_copies, seed=seed)
@@ -411,14 +417,21 @@ def _train(args: Args, run: Path, tc: TrainConfig, state: dict, env_cfg, log):
         yaml.safe_dump({"train": tc_dict, "env": config_to_dict(env_cfg)}, fh, sort_keys=False)
 
     set_torch_determinism(tc.torch_threads, tc.deterministic_torch)
-    venv, base = make_vec_env(tc, seed=tc.seed)
+    clone = None
+    if tc.finetune is not None:
+        from .finetune import load_clone
+
+        # the clone's observations, speed normalisation included, are the run's
+        clone = load_clone(tc.finetune_checkpoint_path())
+    clone_norm = getattr(clone, "csc_normalisation", None) or {}
+    venv, base = make_vec_env(tc, seed=tc.seed, speed_max=clone_norm.get("speed_max"))
     p = tc.ppo
     if args.resume is not None:
         if tc.finetune is not None:
-            from .finetune import GuidedPPO, attach_clone, load_clone
+            from .finetune import GuidedPPO, attach_clone
 
             model = _load_last(run / "checkpoints" / "last.zip", env=venv, cls=GuidedPPO)
-            attach_clone(model, load_clone(tc.finetune_checkpoint_path()))
+            attach_clone(model, clone)
         else:
             model = _load_last(run / "checkpoints" / "last.zip", env=venv)
         # continue the training stream where the checkpoint left it (a partial episode is lost)
@@ -453,7 +466,9 @@ def _train(args: Args, run: Path, tc: TrainConfig, state: dict, env_cfg, log):
         if tc.finetune is not None:
             from .finetune import start_from_clone
 
-            start_from_clone(model, tc.finetune_checkpoint_path(), model.csc_observation)
+            if clone_norm:
+                model.csc_normalisation = dict(clone_norm)
+            start_from_clone(model, tc.finetune_checkpoint_path(), model.csc_observation, clone=clone)
     csv_name = "progress.csv" if state["timesteps"] == 0 else f"progress_from_{state['timesteps']}.csv"
     # SB3's CSV writer truncates its file, so a resumed leg writes its own progress CSV
     model.set_logger(Logger(str(run), [make_output_format("tensorboard", str(run / "tb")),

@@ -84,12 +84,15 @@ class CSCVecEnv(VecEnv):
         n_copies: number of missions ``B`` stepped together.
         seed: stream seed ``s`` (``None``: fresh entropy); see the module docstring.
         overrides: dotted-path config overrides.
+        speed_max: the speed normalising ``v`` in the observations (default the config's
+            ``bounds.speed_m_s`` upper bound; a fine-tuned clone keeps the one it was trained on).
     """
 
     metadata = {"render_modes": []}
 
     def __init__(self, config: Any = "configs/small.yaml", n_copies: int = 8,
-                 seed: Optional[int] = None, overrides: Optional[dict] = None):
+                 seed: Optional[int] = None, overrides: Optional[dict] = None,
+                 speed_max: Optional[float] = None):
         if int(n_copies) < 1:
             raise ValueError(f"n_copies must be >= 1, got {n_copies}")
         self.cfg = load_config(config, overrides=overrides)
@@ -99,8 +102,8 @@ class CSCVecEnv(VecEnv):
         self.n_copies = int(n_copies)
         self.sim = Simulation(self.cfg, batch=self.n_copies, record=False)
         self.n_agents = self.sim.n_agents
-        self.builder = ObservationBuilder(self.sim, self.cfg.env,
-                                          speed_max=self.cfg.bounds.speed_m_s[1])
+        self.builder = ObservationBuilder(self.sim, self.cfg.env, speed_max=float(
+            self.cfg.bounds.speed_m_s[1] if speed_max is None else speed_max))
         self.task = SearchTask(self.sim, self.cfg.env.reward)
         obs_space, act_space = make_spaces(self.cfg)
         self.render_mode = None
