@@ -78,7 +78,9 @@ Rewards (cooperative, per step; :mod:`csc_env.envs.task`):
       divided by the region's initial summed uncertainty ``Phi_O(0)``. With the default team
       credit a team's per-agent return over a mission equals its ``q_Si`` (Table 1) and one
       agent per team adds up to ``f2``. ``env.reward.team_credit < 1`` blends in each agent's
-      share of its team's looks.
+      share of its team's looks. ``env.reward.credit: difference`` gives each agent instead the
+      team's drop minus the drop had its own looks of the step been absent (a difference
+      reward, ``docs/env.md``); returns then no longer add up to ``f2``.
     * ``detection``: targets newly sighted by the agent's team this step.
     * ``outside``: ``-1`` per step outside the own sub-area.
 
