@@ -21,6 +21,7 @@ from typing import Optional, Sequence
 import yaml
 
 from csc_env.config import ConfigError
+from csc_env.runs.files import os_error_text, with_path
 from csc_env.runs.folders import check_out_dir
 
 __all__ = ["add_common", "add_workers", "add_worlds", "add_policy_seed", "parse_overrides",
@@ -51,7 +52,8 @@ def add_common(p: argparse.ArgumentParser, *, config: Optional[str], out: Option
                    help="config override, dotted path (repeatable), e.g. uav.altitude_m=800")
     p.add_argument("--out", default=out,
                    help=f"{out_help} (default: %(default)s)" if out else out_help)
-    p.add_argument("--quiet", action="store_true", help="no progress display or notes")
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress display or notes (warnings and errors are still shown)")
     p.add_argument("--no-progress", dest="quiet", action="store_true", help=argparse.SUPPRESS)
 
 
@@ -126,9 +128,15 @@ def check_out(path: "str | Path", flag: str = "--out") -> Path:
     :class:`ConfigError` naming ``flag`` otherwise.
     """
 
-    p = Path(path)
     if str(path).strip() == "":
         raise ConfigError(f"{flag}: give a folder, not an empty string")
+    try:
+        return _check_out(Path(path), flag)
+    except OSError as exc:  # a path too long, a folder we may not look into, ...
+        raise ConfigError(f"{flag} {os_error_text(with_path(exc, path))}") from None
+
+
+def _check_out(p: Path, flag: str) -> Path:
     if flag != "--runs-dir":  # an output folder becomes a run's own: its old results are replaced
         r = p.expanduser().resolve()
         if r == Path(r.anchor) or r == Path.home().resolve():

@@ -36,6 +36,7 @@ from csc_env.cli.args import (
     world_seeds,
 )
 from csc_env.config import ConfigError, load_config
+from csc_env.config.limits import check_size
 from csc_env.config.paper import PAPER_F2, is_table4_point, paper_f2_text
 from csc_env.core.simulation import STREAM_SEED_FLOOR
 from csc_env.experiment.missions import run_missions
@@ -60,7 +61,7 @@ from csc_env.experiment.runner import (
 from csc_env.policy import make_policy, policy_names
 from csc_env.runs.files import write_json, write_text
 from csc_env.runs.folders import open_results_folder
-from csc_env.runs.procs import sigterm_raises
+from csc_env.runs.procs import sigterm_raises, usable_cpus
 
 __all__ = ["register", "simulate", "compare", "evaluate"]
 
@@ -112,6 +113,18 @@ def _prepare(cfg, settings, flag: str = "--policies") -> list:
         raise ConfigError(f"{flag}: {exc}") from None
 
 
+def _check_sizes(cfg, fusions, worlds: int, batch: int, workers: int) -> None:
+    """Refuse a batch x workers that cannot fit in memory, before any setting is built: each
+    process flies up to ``batch`` worlds at once (``csc_env.config.limits``)."""
+    processes = max(1, min(workers, usable_cpus(), worlds))
+    per_process = -(-worlds // processes)
+    for fusion in dict.fromkeys(fusions):
+        c = cfg if fusion == cfg.fusion.mode else cfg.replace(**{"fusion.mode": fusion})
+        check_size(c, what=f"fusion {fusion}" if len(fusions) > 1 else "the run",
+                   copies=max(1, min(batch, per_process)), processes=processes,
+                   copies_name="worlds per batch (--batch)", processes_name="processes (--workers)")
+
+
 def _split(text: str, flag: str) -> list:
     items = [p.strip() for p in str(text).split(",") if p.strip()]
     if not items:
@@ -141,6 +154,8 @@ def simulate(args) -> int:
     check_range("--world-seed", world_seed, 0, MAX_SEED)
     check_range("--policy-seed", args.policy_seed, 0, MAX_SEED)
     check_range("--gif-every", args.gif_every, 1)
+    frames = cfg.mission.n_steps // args.gif_every + 2 if args.gif else 0
+    check_size(cfg, what="csc simulate", frames=frames, record_paths=True)
 
     with sigterm_raises(), _owned(out, "simulate", SIMULATE_FILES) as run:
         return _simulate(args, cfg, policy, segregated, world_seed, out, run)
@@ -234,6 +249,7 @@ def compare(args) -> int:
     check_range("--policy-seed", args.policy_seed, 0, MAX_SEED)
     policies = _split(args.policies, "--policies")
     fusions = _fusions(args.fusion)
+    _check_sizes(cfg, fusions, len(seeds), args.batch, args.workers)
     settings = _prepare(cfg, [Setting(p, f, seg) for p in policies for f in fusions
                               for seg in (True, False)])
 
@@ -306,6 +322,7 @@ def evaluate(args) -> int:
     seeds = world_seeds(args, hi=STREAM_SEED_FLOOR)
     check_range("--workers", args.workers, 1)
     check_range("--policy-seed", args.policy_seed, 0, MAX_SEED)
+    _check_sizes(cfg, [cfg.fusion.mode], len(seeds), len(seeds), args.workers)
     specs = _prepare(cfg, [Setting(p) for p in _split(args.policies, "--policies")])
 
     with sigterm_raises(), _owned(out, "evaluate", EVALUATE_FILES) as run:

@@ -9,17 +9,25 @@ command runs.
 
 :func:`main` is the one error handler: a :class:`~csc_env.config.ConfigError` (bad argument,
 config, file, missing optional dependency) becomes ``csc <command>: <message>`` on stderr with
-exit status 2, never a traceback; Ctrl-C exits 130.
+exit status 2, never a traceback; so does an ``OSError`` (a full disk, a read-only or removed
+folder, a path too long: ``csc <command>: <path>: <cause>``, the run folder marked ``failed``
+with the reason) and a ``MemoryError``. A warning raised while the command runs is one line,
+``csc <command>: warning: <message>``, shown once (:func:`command_warnings`). Ctrl-C exits 130.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+import warnings
+from contextlib import contextmanager
 from importlib import metadata  # looked up at call time (tests patch metadata.entry_points)
+from pathlib import Path
 
 from csc_env import __version__
+
 from csc_env.config import ConfigError
+from csc_env.runs.files import os_error_text
 
 __all__ = ["build_parser", "main", "COMMAND_ENTRY_POINT_GROUP", "CommandLoadError"]
 
@@ -83,15 +91,71 @@ def main(argv=None) -> int:
         return 2
     args = parser.parse_args(argv)
     try:
-        rc = args.func(args)
+        with command_warnings(args.command):
+            rc = args.func(args)
     except ConfigError as exc:
-        msg = "; ".join(line.strip() for line in str(exc).splitlines() if line.strip())
-        print(f"csc {args.command}: {msg}", file=sys.stderr)
+        print(f"csc {args.command}: {_one_line(str(exc), exc)}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a full disk, a read-only folder, a path too long, a folder gone
+        print(f"csc {args.command}: {_one_line(os_error_text(exc), exc)}", file=sys.stderr)
+        return 2
+    except MemoryError as exc:
+        why = f" ({_one_line(str(exc))})" if str(exc) else ""
+        print(f"csc {args.command}: out of memory{why}; see the size limits in docs/mission.md",
+              file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"csc {args.command}: interrupted", file=sys.stderr)
         return 130
     return int(rc or 0)
+
+
+def _one_line(text: str, exc: "BaseException | None" = None) -> str:
+    """``text`` and the exception's notes (``__notes__``) joined into one line."""
+    parts = [line.strip() for line in text.splitlines() if line.strip()]
+    for note in getattr(exc, "__notes__", None) or ():
+        parts += [line.strip() for line in str(note).splitlines() if line.strip()]
+    return "; ".join(parts)
+
+
+@contextmanager
+def command_warnings(command: str, stream=None):
+    """Within the block, a warning is one line of the command on stderr, once:
+    ``csc <command>: warning: <message>`` (a warning of another package names it). The warning
+    filters are untouched, so what Python hides by default stays hidden; ``--quiet`` does not
+    silence warnings (it drops progress displays and notes only)."""
+    seen: set = set()
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        text = _one_line(str(message))
+        mod = _module_of(filename)
+        origin = "" if mod in ("csc_env", "csc_baselines", "csc_train", "") else f" ({category.__name__} from {mod})"
+        key = (category, text)
+        if key in seen:
+            return
+        seen.add(key)
+        print(f"csc {command}: warning: {text}{origin}", file=stream or sys.stderr)
+
+    with warnings.catch_warnings():
+        warnings.showwarning = show
+        yield
+
+
+def _module_of(filename: str) -> str:
+    """The top-level package a warning's source file belongs to (``""`` if unknown)."""
+    try:
+        path = Path(filename).resolve()
+    except (OSError, ValueError, TypeError):
+        return ""
+    for mod in list(sys.modules.values()):
+        f = getattr(mod, "__file__", None)
+        if f and Path(f).name == "__init__.py" and "." not in mod.__name__:
+            try:
+                if path.is_relative_to(Path(f).resolve().parent):
+                    return mod.__name__
+            except (OSError, ValueError):
+                continue
+    return ""
 
 
 if __name__ == "__main__":

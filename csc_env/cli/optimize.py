@@ -8,9 +8,11 @@ from pathlib import Path
 
 from csc_env.cli.args import add_common, add_workers, check_out, check_range, parse_overrides
 from csc_env.config import ConfigError, load_config
+from csc_env.config.limits import check_size
 from csc_env.optimize.report import default_out, report
 from csc_env.optimize.run import optimize
 from csc_env.runs.folders import open_finished_run
+from csc_env.runs.procs import usable_cpus
 
 __all__ = ["register"]
 
@@ -45,11 +47,26 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
         out = Path(args.out) if args.out is not None else Path("runs") / "optimize" / (
             f"{Path(args.config).stem}-seed{cfg.optimizer.seed}-{time.strftime('%Y%m%d-%H%M%S')}")
         check_out(out)
+    if cfg is not None:
+        _check_optimizer_size(cfg, args)
     optimize(cfg, out, executor=args.executor, workers=args.workers, address=args.address,
              resume=args.resume is not None,
              generations=args.generations if args.resume is not None else None,
              progress=not args.quiet)
     return 0
+
+
+def _check_optimizer_size(cfg, args) -> None:
+    """Refuse a search that cannot fit in memory, before any folder is taken: each evaluation
+    process flies one design on all its seeds in one batch (the re-evaluation on
+    ``optimizer.reeval_seeds``), with up to ``4 x bounds.team_size[1]`` UAVs."""
+    o = cfg.optimizer
+    local = args.executor == "process" or (args.executor == "ray" and not args.address)
+    processes = max(1, min(args.workers, usable_cpus(), o.population)) if local else 1
+    check_size(cfg, what="the search", copies=max(o.seeds_per_individual, o.reeval_seeds),
+               processes=processes, agents=max(cfg.n_agents, 4 * cfg.bounds.team_size[1]),
+               copies_name="seeds per design (optimizer.seeds_per_individual / reeval_seeds)",
+               processes_name="processes (--workers)")
 
 
 def _cmd_report(args: argparse.Namespace) -> int:

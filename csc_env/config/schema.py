@@ -26,6 +26,7 @@ from typing_extensions import Annotated
 
 from csc_env.config.arrays import load_prior, load_targets
 from csc_env.config.errors import ConfigError, format_validation_error
+from csc_env.config.limits import check_size
 from csc_env.config.presets import resolve_config  # a path, or a shipped preset's name ("paper")
 
 __all__ = [
@@ -425,8 +426,9 @@ def load_config(
 
     Raises:
         ConfigError: unknown key, value out of range or of the wrong type (integers and booleans
-            are strict, floats finite), malformed YAML, a missing file, or a user prior/target
-            ``.npy`` that is unreadable or malformed.
+            are strict, floats finite), malformed YAML, a missing file, a user prior/target
+            ``.npy`` that is unreadable or malformed, or a mission too big for the machine's
+            memory or the documented caps (:mod:`csc_env.config.limits`).
     """
     if source is None:
         tree: dict = {}
@@ -456,6 +458,7 @@ def load_config(
     except ValidationError as err:
         raise ConfigError(format_validation_error(err, CSCConfig)) from None
     _check_user_arrays(cfg)
+    check_size(cfg)  # one mission must fit: refused here, before anything is allocated
     return cfg
 
 

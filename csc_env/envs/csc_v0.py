@@ -33,7 +33,10 @@ Arguments (``parallel_env``, ``env`` and ``raw_env`` take the same ones):
   ``parallel_env(fusion__mode="none", env__obs_mode="dict")``.
 
 Every value is validated when the env is built; a bad one raises
-:class:`~csc_env.config.ConfigError` naming the field and its allowed range.
+:class:`~csc_env.config.ConfigError` naming the field and its allowed range. So does a config
+too big to build: its memory (maps, agents, observation arrays and spaces) is estimated first
+(:mod:`csc_env.config.limits`), and one past the available memory, ``MAX_AGENTS`` UAVs or
+``MAX_CELLS`` cells is refused naming the fields and the estimate, before anything is allocated.
 
 Agents:
     ``uav_0 ... uav_{N-1}``, ``N = sum N_Si``, numbered team by team (team 0 = sub-area S1,
@@ -137,6 +140,7 @@ from pettingzoo.utils import wrappers
 from pettingzoo.utils.conversions import parallel_to_aec
 
 from csc_env.config import ConfigError, CSCConfig, load_config
+from csc_env.config.limits import check_size
 from csc_env.core.simulation import Simulation, episode_seeds
 from csc_env.envs.observation import N_STATE, N_WINDOW_CHANNELS, observation_builder_for
 from csc_env.envs.render import Renderer
@@ -205,6 +209,7 @@ class CSCParallelEnv(ParallelEnv):
                              f"got {render_mode!r}")
         self.render_mode = render_mode
         self.cfg = cfg = make_config(config, overrides=overrides, max_cycles=max_cycles, **kwargs)
+        check_size(cfg, what="csc_v0", observations=True)  # before any array or space is built
         self.sim = sim = Simulation(cfg, batch=1, record=True)
         self.task = SearchTask(sim, cfg.env.reward)
         self.builder = observation_builder_for(sim)

@@ -27,7 +27,7 @@ from csc_env.extras import require
 from csc_env.optimize.problem import evaluate_design
 from csc_env.policy import make_policy
 from csc_env.runs.pool import THREAD_VARS, TaskPool
-from csc_env.runs.procs import connect_ray
+from csc_env.runs.procs import connect_ray, start_local_ray
 
 __all__ = ["SerialExecutor", "ProcessExecutor", "RayExecutor", "make_executor"]
 
@@ -128,8 +128,9 @@ class RayExecutor(SerialExecutor):
 
     Args:
         address: join this cluster (``ray.init(address=...)``, e.g. ``"auto"`` or
-            ``"ray://head:10001"``); ``None`` starts a local instance with ``workers`` CPUs, or
-            uses the one already running in this process.
+            ``"ray://head:10001"``); ``None`` starts a local instance with ``workers`` CPUs on
+            127.0.0.1 only (:func:`csc_env.runs.procs.start_local_ray`), or uses the one
+            already running in this process.
         workers: CPUs of a local instance (ignored when joining a cluster).
     """
 
@@ -152,7 +153,7 @@ class RayExecutor(SerialExecutor):
             else:
                 for var, val in env["env_vars"].items():
                     os.environ.setdefault(var, val)  # a local instance inherits this environment
-                ray.init(num_cpus=self.workers, include_dashboard=False, log_to_driver=False)
+                start_local_ray(self.workers)  # on 127.0.0.1 only
             self._started = True
         self._remote = ray.remote(num_cpus=1)(_ray_task)
         self._cfg_ref = ray.put(self.cfg_dict)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ctypes
+import errno
 import json
 import os
 import tempfile
@@ -10,7 +11,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-__all__ = ["atomic_write", "write_json", "write_text"]
+__all__ = ["atomic_write", "write_json", "write_text", "with_path", "os_error_text"]
 
 
 def _unnamed_file(folder: Path) -> "int | None":
@@ -32,8 +33,44 @@ def _link_fd(fd: int, dst: Path) -> None:
         raise OSError(err, os.strerror(err), str(dst))
 
 
+def with_path(exc: OSError, path: "str | Path") -> OSError:
+    """``exc`` itself if it names a file, else the same error naming ``path`` (a write on an open
+    file, such as ``ENOSPC``, names none)."""
+    if exc.filename is not None or exc.errno is None:
+        return exc
+    new = type(exc)(exc.errno, exc.strerror or os.strerror(exc.errno), str(path))
+    new.__cause__ = exc
+    return new
+
+
+def os_error_text(exc: OSError) -> str:
+    """One line for a file error: ``<path>: <cause>`` (``<path> -> <path2>`` for a rename)."""
+    why = exc.strerror or (str(exc).splitlines() or [type(exc).__name__])[0]
+    if exc.errno == errno.ENAMETOOLONG and exc.filename is not None:  # ENAMETOOLONG: the path is the problem
+        name = str(exc.filename)
+        shown = name if len(name) <= 120 else f"{name[:60]}...{name[-40:]} ({len(name)} characters)"
+        return f"{shown}: {why}"
+    if exc.filename is None:
+        return why
+    where = str(exc.filename) + (f" -> {exc.filename2}" if exc.filename2 is not None else "")
+    return f"{where}: {why}"
+
+
 @contextmanager
 def atomic_write(path: "str | Path", mode: str = "w", **kwargs):
+    """See :func:`_atomic_write`; an error of the write names ``path`` (:func:`with_path`)."""
+    try:
+        with _atomic_write(path, mode, **kwargs) as fh:
+            yield fh
+    except OSError as exc:
+        err = with_path(exc, path)
+        if err is exc:
+            raise
+        raise err from exc
+
+
+@contextmanager
+def _atomic_write(path: "str | Path", mode: str = "w", **kwargs):
     """Open a temporary file beside ``path``; on success fsync and rename it onto ``path``.
 
     A crash or kill part-way leaves the previous file (or none), never a half-written one. On

@@ -44,7 +44,7 @@ from pathlib import Path
 from typing import Any, Iterable, Optional, Sequence
 
 from csc_env.config import ConfigError
-from csc_env.runs.files import write_json
+from csc_env.runs.files import os_error_text, write_json
 from csc_env.runs.procs import Terminated, clean_stale_temporaries
 
 __all__ = ["RunFolder", "RunLockedError", "FinishedRun", "open_finished_run", "check_out_dir",
@@ -228,6 +228,13 @@ class RunFolder:
         if self._fd is None:
             raise RuntimeError(f"RunFolder({self.path}): acquire() the folder first")
 
+    def check_present(self) -> None:
+        """Raise ``FileNotFoundError`` naming the folder if it was removed (or its lock file
+        deleted) while this run held it: writing on would recreate a folder without its run."""
+        if self._fd is not None and os.fstat(self._fd).st_nlink == 0:
+            raise FileNotFoundError(errno.ENOENT, "the run folder was removed while the run was "
+                                    "using it", str(self.path))
+
     # ------------------------------------------------------------------ status
     def status(self) -> Optional[dict]:
         return read_status(self.path)
@@ -235,6 +242,7 @@ class RunFolder:
     def set_status(self, state: str, **extra: Any) -> dict:
         """Write ``status.json`` atomically (``running``/``finished``/``failed``/``interrupted``)."""
         self._require_lock()
+        self.check_present()
         if state not in STATES:
             raise ValueError(f"state must be one of {STATES}, got {state!r}")
         old = read_status(self.path) or {}
@@ -368,6 +376,7 @@ class RunFolder:
     def finish(self, files: Iterable[str], **extra: Any) -> dict:
         """Seal the run: ``manifest.json`` (size, sha256 of each final file), then ``finished``."""
         self._require_lock()
+        self.check_present()
         entries = {}
         for name in files:
             p = self.path / name
@@ -379,13 +388,28 @@ class RunFolder:
         self.set_status("finished", **extra)
         return manifest
 
-    def fail(self, exc: BaseException) -> None:
+    def fail(self, exc: BaseException) -> bool:
+        """Mark the run ``failed`` (``interrupted`` for Ctrl-C / SIGTERM) with the reason.
+
+        Returns False when the status itself cannot be written (a full disk, the folder gone);
+        then a note on ``exc`` says so, and the command's one error line carries it.
+        """
         interrupted = isinstance(exc, (KeyboardInterrupt, Terminated))
-        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        if isinstance(exc, OSError):
+            msg = os_error_text(exc)
+        else:
+            msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         try:
             self.set_status("interrupted" if interrupted else "failed", error=f"{type(exc).__name__}: {msg}")
-        except OSError:
-            pass
+        except OSError as err:
+            notes = getattr(exc, "__notes__", None)
+            if not isinstance(notes, list):
+                notes = []
+                exc.__notes__ = notes  # what BaseException.add_note (Python 3.11) does
+            notes.append(f"{self.path / STATUS_FILE} could not be marked "
+                         f"{'interrupted' if interrupted else 'failed'} ({err.strerror or err})")
+            return False
+        return True
 
     def __enter__(self) -> "RunFolder":
         if not self.locked:
@@ -399,6 +423,8 @@ class RunFolder:
         if not self._opened:  # refused before it started: the folder is as it was
             self._abandon()
             return
+        if isinstance(exc, OSError) and exc.filename is None:  # e.g. ENOSPC from a library's write
+            exc.filename = str(self.path)
         try:
             st = read_status(self.path) or {}
             if st.get("state") != "finished":

@@ -15,6 +15,8 @@
   owned (:class:`csc_env.runs.folders.RunFolder` does).
 * :func:`connect_ray`: ``ray.init(address=...)`` with a reachability check and a timeout, and a
   one-line :class:`~csc_env.config.ConfigError` instead of a hang.
+* :func:`start_local_ray`: a Ray instance of this process's own, on loopback only (node address
+  127.0.0.1, no port outside it).
 * :func:`cap_workers`: ``--workers`` capped at the number of tasks and of usable CPUs, with a note.
 """
 
@@ -35,7 +37,14 @@ from typing import Any, Callable, Optional
 from csc_env.config import ConfigError
 
 __all__ = ["Terminated", "die_with_parent", "pool_initializer", "sigterm_raises",
-           "clean_stale_temporaries", "connect_ray", "cap_workers", "usable_cpus"]
+           "clean_stale_temporaries", "connect_ray", "start_local_ray", "loopback_ray_env",
+           "cap_workers", "usable_cpus", "LOOPBACK_RAY_ENV"]
+
+#: With this environment, Ray keeps every address of a local instance on 127.0.0.1 (node IP,
+#: GCS, raylet, object manager, workers): without it Ray swaps 127.0.0.1 for the machine's
+#: interface address and listens on 0.0.0.0. It also makes Ray refuse a second node joining
+#: (``ray start --address``), which a local instance never has.
+LOOPBACK_RAY_ENV = {"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0"}
 
 PR_SET_PDEATHSIG = 1
 WATCHDOG_PERIOD_S = 0.5
@@ -190,3 +199,46 @@ def connect_ray(address: Optional[str], timeout_s: float = 30.0, **init_kwargs: 
     except Exception as exc:  # noqa: BLE001 - ray raises ConnectionError, RuntimeError, ...
         first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
         raise ConfigError(f"--address {address or 'local'}: cannot connect to Ray: {first}") from None
+
+
+@contextmanager
+def loopback_ray_env():
+    """Within the block, :data:`LOOPBACK_RAY_ENV` is set (the processes Ray spawns inherit it)."""
+    old = {k: os.environ.get(k) for k in LOOPBACK_RAY_ENV}
+    os.environ.update(LOOPBACK_RAY_ENV)
+    try:
+        yield
+    finally:
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def start_local_ray(num_cpus: int, *, temp_dir: "str | Path | None" = None, **init_kwargs: Any):
+    """Start this process's own Ray instance, bound to 127.0.0.1 only.
+
+    Every Ray instance the project starts for itself (``csc optimize --executor ray`` and
+    ``csc train --algo rllib-ppo`` without ``--address``) comes from here: node address
+    127.0.0.1, every port it opens listens on loopback (:data:`LOOPBACK_RAY_ENV`), no dashboard.
+    A cluster meant for several machines is started apart (``ray start``, docs/optimize.md) and
+    joined with ``--address``.
+
+    Raises:
+        ConfigError: ray not installed, or Ray fails to start (its first line).
+    """
+    try:
+        import ray
+    except ImportError:
+        raise ConfigError("a local Ray needs ray: pip install 'csc-env[ray]'") from None
+    kw = {"num_cpus": int(num_cpus), "include_dashboard": False, "log_to_driver": False,
+          "_node_ip_address": "127.0.0.1", **init_kwargs}
+    if temp_dir is not None:
+        kw["_temp_dir"] = str(Path(temp_dir).resolve())
+    with loopback_ray_env():
+        try:
+            return ray.init(**kw)
+        except Exception as exc:  # noqa: BLE001 - ray raises RuntimeError, ConnectionError, ...
+            first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+            raise ConfigError(f"cannot start a local Ray: {first}") from None

@@ -50,6 +50,7 @@ from csc_env.config.presets import resolve_config
 from csc_env.envs.observation import N_STATE, N_WINDOW_CHANNELS, ObservationSettings
 from csc_env.extras import require
 from csc_env.policy import Policy, SimView, check_observations
+from csc_env.runs.procs import start_local_ray
 
 __all__ = ["RLlibArgs", "RLlibRunConfig", "RLlibResult", "load_rllib_config", "train_rllib",
            "RLlibPolicy", "connect_ray", "ENV_NAME", "MODULE_ID"]
@@ -184,10 +185,13 @@ def connect_ray(address: Optional[str], *, num_cpus: int, timeout_s: float = 15.
             raise ConfigError(f"cannot reach the Ray cluster at {address} within {timeout_s:g} s "
                               f"({exc.strerror or exc}); start it with `ray start --head` or "
                               "leave out --address for a local Ray") from None
-        ray.init(address=address, log_to_driver=False)
+        try:
+            ray.init(address=address, log_to_driver=False)
+        except Exception as exc:  # noqa: BLE001 - a wrong token, a refused node: ray's own types
+            first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+            raise ConfigError(f"--address {address}: cannot connect to Ray: {first}") from None
         return False
-    ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False,
-             _temp_dir=None if temp_dir is None else str(Path(temp_dir).resolve()))
+    start_local_ray(num_cpus, temp_dir=temp_dir)  # on 127.0.0.1 only
     return True
 
 
