@@ -7,6 +7,12 @@ import shutil
 
 import pytest
 
+# Every Ray instance a test starts (ray.init, ray start) keeps all its addresses on 127.0.0.1:
+# set before any test module imports ray (Ray reads it at import). The project's own local Ray
+# does this itself (csc_env.runs.procs.start_local_ray); tests/test_ray_cluster.py checks that
+# without this variable.
+os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
+
 
 @pytest.fixture(scope="session", autouse=True)
 def _ray_temp_dir(tmp_path_factory):

@@ -28,6 +28,7 @@ import os
 import signal
 import socket
 import sys
+import tempfile
 import threading
 import time
 from contextlib import contextmanager
@@ -38,7 +39,7 @@ from csc_env.config import ConfigError
 
 __all__ = ["Terminated", "die_with_parent", "pool_initializer", "sigterm_raises",
            "clean_stale_temporaries", "connect_ray", "start_local_ray", "loopback_ray_env",
-           "cap_workers", "usable_cpus", "LOOPBACK_RAY_ENV"]
+           "cap_workers", "usable_cpus", "held_stderr", "LOOPBACK_RAY_ENV"]
 
 #: With this environment, Ray keeps every address of a local instance on 127.0.0.1 (node IP,
 #: GCS, raylet, object manager, workers): without it Ray swaps 127.0.0.1 for the machine's
@@ -194,21 +195,58 @@ def connect_ray(address: Optional[str], timeout_s: float = 30.0, **init_kwargs: 
         init_kwargs = {"address": address, **init_kwargs}
     # ray's own wait for the GCS (default 60 s and retries) gets the same budget
     os.environ.setdefault("RAY_gcs_rpc_server_connect_timeout_s", str(max(1, int(timeout_s))))
+    init_kwargs.setdefault("logging_level", "warning")  # no "Connecting to ..." lines on stderr
     try:
-        return ray.init(**init_kwargs)
+        with held_stderr():  # Ray's C++ client logs a refused token itself: one line is ours
+            return ray.init(**init_kwargs)
     except Exception as exc:  # noqa: BLE001 - ray raises ConnectionError, RuntimeError, ...
         first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
         raise ConfigError(f"--address {address or 'local'}: cannot connect to Ray: {first}") from None
 
 
 @contextmanager
+def held_stderr():
+    """Hold what is written to file descriptor 2 in the block (C++ libraries write there
+    directly); pass it on if the block succeeds, drop it if the block raises (the error's one
+    line says what went wrong)."""
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError, AttributeError):
+        yield
+        return
+    with tempfile.TemporaryFile() as held:
+        os.dup2(held.fileno(), 2)
+        ok = False
+        try:
+            yield
+            ok = True
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            if ok:
+                held.seek(0)
+                data = held.read()
+                if data:
+                    os.write(2, data)
+
+
+@contextmanager
 def loopback_ray_env():
-    """Within the block, :data:`LOOPBACK_RAY_ENV` is set (the processes Ray spawns inherit it)."""
+    """Within the block, :data:`LOOPBACK_RAY_ENV` is set (the processes Ray spawns inherit it),
+    and so is the constant an already imported Ray read from it at import time
+    (``ray._private.ray_constants.ENABLE_RAY_CLUSTER``)."""
     old = {k: os.environ.get(k) for k in LOOPBACK_RAY_ENV}
     os.environ.update(LOOPBACK_RAY_ENV)
+    consts = sys.modules.get("ray._private.ray_constants")
+    old_const = getattr(consts, "ENABLE_RAY_CLUSTER", None)
+    if old_const is not None:
+        consts.ENABLE_RAY_CLUSTER = False
     try:
         yield
     finally:
+        if old_const is not None:
+            consts.ENABLE_RAY_CLUSTER = old_const
         for k, v in old.items():
             if v is None:
                 os.environ.pop(k, None)
@@ -233,7 +271,7 @@ def start_local_ray(num_cpus: int, *, temp_dir: "str | Path | None" = None, **in
     except ImportError:
         raise ConfigError("a local Ray needs ray: pip install 'csc-env[ray]'") from None
     kw = {"num_cpus": int(num_cpus), "include_dashboard": False, "log_to_driver": False,
-          "_node_ip_address": "127.0.0.1", **init_kwargs}
+          "_node_ip_address": "127.0.0.1", "logging_level": "warning", **init_kwargs}
     if temp_dir is not None:
         kw["_temp_dir"] = str(Path(temp_dir).resolve())
     with loopback_ray_env():

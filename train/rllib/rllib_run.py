@@ -50,7 +50,7 @@ from csc_env.config.presets import resolve_config
 from csc_env.envs.observation import N_STATE, N_WINDOW_CHANNELS, ObservationSettings
 from csc_env.extras import require
 from csc_env.policy import Policy, SimView, check_observations
-from csc_env.runs.procs import start_local_ray
+from csc_env.runs.procs import held_stderr, start_local_ray
 
 __all__ = ["RLlibArgs", "RLlibRunConfig", "RLlibResult", "load_rllib_config", "train_rllib",
            "RLlibPolicy", "connect_ray", "ENV_NAME", "MODULE_ID"]
@@ -186,7 +186,8 @@ def connect_ray(address: Optional[str], *, num_cpus: int, timeout_s: float = 15.
                               f"({exc.strerror or exc}); start it with `ray start --head` or "
                               "leave out --address for a local Ray") from None
         try:
-            ray.init(address=address, log_to_driver=False)
+            with held_stderr():  # Ray's C++ client logs a refused token itself
+                ray.init(address=address, log_to_driver=False, logging_level="warning")
         except Exception as exc:  # noqa: BLE001 - a wrong token, a refused node: ray's own types
             first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
             raise ConfigError(f"--address {address}: cannot connect to Ray: {first}") from None
