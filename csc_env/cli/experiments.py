@@ -113,16 +113,17 @@ def _prepare(cfg, settings, flag: str = "--policies") -> list:
         raise ConfigError(f"{flag}: {exc}") from None
 
 
-def _check_sizes(cfg, fusions, worlds: int, batch: int, workers: int) -> None:
+def _check_sizes(cfg, fusions, worlds: int, batch: int, workers: int,
+                 batch_name: str = "worlds per batch (--batch)") -> None:
     """Refuse a batch x workers that cannot fit in memory, before any setting is built: each
     process flies up to ``batch`` worlds at once (``csc_env.config.limits``)."""
     processes = max(1, min(workers, usable_cpus(), worlds))
     per_process = -(-worlds // processes)
     for fusion in dict.fromkeys(fusions):
         c = cfg if fusion == cfg.fusion.mode else cfg.replace(**{"fusion.mode": fusion})
-        check_size(c, what=f"fusion {fusion}" if len(fusions) > 1 else "the run",
+        check_size(c, what=f"the run (fusion {fusion})" if len(fusions) > 1 else "the run",
                    copies=max(1, min(batch, per_process)), processes=processes,
-                   copies_name="worlds per batch (--batch)", processes_name="processes (--workers)")
+                   copies_name=batch_name, processes_name="processes (--workers)")
 
 
 def _split(text: str, flag: str) -> list:
@@ -155,7 +156,7 @@ def simulate(args) -> int:
     check_range("--policy-seed", args.policy_seed, 0, MAX_SEED)
     check_range("--gif-every", args.gif_every, 1)
     frames = cfg.mission.n_steps // args.gif_every + 2 if args.gif else 0
-    check_size(cfg, what="csc simulate", frames=frames, record_paths=True)
+    check_size(cfg, what="the mission", frames=frames, record_paths=True)
 
     with sigterm_raises(), _owned(out, "simulate", SIMULATE_FILES) as run:
         return _simulate(args, cfg, policy, segregated, world_seed, out, run)
@@ -322,7 +323,8 @@ def evaluate(args) -> int:
     seeds = world_seeds(args, hi=STREAM_SEED_FLOOR)
     check_range("--workers", args.workers, 1)
     check_range("--policy-seed", args.policy_seed, 0, MAX_SEED)
-    _check_sizes(cfg, [cfg.fusion.mode], len(seeds), len(seeds), args.workers)
+    _check_sizes(cfg, [cfg.fusion.mode], len(seeds), len(seeds), args.workers,
+                 batch_name="worlds flown at once (--worlds / --workers)")
     specs = _prepare(cfg, [Setting(p) for p in _split(args.policies, "--policies")])
 
     with sigterm_raises(), _owned(out, "evaluate", EVALUATE_FILES) as run:

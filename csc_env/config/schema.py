@@ -430,6 +430,13 @@ def load_config(
             ``.npy`` that is unreadable or malformed, or a mission too big for the machine's
             memory or the documented caps (:mod:`csc_env.config.limits`).
     """
+    cfg = _load_config(source, overrides)
+    check_size(cfg)  # one mission must fit: refused here, before anything is allocated
+    return cfg
+
+
+def _load_config(source, overrides) -> CSCConfig:
+    """:func:`load_config` without the size check (a ``base:`` file is only a starting point)."""
     if source is None:
         tree: dict = {}
     elif isinstance(source, CSCConfig):
@@ -448,7 +455,7 @@ def load_config(
         if base is not None:
             # `base: other.yaml` (relative to this file): start from that config, then override
             base_path = (path.parent / str(base)) if not Path(str(base)).is_absolute() else Path(str(base))
-            tree = _deep_merge(config_to_dict(load_config(base_path)), loaded)
+            tree = _deep_merge(config_to_dict(_load_config(base_path, None)), loaded)
         else:
             tree = loaded
     for key, value in (overrides or {}).items():
@@ -458,7 +465,6 @@ def load_config(
     except ValidationError as err:
         raise ConfigError(format_validation_error(err, CSCConfig)) from None
     _check_user_arrays(cfg)
-    check_size(cfg)  # one mission must fit: refused here, before anything is allocated
     return cfg
 
 
