@@ -458,9 +458,13 @@ _BAD_SETS = [("nokey", "expected KEY=VALUE"), ("=1", "expected KEY=VALUE"),
              ("mission.duration_s=-1", "mission.duration_s"),
              ("mission=3", "mission"), ("nonsense.key=1", "nonsense: unknown key"),
              ("mission.design.n_cx=true", "mission.design.n_cx: must be an integer, not a boolean"),
-             ("mission.segregated=1", "mission.segregated: must be true or false")]
+             ("mission.segregated=1", "mission.segregated: must be true or false"),
+             # sizes that cannot fit (csc_env.config.limits): refused before any allocation
+             ("mission.design.team_sizes=[10000000,1,1,1]", "10000003 UAVs in one mission"),
+             ("region.cell_dx_m=0.001", "cells from region.width_m / region.cell_dx_m")]
 _BAD_OUTS = [("afile", "is an existing file"), ("afile/sub", "afile is not a folder"),
-             ("/proc/csc_out", "/proc/csc_out: cannot create the folder"), ("", "--out")]
+             ("/proc/csc_out", "/proc/csc_out: cannot create the folder"), ("", "--out"),
+             ("a" * 300, "(300 characters): File name too long")]
 _TRAIN_SETS = [("ppo.n_steps.x=1", "'n_steps' is a value"), ("nonsense=1", "nonsense"),
                ("n_copies=true", "n_copies: must be an integer, not a boolean"),
                ("ppo.gamma=.nan", "ppo.gamma: must be a finite number")]

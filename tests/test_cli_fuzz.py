@@ -35,11 +35,12 @@ A_FILE = SCRATCH / "a_regular_file"
 A_FILE.write_text("not a folder")
 MISSING = str(SCRATCH / "no_such.yaml")
 
-OUTS = [str(SCRATCH / "out"), str(A_FILE), str(A_FILE / "sub"), "/proc/csc_out"]
+OUTS = [str(SCRATCH / "out"), str(A_FILE), str(A_FILE / "sub"), "/proc/csc_out", str(SCRATCH / ("x" * 300))]
 NUMBERS = ["0", "-1", "1", "2", "nan", "inf", "x", "", "1e9", "1.5", "true"]
 SETS = ["mission.g1_limit=.nan", "mission.design.n_cx=true", "bounds.speed_m_s=[40, .nan]",
         "sensor.p_detect=0.95", "nonsense", "mission.segregated=1", "region.width_m=wide",
-        "optimizer.population=4", "prior.prior_path=" + str(A_FILE)]
+        "optimizer.population=4", "prior.prior_path=" + str(A_FILE),
+        "mission.design.team_sizes=[10000000,1,1,1]", "region.cell_dx_m=0.01", "region.cell_dy_m=0.001"]
 
 
 def _flags(spec: dict) -> st.SearchStrategy:
@@ -208,6 +209,22 @@ CASES = [
                               "{tmp}/s", "--no-figures", "--quiet"], "prior3d.npy): expected a 2-D"),
     pytest.param("resume_empty_checkpoint", ["optimize", "--resume", "{emptyrun}", "--no-progress"],
                  "checkpoint.pkl there"),
+    # issue 20: sizes, paths too long
+    pytest.param("team_sizes_1e7", ["simulate", "--set", "mission.design.team_sizes=[10000000,1,1,1]", "--out",
+                                    "{tmp}/s", "--no-figures", "--quiet"],
+                 "mission.design.team_sizes: 10000003 UAVs in one mission ([10000000, 1, 1, 1]), more than the "
+                 "limit of 10000"),
+    pytest.param("grid_1e12", ["simulate", "--set", "region.cell_dx_m=0.01", "--set", "region.cell_dy_m=0.01",
+                               "--out", "{tmp}/s", "--no-figures", "--quiet"],
+                 "TiB of memory (1000000 x 1000000 cells from region.width_m / region.cell_dx_m"),
+    pytest.param("compare_team_sizes_1e7", ["compare", "--config", SMALL, "--set",
+                                            "mission.design.team_sizes=[10000000,1,1,1]", "--out", "{tmp}/c"],
+                 "more than the limit of 10000"),
+    pytest.param("optimize_grid_1e12", ["optimize", "--config", TINY, "--set", "region.cell_dx_m=0.01", "--set",
+                                        "region.cell_dy_m=0.01", "--out", "{tmp}/o", "--no-progress"],
+                 "TiB of memory (200000 x 200000 cells"),
+    pytest.param("out_too_long", ["compare", "--config", SMALL, "--worlds", "1", "--out", "{tmp}/" + "y" * 300],
+                 "characters): File name too long"),
 ]
 
 

@@ -446,6 +446,59 @@ def test_resume_with_both_checkpoints_damaged_exits_2(tmp_path):
     assert open_finished_run(out, kind="optimize", needs=["pareto.json"])
 
 
+def test_a_damaged_checkpoint_is_one_warning_line_of_csc_optimize(tmp_path):
+    """issue 20: the fallback is reported as a line of the command, not Python's warning lines."""
+    from csc_env.optimize.run import optimize
+
+    out = tmp_path / "w"
+    cfg = load_config(TINY, overrides={"optimizer.generations": 2})
+    optimize(cfg, out, executor="serial", progress=False, log=lambda s: None)
+    _truncate(out / "checkpoint.pkl")
+    r = subprocess.run([sys.executable, "-m", "csc_env.cli.main", "optimize", "--resume", str(out), "--generations",
+                        "3", "--no-progress", "--executor", "serial"], cwd=ROOT, env=ENV, capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert "Traceback" not in r.stderr and "CheckpointWarning" not in r.stderr and "warnings.warn" not in r.stderr
+    warn = [ln for ln in r.stderr.splitlines() if "warning" in ln.lower()]
+    assert len(warn) == 1, r.stderr  # once, as one line
+    assert warn[0].startswith(f"csc optimize: warning: {out / 'checkpoint.pkl'} is damaged (truncated or overwritten")
+    assert warn[0].endswith("; resuming from the previous checkpoint checkpoint.prev.pkl")
+    assert open_finished_run(out, kind="optimize").status["generations"] == 3
+
+
+def test_a_full_disk_mid_search_is_one_line_and_the_run_resumes(tmp_path, monkeypatch, capsys):
+    """issue 20: ENOSPC while writing generation 2's checkpoint: one line, exit 2, the status says
+    failed with the reason, the checkpoint of generation 1 stays whole, and --resume finishes."""
+    import errno
+
+    from csc_env.cli.main import main
+    from csc_env.runs import files
+
+    out = tmp_path / "full"
+    real = files._atomic_write
+    seen = {"checkpoints": 0}
+
+    def fake(path, mode="w", **kw):
+        if Path(path).name == "checkpoint.pkl":
+            seen["checkpoints"] += 1
+            if seen["checkpoints"] == 2:
+                raise OSError(errno.ENOSPC, "No space left on device")
+        return real(path, mode, **kw)
+
+    monkeypatch.setattr(files, "_atomic_write", fake)
+    argv = ["optimize", "--config", str(TINY), "--executor", "serial", "--no-progress", "--out", str(out)]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"csc optimize: {out / 'checkpoint.pkl'}: No space left on device"]
+    st = read_status(out)
+    assert st["state"] == "failed" and st["error"] == f"OSError: {out / 'checkpoint.pkl'}: No space left on device"
+    assert json.loads((out / "checkpoint.json").read_text())["generation"] == 1
+    assert not _temporaries(out)
+    monkeypatch.undo()  # space freed
+    assert main(["optimize", "--resume", str(out), "--executor", "serial", "--no-progress"]) == 0
+    assert open_finished_run(out, kind="optimize").status["generations"] == 3
+
+
 # ---------------------------------------------------------------------------- owned run folders, for real
 def test_reusing_a_run_folder_deletes_the_old_run_first(tmp_path):
     from csc_env.optimize.run import optimize
