@@ -413,3 +413,18 @@ def test_a_warning_is_one_line_of_the_command_once(capsys):
         "csc optimize: warning: checkpoint.pkl is damaged (empty); resuming from checkpoint.prev.pkl",
         "csc optimize: warning: a library speaks (UserWarning from numpy)"]
     assert warnings.showwarning is not None and "command_warnings" not in repr(warnings.showwarning)
+
+
+def _warn_task(i: int) -> int:
+    warnings.warn("from a worker", UserWarning)
+    return i
+
+
+def test_a_pool_worker_warning_is_a_line_of_the_command(monkeypatch, capfd):
+    from csc_env.runs.pool import TaskPool
+
+    monkeypatch.setenv("CSC_COMMAND", "compare")  # what csc's command_warnings sets
+    with TaskPool(2) as pool:
+        assert list(pool.imap(_warn_task, [1, 2, 3])) == [1, 2, 3]
+    err = [ln for ln in capfd.readouterr().err.splitlines() if ln.strip()]
+    assert err and set(err) == {"csc compare: warning: from a worker"}, err

@@ -18,16 +18,17 @@ with the reason) and a ``MemoryError``. A warning raised while the command runs 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import warnings
 from contextlib import contextmanager
 from importlib import metadata  # looked up at call time (tests patch metadata.entry_points)
-from pathlib import Path
 
 from csc_env import __version__
 
 from csc_env.config import ConfigError
 from csc_env.runs.files import os_error_text
+from csc_env.runs.procs import COMMAND_ENV, warning_lines
 
 __all__ = ["build_parser", "main", "COMMAND_ENTRY_POINT_GROUP", "CommandLoadError"]
 
@@ -123,39 +124,19 @@ def command_warnings(command: str, stream=None):
     """Within the block, a warning is one line of the command on stderr, once:
     ``csc <command>: warning: <message>`` (a warning of another package names it). The warning
     filters are untouched, so what Python hides by default stays hidden; ``--quiet`` does not
-    silence warnings (it drops progress displays and notes only)."""
-    seen: set = set()
-
-    def show(message, category, filename, lineno, file=None, line=None):
-        text = _one_line(str(message))
-        mod = _module_of(filename)
-        origin = "" if mod in ("csc_env", "csc_baselines", "csc_train", "") else f" ({category.__name__} from {mod})"
-        key = (category, text)
-        if key in seen:
-            return
-        seen.add(key)
-        print(f"csc {command}: warning: {text}{origin}", file=stream or sys.stderr)
-
-    with warnings.catch_warnings():
-        warnings.showwarning = show
-        yield
-
-
-def _module_of(filename: str) -> str:
-    """The top-level package a warning's source file belongs to (``""`` if unknown)."""
+    silence warnings (it drops progress displays and notes only). Pool workers started in the
+    block format theirs the same way (:func:`csc_env.runs.procs.warning_lines`)."""
+    old = os.environ.get(COMMAND_ENV)
+    os.environ[COMMAND_ENV] = command  # inherited by spawned pool workers
     try:
-        path = Path(filename).resolve()
-    except (OSError, ValueError, TypeError):
-        return ""
-    for mod in list(sys.modules.values()):
-        f = getattr(mod, "__file__", None)
-        if f and Path(f).name == "__init__.py" and "." not in mod.__name__:
-            try:
-                if path.is_relative_to(Path(f).resolve().parent):
-                    return mod.__name__
-            except (OSError, ValueError):
-                continue
-    return ""
+        with warnings.catch_warnings():
+            warnings.showwarning = warning_lines(command, stream)
+            yield
+    finally:
+        if old is None:
+            os.environ.pop(COMMAND_ENV, None)
+        else:
+            os.environ[COMMAND_ENV] = old
 
 
 if __name__ == "__main__":

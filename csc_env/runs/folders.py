@@ -44,7 +44,7 @@ from pathlib import Path
 from typing import Any, Iterable, Optional, Sequence
 
 from csc_env.config import ConfigError
-from csc_env.runs.files import os_error_text, write_json
+from csc_env.runs.files import os_error_text, with_path, write_json
 from csc_env.runs.procs import Terminated, clean_stale_temporaries
 
 __all__ = ["RunFolder", "RunLockedError", "FinishedRun", "open_finished_run", "check_out_dir",
@@ -206,8 +206,14 @@ class RunFolder:
         rec = {"pid": os.getpid(), "host": socket.gethostname(), "started_at": self.started_at,
                "command": self.command, "kind": self.kind}
         try:
-            os.ftruncate(fd, 0)
-            os.pwrite(fd, (json.dumps(rec) + "\n").encode(), 0)
+            try:
+                os.ftruncate(fd, 0)
+                os.pwrite(fd, (json.dumps(rec) + "\n").encode(), 0)
+            except OSError as exc:  # a full disk: name the file
+                err = with_path(exc, lock)
+                if err is exc:
+                    raise
+                raise err from exc
 
             # ours now: no live writer can own a temporary here
             clean_stale_temporaries(self.path, self.temp_dirs)

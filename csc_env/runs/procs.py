@@ -17,6 +17,8 @@
   one-line :class:`~csc_env.config.ConfigError` instead of a hang.
 * :func:`start_local_ray`: a Ray instance of this process's own, on loopback only (node address
   127.0.0.1, no port outside it).
+* :func:`warning_lines`: a ``warnings.showwarning`` that prints ``csc <command>: warning: <message>``
+  once; :func:`pool_initializer` installs it in pool workers of a ``csc`` command.
 * :func:`cap_workers`: ``--workers`` capped at the number of tasks and of usable CPUs, with a note.
 """
 
@@ -31,6 +33,7 @@ import sys
 import tempfile
 import threading
 import time
+import warnings
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Callable, Optional
@@ -39,7 +42,11 @@ from csc_env.config import ConfigError
 
 __all__ = ["Terminated", "die_with_parent", "pool_initializer", "sigterm_raises",
            "clean_stale_temporaries", "connect_ray", "start_local_ray", "loopback_ray_env",
-           "cap_workers", "usable_cpus", "held_stderr", "LOOPBACK_RAY_ENV"]
+           "cap_workers", "usable_cpus", "held_stderr", "warning_lines", "LOOPBACK_RAY_ENV",
+           "COMMAND_ENV"]
+
+#: Set by the ``csc`` command while it runs (its sub-command's name), inherited by pool workers.
+COMMAND_ENV = "CSC_COMMAND"
 
 #: With this environment, Ray keeps every address of a local instance on 127.0.0.1 (node IP,
 #: GCS, raylet, object manager, workers): without it Ray swaps 127.0.0.1 for the machine's
@@ -88,8 +95,47 @@ def pool_initializer(parent_pid: int, inner: Optional[Callable[..., Any]] = None
     Use as ``ProcessPoolExecutor(initializer=pool_initializer, initargs=(os.getpid(), init, args))``.
     """
     die_with_parent(parent_pid)
+    command = os.environ.get(COMMAND_ENV)
+    if command:  # a worker of a csc command: its warnings are lines of that command
+        warnings.showwarning = warning_lines(command)
     if inner is not None:
         inner(*inner_args)
+
+
+def warning_lines(command: str, stream=None) -> Callable[..., None]:
+    """A ``warnings.showwarning``: ``csc <command>: warning: <message>`` on ``stream`` (stderr),
+    each message once; a warning raised in another package's code names it."""
+    seen: set = set()
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        text = "; ".join(ln.strip() for ln in str(message).splitlines() if ln.strip())
+        mod = _package_of(filename)
+        origin = "" if mod in ("csc_env", "csc_baselines", "csc_train", "") else \
+            f" ({category.__name__} from {mod})"
+        if (category, text) in seen:
+            return
+        seen.add((category, text))
+        print(f"csc {command}: warning: {text}{origin}", file=stream or sys.stderr)
+
+    return show
+
+
+def _package_of(filename: str) -> str:
+    """The top-level package a warning's source file belongs to (``""`` if unknown)."""
+    try:
+        path = Path(filename).resolve()
+    except (OSError, ValueError, TypeError):
+        return ""
+    for mod in list(sys.modules.values()):
+        f = getattr(mod, "__file__", None)
+        name = getattr(mod, "__name__", "")
+        if f and "." not in name and Path(f).name == "__init__.py":
+            try:
+                if path.is_relative_to(Path(f).resolve().parent):
+                    return name
+            except (OSError, ValueError):
+                continue
+    return ""
 
 
 @contextmanager
