@@ -408,6 +408,8 @@ class RunFolder:
         try:
             self.set_status("interrupted" if interrupted else "failed", error=f"{type(exc).__name__}: {msg}")
         except OSError as err:
+            if str(err) == str(exc):  # the same cause (the folder is gone): the line says it
+                return False
             notes = getattr(exc, "__notes__", None)
             if not isinstance(notes, list):
                 notes = []
