@@ -26,6 +26,7 @@ from typing_extensions import Annotated
 
 from csc_env.config.arrays import load_prior, load_targets
 from csc_env.config.errors import ConfigError, format_validation_error
+from csc_env.config.limits import check_size
 from csc_env.config.presets import resolve_config  # a path, or a shipped preset's name ("paper")
 
 __all__ = [
@@ -440,9 +441,17 @@ def load_config(
 
     Raises:
         ConfigError: unknown key, value out of range or of the wrong type (integers and booleans
-            are strict, floats finite), malformed YAML, a missing file, or a user prior/target
-            ``.npy`` that is unreadable or malformed.
+            are strict, floats finite), malformed YAML, a missing file, a user prior/target
+            ``.npy`` that is unreadable or malformed, or a mission too big for the machine's
+            memory or the documented caps (:mod:`csc_env.config.limits`).
     """
+    cfg = _load_config(source, overrides)
+    check_size(cfg)  # one mission must fit: refused here, before anything is allocated
+    return cfg
+
+
+def _load_config(source, overrides) -> CSCConfig:
+    """:func:`load_config` without the size check (a ``base:`` file is only a starting point)."""
     if source is None:
         tree: dict = {}
     elif isinstance(source, CSCConfig):
@@ -461,7 +470,7 @@ def load_config(
         if base is not None:
             # `base: other.yaml` (relative to this file): start from that config, then override
             base_path = (path.parent / str(base)) if not Path(str(base)).is_absolute() else Path(str(base))
-            tree = _deep_merge(config_to_dict(load_config(base_path)), loaded)
+            tree = _deep_merge(config_to_dict(_load_config(base_path, None)), loaded)
         else:
             tree = loaded
     for key, value in (overrides or {}).items():

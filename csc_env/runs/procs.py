@@ -15,6 +15,10 @@
   owned (:class:`csc_env.runs.folders.RunFolder` does).
 * :func:`connect_ray`: ``ray.init(address=...)`` with a reachability check and a timeout, and a
   one-line :class:`~csc_env.config.ConfigError` instead of a hang.
+* :func:`start_local_ray`: a Ray instance of this process's own, on loopback only (node address
+  127.0.0.1, no port outside it).
+* :func:`warning_lines`: a ``warnings.showwarning`` that prints ``csc <command>: warning: <message>``
+  once; :func:`pool_initializer` installs it in pool workers of a ``csc`` command.
 * :func:`cap_workers`: ``--workers`` capped at the number of tasks and of usable CPUs, with a note.
 """
 
@@ -26,8 +30,10 @@ import os
 import signal
 import socket
 import sys
+import tempfile
 import threading
 import time
+import warnings
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Callable, Optional
@@ -35,7 +41,18 @@ from typing import Any, Callable, Optional
 from csc_env.config import ConfigError
 
 __all__ = ["Terminated", "die_with_parent", "pool_initializer", "sigterm_raises",
-           "clean_stale_temporaries", "connect_ray", "cap_workers", "usable_cpus"]
+           "clean_stale_temporaries", "connect_ray", "start_local_ray", "loopback_ray_env",
+           "cap_workers", "usable_cpus", "held_stderr", "warning_lines", "LOOPBACK_RAY_ENV",
+           "COMMAND_ENV"]
+
+#: Set by the ``csc`` command while it runs (its sub-command's name), inherited by pool workers.
+COMMAND_ENV = "CSC_COMMAND"
+
+#: With this environment, Ray keeps every address of a local instance on 127.0.0.1 (node IP,
+#: GCS, raylet, object manager, workers): without it Ray swaps 127.0.0.1 for the machine's
+#: interface address and listens on 0.0.0.0. It also makes Ray refuse a second node joining
+#: (``ray start --address``), which a local instance never has.
+LOOPBACK_RAY_ENV = {"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0"}
 
 PR_SET_PDEATHSIG = 1
 WATCHDOG_PERIOD_S = 0.5
@@ -78,8 +95,47 @@ def pool_initializer(parent_pid: int, inner: Optional[Callable[..., Any]] = None
     Use as ``ProcessPoolExecutor(initializer=pool_initializer, initargs=(os.getpid(), init, args))``.
     """
     die_with_parent(parent_pid)
+    command = os.environ.get(COMMAND_ENV)
+    if command:  # a worker of a csc command: its warnings are lines of that command
+        warnings.showwarning = warning_lines(command)
     if inner is not None:
         inner(*inner_args)
+
+
+def warning_lines(command: str, stream=None) -> Callable[..., None]:
+    """A ``warnings.showwarning``: ``csc <command>: warning: <message>`` on ``stream`` (stderr),
+    each message once; a warning raised in another package's code names it."""
+    seen: set = set()
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        text = "; ".join(ln.strip() for ln in str(message).splitlines() if ln.strip())
+        mod = _package_of(filename)
+        origin = "" if mod in ("csc_env", "csc_baselines", "csc_train", "") else \
+            f" ({category.__name__} from {mod})"
+        if (category, text) in seen:
+            return
+        seen.add((category, text))
+        print(f"csc {command}: warning: {text}{origin}", file=stream or sys.stderr)
+
+    return show
+
+
+def _package_of(filename: str) -> str:
+    """The top-level package a warning's source file belongs to (``""`` if unknown)."""
+    try:
+        path = Path(filename).resolve()
+    except (OSError, ValueError, TypeError):
+        return ""
+    for mod in list(sys.modules.values()):
+        f = getattr(mod, "__file__", None)
+        name = getattr(mod, "__name__", "")
+        if f and "." not in name and Path(f).name == "__init__.py":
+            try:
+                if path.is_relative_to(Path(f).resolve().parent):
+                    return name
+            except (OSError, ValueError):
+                continue
+    return ""
 
 
 @contextmanager
@@ -185,8 +241,88 @@ def connect_ray(address: Optional[str], timeout_s: float = 30.0, **init_kwargs: 
         init_kwargs = {"address": address, **init_kwargs}
     # ray's own wait for the GCS (default 60 s and retries) gets the same budget
     os.environ.setdefault("RAY_gcs_rpc_server_connect_timeout_s", str(max(1, int(timeout_s))))
+    init_kwargs.setdefault("logging_level", "warning")  # no "Connecting to ..." lines on stderr
     try:
-        return ray.init(**init_kwargs)
+        with held_stderr():  # Ray's C++ client logs a refused token itself: one line is ours
+            return ray.init(**init_kwargs)
     except Exception as exc:  # noqa: BLE001 - ray raises ConnectionError, RuntimeError, ...
         first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
         raise ConfigError(f"--address {address or 'local'}: cannot connect to Ray: {first}") from None
+
+
+@contextmanager
+def held_stderr():
+    """Hold what is written to file descriptor 2 in the block (C++ libraries write there
+    directly); pass it on if the block succeeds, drop it if the block raises (the error's one
+    line says what went wrong)."""
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError, AttributeError):
+        yield
+        return
+    with tempfile.TemporaryFile() as held:
+        os.dup2(held.fileno(), 2)
+        ok = False
+        try:
+            yield
+            ok = True
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            if ok:
+                held.seek(0)
+                data = held.read()
+                if data:
+                    os.write(2, data)
+
+
+@contextmanager
+def loopback_ray_env():
+    """Within the block, :data:`LOOPBACK_RAY_ENV` is set (the processes Ray spawns inherit it),
+    and so is the constant an already imported Ray read from it at import time
+    (``ray._private.ray_constants.ENABLE_RAY_CLUSTER``)."""
+    old = {k: os.environ.get(k) for k in LOOPBACK_RAY_ENV}
+    os.environ.update(LOOPBACK_RAY_ENV)
+    consts = sys.modules.get("ray._private.ray_constants")
+    old_const = getattr(consts, "ENABLE_RAY_CLUSTER", None)
+    if old_const is not None:
+        consts.ENABLE_RAY_CLUSTER = False
+    try:
+        yield
+    finally:
+        if old_const is not None:
+            consts.ENABLE_RAY_CLUSTER = old_const
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def start_local_ray(num_cpus: int, *, temp_dir: "str | Path | None" = None, **init_kwargs: Any):
+    """Start this process's own Ray instance, bound to 127.0.0.1 only.
+
+    Every Ray instance the project starts for itself (``csc optimize --executor ray`` and
+    ``csc train --algo rllib-ppo`` without ``--address``) comes from here: node address
+    127.0.0.1, every port it opens listens on loopback (:data:`LOOPBACK_RAY_ENV`), no dashboard.
+    A cluster meant for several machines is started apart (``ray start``, docs/optimize.md) and
+    joined with ``--address``.
+
+    Raises:
+        ConfigError: ray not installed, or Ray fails to start (its first line).
+    """
+    try:
+        import ray
+    except ImportError:
+        raise ConfigError("a local Ray needs ray: pip install 'csc-env[ray]'") from None
+    kw = {"num_cpus": int(num_cpus), "include_dashboard": False, "log_to_driver": False,
+          "_node_ip_address": "127.0.0.1", "logging_level": "warning", **init_kwargs}
+    if temp_dir is not None:
+        kw["_temp_dir"] = str(Path(temp_dir).resolve())
+    with loopback_ray_env():
+        try:
+            return ray.init(**kw)
+        except Exception as exc:  # noqa: BLE001 - ray raises RuntimeError, ConnectionError, ...
+            first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+            raise ConfigError(f"cannot start a local Ray: {first}") from None
