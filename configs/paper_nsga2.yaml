@@ -6,7 +6,9 @@ optimizer:
   generations: 30
   crossover_prob: 0.8
   mutation_prob: 0.2
+  replication: fixed        # every design on all seeds_per_individual worlds (configs/robust_nsga2.yaml: adaptive)
   seeds_per_individual: 1   # world seeds per individual (common random numbers); the mean is the objective
   reeval_seeds: 10          # world seeds for re-evaluating the non-dominated designs
+  reeval_offset: null       # they start at world_seed + reeval_offset (null: right after the search worlds)
   seed: 1
   policy: gradient          # inner controller: gradient | lawnmower | random | ppo:PATH.zip

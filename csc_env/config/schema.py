@@ -310,10 +310,50 @@ class OptimizerConfig(FrozenModel):
     generations: Int = Field(30, ge=1, le=100_000)
     crossover_prob: Float = Field(0.8, ge=0, le=1)
     mutation_prob: Float = Field(0.2, ge=0, le=1)
-    seeds_per_individual: Int = Field(1, ge=1, le=1000)
+    seeds_per_individual: Int = Field(1, ge=1, le=1000, description=(
+        "world list of the search, world_seed + 0 .. k-1 (common random numbers): fixed "
+        "replication flies every design on all k; adaptive flies at most k (the cap)"))
     reeval_seeds: Int = Field(10, ge=1, le=10_000)
+    reeval_offset: Optional[Int] = Field(None, ge=0, description=(
+        "re-evaluation worlds start at world_seed + reeval_offset (null: right after the search "
+        "worlds, offset k); at least k, so the re-evaluation never sees a search world"))
     seed: Int = Field(1, ge=0)
     policy: str = Field("gradient", description="inner controller: gradient | lawnmower | random | ppo:PATH")
+    # robust segregation (docs/optimize.md, "Robust segregation")
+    replication: Literal["fixed", "adaptive"] = Field("fixed", description=(
+        "fixed: every design on all seeds_per_individual worlds; adaptive: a race that adds "
+        "worlds only to designs whose place on the front is still in doubt"))
+    initial_worlds: Int = Field(3, ge=1, le=1000, description="adaptive: worlds every design starts on")
+    worlds_step: Int = Field(2, ge=1, le=1000, description="adaptive: worlds added to a doubtful design per round")
+    race_budget: Int = Field(0, ge=0, le=10_000_000, description=(
+        "adaptive: most worlds the race adds per generation, given to the doubtful designs with "
+        "the fewest worlds first (0: no limit)"))
+    race_z: Float = Field(2.0, gt=0, le=10, description=(
+        "adaptive: a paired difference (or a constraint) is clear once its mean is race_z "
+        "standard errors from 0"))
+    race_sd_floor: Float = Field(0.01, ge=0, le=1, description=(
+        "adaptive: least per-world sd assumed for a paired f2 difference and a constraint, so "
+        "that a few worlds that happen to agree do not end a race"))
+    objective: Literal["mean", "quantile", "mean_minus_se"] = Field("mean", description=(
+        "f2 over a design's worlds: mean; quantile (the objective_quantile lower quantile: "
+        "reached on at least 1 - q of the worlds); mean_minus_se (mean - objective_k sd/sqrt(n))"))
+    objective_quantile: Float = Field(0.2, gt=0, lt=1)
+    objective_k: Float = Field(1.0, ge=0, le=10)
+    constraint: Literal["mean", "share"] = Field("mean", description=(
+        "g1, g2 over a design's worlds: mean (the paper); share (met on at least "
+        "constraint_share of the worlds: G is the constraint_share quantile of g)"))
+    constraint_share: Float = Field(0.8, gt=0, le=1)
+
+    @model_validator(mode="after")
+    def _replication(self) -> "OptimizerConfig":
+        k = self.seeds_per_individual
+        if self.replication == "adaptive" and self.initial_worlds > k:
+            raise ValueError(f"initial_worlds ({self.initial_worlds}) must not exceed "
+                             f"seeds_per_individual ({k}), the cap of adaptive replication")
+        if self.reeval_offset is not None and self.reeval_offset < k:
+            raise ValueError(f"reeval_offset ({self.reeval_offset}) must be >= seeds_per_individual "
+                             f"({k}): the re-evaluation worlds must not overlap the search worlds")
+        return self
 
 
 class CSCConfig(FrozenModel):
