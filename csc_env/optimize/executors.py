@@ -1,7 +1,9 @@
 """Executors that evaluate a whole population of design vectors, in row order.
 
 Three interchangeable back ends, all with ``evaluate(X, world_seeds) -> list[dict]`` (one
-:func:`~csc_env.optimize.problem.evaluate_design` result per row of ``X``, in the order of ``X``):
+:func:`~csc_env.optimize.problem.evaluate_design` result per row of ``X``, in the order of ``X``)
+and ``evaluate_each(X, seed_lists)`` (row ``i`` flown on its own ``seed_lists[i]``: the worlds
+adaptive replication adds to each design):
 
 * :class:`SerialExecutor`: in this process;
 * :class:`ProcessExecutor`: a ``concurrent.futures`` process pool (``spawn`` context, so it is
@@ -73,8 +75,12 @@ class SerialExecutor:
         self.policy_spec = policy_spec
 
     def evaluate(self, X: np.ndarray, world_seeds: Sequence[int]) -> list[dict]:
+        X = np.asarray(X, float)
+        return self.evaluate_each(X, [world_seeds] * len(X))
+
+    def evaluate_each(self, X: np.ndarray, seed_lists: Sequence[Sequence[int]]) -> list[dict]:
         cfg, policy = _worker_setup(self.cfg_dict, self.policy_spec)
-        return [evaluate_design(cfg, policy, x, world_seeds) for x in np.asarray(X, float)]
+        return [evaluate_design(cfg, policy, x, seeds) for x, seeds in zip(np.asarray(X, float), seed_lists)]
 
     def close(self) -> None:
         pass
@@ -101,16 +107,16 @@ class ProcessExecutor(SerialExecutor):
         self.workers = int(workers)
         self._pool: Optional[TaskPool] = None
 
-    def evaluate(self, X: np.ndarray, world_seeds: Sequence[int]) -> list[dict]:
+    def evaluate_each(self, X: np.ndarray, seed_lists: Sequence[Sequence[int]]) -> list[dict]:
         X = np.asarray(X, float)
         if self.workers == 1:
-            return super().evaluate(X, world_seeds)
+            return super().evaluate_each(X, seed_lists)
         if self._pool is None:
             self._pool = TaskPool(self.workers, initializer=_pool_init,
                                   initargs=(self.cfg_dict, self.policy_spec),
                                   warm_config=load_config(self.cfg_dict))
-        seeds = [int(s) for s in world_seeds]
-        return list(self._pool.imap(_pool_task, [(x.tolist(), seeds) for x in X]))
+        tasks = [(x.tolist(), [int(s) for s in seeds]) for x, seeds in zip(X, seed_lists)]
+        return list(self._pool.imap(_pool_task, tasks))
 
     def close(self) -> None:
         if self._pool is not None:
@@ -157,10 +163,9 @@ class RayExecutor(SerialExecutor):
         self._remote = ray.remote(num_cpus=1)(_ray_task)
         self._cfg_ref = ray.put(self.cfg_dict)
 
-    def evaluate(self, X: np.ndarray, world_seeds: Sequence[int]) -> list[dict]:
-        seeds = [int(s) for s in world_seeds]
-        refs = [self._remote.remote(self._cfg_ref, self.policy_spec, x.tolist(), seeds)
-                for x in np.asarray(X, float)]
+    def evaluate_each(self, X: np.ndarray, seed_lists: Sequence[Sequence[int]]) -> list[dict]:
+        refs = [self._remote.remote(self._cfg_ref, self.policy_spec, x.tolist(), [int(s) for s in seeds])
+                for x, seeds in zip(np.asarray(X, float), seed_lists)]
         return list(self._ray.get(refs))
 
     def close(self) -> None:

@@ -34,16 +34,20 @@ import math
 from typing import Any, Optional, Sequence
 
 import numpy as np
+from pymoo.algorithms.moo.nsga2 import NSGA2
+from pymoo.core.population import Population
 from pymoo.core.problem import Problem
 from pymoo.core.repair import Repair
 
 from csc_env.config import ConfigError, CSCConfig, DesignConfig
 from csc_env.core.layout import design_from_vector
 from csc_env.experiment.runner import fly
+from csc_env.optimize.replication import RaceParams, aggregate, replication_plan, within_budget
 
 __all__ = [
     "VARIABLE_NAMES", "INTEGER_COLUMNS", "design_bounds", "validate_design_vector",
     "search_seeds", "reeval_seeds", "evaluate_design", "IntegerRepair", "SegregationProblem",
+    "AdaptiveNSGA2", "SUMMARY_FIELDS",
 ]
 
 #: Column names of the design vector (Table 2).
@@ -105,9 +109,11 @@ def search_seeds(cfg: CSCConfig) -> list[int]:
 
 
 def reeval_seeds(cfg: CSCConfig) -> list[int]:
-    """World seeds of the re-evaluation, disjoint from :func:`search_seeds`: ``world_seed + k + j``."""
-    k = cfg.optimizer.seeds_per_individual
-    return [int(cfg.world_seed) + k + j for j in range(cfg.optimizer.reeval_seeds)]
+    """World seeds of the re-evaluation, disjoint from :func:`search_seeds`: ``world_seed + r + j``
+    with ``r = optimizer.reeval_offset`` (default ``k``, right after the search worlds)."""
+    o = cfg.optimizer
+    r = o.seeds_per_individual if o.reeval_offset is None else o.reeval_offset
+    return [int(cfg.world_seed) + r + j for j in range(o.reeval_seeds)]
 
 
 def evaluate_design(cfg: CSCConfig, policy, x: Sequence[float], world_seeds: Sequence[int],
@@ -118,7 +124,8 @@ def evaluate_design(cfg: CSCConfig, policy, x: Sequence[float], world_seeds: Seq
     Tables 1 and 3), ``f2_sd``, ``g1_sd``, ``g2_sd`` (sample sd, 0 for one seed),
     ``feasible`` (both mean constraints ``<= 0``: the feasibility NSGA-II sees),
     ``feasible_share`` (fraction of seeds whose mission is feasible), ``detected_fraction``
-    (mean targets sighted / N_T) and the per-seed ``f2_per_seed``.
+    (mean targets sighted / N_T) and the per-seed ``f2_per_seed``, ``g1_per_seed``,
+    ``g2_per_seed``, ``detected_per_seed``, ``feasible_per_seed`` (in seed order).
     """
 
     design = validate_design_vector(x, cfg, check_bounds=False)
@@ -136,6 +143,9 @@ def evaluate_design(cfg: CSCConfig, policy, x: Sequence[float], world_seeds: Seq
         "feasible_share": float(np.mean([r["feasible"] for r in m])),
         "detected_fraction": float(det.mean()),
         "f2_per_seed": [float(v) for v in f2],
+        "g1_per_seed": [float(v) for v in g1], "g2_per_seed": [float(v) for v in g2],
+        "detected_per_seed": [float(v) for v in det],
+        "feasible_per_seed": [bool(r["feasible"]) for r in m],
         "missions": len(m),
     }
 
@@ -154,6 +164,15 @@ class IntegerRepair(Repair):
         return X
 
 
+#: Columns of a design's summary (the record fields a design's worlds decide).
+SUMMARY_FIELDS = ("f1", "f2", "f2_mean", "g1", "g2", "f2_sd", "feasible", "feasible_share",
+                  "detected_fraction", "worlds")
+
+
+def _design_key(x: np.ndarray) -> tuple:
+    return tuple(float(v) for v in np.asarray(x, float))
+
+
 class SegregationProblem(Problem):
     """NSGA-II problem of the paper (Tables 1 to 3) over the eight design variables.
 
@@ -163,9 +182,24 @@ class SegregationProblem(Problem):
     Every evaluation is appended to :attr:`records` (pickled with the problem, so a checkpoint
     carries the archive); the executor is not pickled and must be re-attached after loading.
 
+    What NSGA-II sees of a design's worlds is :func:`~csc_env.optimize.replication.aggregate`
+    (``optimizer.objective`` / ``optimizer.constraint``; the mean by default, the paper's):
+    ``F = [f1, -f2]``, ``G = [g1, g2]`` of the aggregate.
+
+    With ``optimizer.replication: fixed`` every design flies all ``seeds_per_individual`` worlds.
+    With ``adaptive`` it first flies ``initial_worlds`` of them, and :meth:`race` (called by
+    :class:`AdaptiveNSGA2` on the population merged with its offspring, before survival) adds
+    worlds where :func:`~csc_env.optimize.replication.replication_plan` asks for them (at most
+    ``race_budget`` per generation, :func:`~csc_env.optimize.replication.within_budget`). The
+    per-world results live in :attr:`designs`, keyed by the design vector, so a design that
+    NSGA-II proposes again (the same ``x`` in a later generation) reuses its worlds and keeps
+    growing from there; the dict is pickled with the problem, so a resumed run races on the same
+    numbers. Records of a design are updated in place as its worlds grow.
+
     Args:
         cfg: validated config (bounds, mission, optimizer settings).
-        executor: object with ``evaluate(X, world_seeds) -> list[dict]`` (see executors).
+        executor: object with ``evaluate(X, world_seeds) -> list[dict]`` and
+            ``evaluate_each(X, seed_lists)`` (see executors).
     """
 
     def __init__(self, cfg: CSCConfig, executor=None):
@@ -181,12 +215,46 @@ class SegregationProblem(Problem):
         self.executor = executor
         self.records: list[dict[str, Any]] = []
         self.generation = 0
+        self.missions = 0                       # missions flown by the search
+        self.designs: dict[tuple, dict] = {}    # adaptive: per-world results by design vector
+        self.race_log: list[dict] = []          # adaptive: one row per round of the race
 
     def __getstate__(self):
         state = self.__dict__.copy()
         state["executor"] = None  # pools and Ray handles do not survive a pickle
         return state
 
+    def __setstate__(self, state):
+        state.setdefault("missions", None)  # a checkpoint of an older csc-env
+        state.setdefault("designs", {})
+        state.setdefault("race_log", [])
+        self.__dict__.update(state)
+
+    @property
+    def adaptive(self) -> bool:
+        return self.cfg.optimizer.replication == "adaptive"
+
+    # ------------------------------------------------------------------ aggregates
+    def summarize(self, f1: int, f2, g1, g2, det, feas) -> dict[str, Any]:
+        """A design's :data:`SUMMARY_FIELDS` from its per-world results (what NSGA-II sees)."""
+        o = self.cfg.optimizer
+        f2 = np.asarray(f2, float)
+        g = np.column_stack([np.asarray(g1, float), np.asarray(g2, float)])
+        val, G = aggregate(f2, g, objective=o.objective, quantile=o.objective_quantile, k=o.objective_k,
+                           constraint=o.constraint, share=o.constraint_share)
+        return {"f1": int(f1), "f2": val, "f2_mean": float(f2.mean()), "g1": float(G[0]), "g2": float(G[1]),
+                "f2_sd": float(f2.std(ddof=1)) if f2.size > 1 else 0.0,
+                "feasible": bool(np.all(G <= 0)), "feasible_share": float(np.mean(feas)),
+                "detected_fraction": float(np.mean(det)), "worlds": int(f2.size)}
+
+    def _summary_of_result(self, r: dict) -> dict[str, Any]:
+        return self.summarize(r["f1"], r["f2_per_seed"], r["g1_per_seed"], r["g2_per_seed"],
+                              r["detected_per_seed"], r["feasible_per_seed"])
+
+    def _summary_of_design(self, e: dict) -> dict[str, Any]:
+        return self.summarize(e["f1"], e["f2"], e["g1"], e["g2"], e["det"], e["feas"])
+
+    # ------------------------------------------------------------------ evaluation
     def _evaluate(self, X, out, *args, **kwargs):
         X = np.atleast_2d(np.asarray(X, dtype=float))
         for i, row in enumerate(X):
@@ -196,16 +264,125 @@ class SegregationProblem(Problem):
                 raise ConfigError(f"individual {i}: {exc}") from None
         if self.executor is None:
             raise RuntimeError("SegregationProblem has no executor attached (attach one after loading a checkpoint)")
-        results = self.executor.evaluate(X, self.world_seeds)
-        if len(results) != len(X):
-            raise RuntimeError(f"executor returned {len(results)} results for {len(X)} designs")
-        out["F"] = np.array([[r["f1"], -r["f2"]] for r in results], dtype=float)
-        out["G"] = np.array([[r["g1"], r["g2"]] for r in results], dtype=float)
-        for row, r in zip(X, results):
+        if self.adaptive:
+            keys = self._fly_up_to(X, self.cfg.optimizer.initial_worlds)
+            summaries = [self._summary_of_design(self.designs[k]) for k in keys]
+        else:
+            results = self.executor.evaluate(X, self.world_seeds)
+            if len(results) != len(X):
+                raise RuntimeError(f"executor returned {len(results)} results for {len(X)} designs")
+            self.missions = (self.missions or 0) + sum(r["missions"] for r in results)
+            summaries = [self._summary_of_result(r) for r in results]
+            keys = [None] * len(X)
+        out["F"] = np.array([[s["f1"], -s["f2"]] for s in summaries], dtype=float)
+        out["G"] = np.array([[s["g1"], s["g2"]] for s in summaries], dtype=float)
+        for row, s, key in zip(X, summaries, keys):
             rec = {"eval_id": len(self.records), "generation": self.generation}
             rec.update({name: (int(round(v)) if j in INTEGER_COLUMNS else float(v))
                         for j, (name, v) in enumerate(zip(VARIABLE_NAMES, row))})
-            rec.update({k: r[k] for k in ("f1", "f2", "g1", "g2", "f2_sd", "feasible_share",
-                                           "detected_fraction")})
-            rec["feasible"] = r["feasible"]
+            rec.update(s)
+            if key is not None:
+                self.designs[key]["records"].append(rec["eval_id"])
             self.records.append(rec)
+
+    def _fly_up_to(self, X: np.ndarray, want: "int | Sequence[int]") -> list[tuple]:
+        """Fly every design of ``X`` on the common worlds it lacks up to ``want`` worlds (one
+        executor batch); returns the design keys. Designs already holding ``want`` worlds (a design
+        proposed again) fly nothing."""
+        want = np.broadcast_to(np.asarray(want, int), (len(X),))
+        keys, todo, seeds = [], {}, []
+        for x, w in zip(X, want):
+            key = _design_key(x)
+            keys.append(key)
+            e = self.designs.get(key)
+            if e is None:
+                e = self.designs[key] = {"x": list(key), "f1": int(round(sum(x[2:6]))), "f2": [], "g1": [],
+                                         "g2": [], "det": [], "feas": [], "records": []}
+            have = len(e["f2"])
+            if w > have and key not in todo:
+                todo[key] = len(seeds)
+                seeds.append(self.world_seeds[have:int(w)])
+        if todo:
+            Xt = np.array([self.designs[k]["x"] for k in todo], float)
+            results = self.executor.evaluate_each(Xt, seeds)
+            if len(results) != len(Xt):
+                raise RuntimeError(f"executor returned {len(results)} results for {len(Xt)} designs")
+            for key, r in zip(todo, results):
+                e = self.designs[key]
+                e["f2"] += r["f2_per_seed"]
+                e["g1"] += r["g1_per_seed"]
+                e["g2"] += r["g2_per_seed"]
+                e["det"] += r["detected_per_seed"]
+                e["feas"] += r["feasible_per_seed"]
+                self.missions = (self.missions or 0) + r["missions"]
+                for idx in e["records"]:
+                    self.records[idx].update(self._summary_of_design(e))
+        return keys
+
+    def race(self, X: np.ndarray) -> list[dict[str, Any]]:
+        """Adaptive replication over the designs of ``X`` (population + offspring), rounds of
+        :func:`~csc_env.optimize.replication.replication_plan` until it asks for nothing; returns
+        every row's summary (what NSGA-II should now see of it). A no-op for fixed replication."""
+        X = np.atleast_2d(np.asarray(X, float))
+        if not self.adaptive:
+            return []
+        params = RaceParams.from_config(self.cfg.optimizer)
+        budget = self.cfg.optimizer.race_budget or None
+        keys = list(dict.fromkeys(_design_key(x) for x in X))
+        rnd = spent = 0
+        while budget is None or spent < budget:
+            ents = [self.designs[k] for k in keys]
+            n = np.array([len(e["f2"]) for e in ents])
+            cap = params.cap
+            f2 = np.full((len(ents), cap), np.nan)
+            g = np.full((len(ents), cap, 2), np.nan)
+            for i, e in enumerate(ents):
+                f2[i, :n[i]] = e["f2"]
+                g[i, :n[i], 0] = e["g1"]
+                g[i, :n[i], 1] = e["g2"]
+            add = replication_plan(np.array([e["f1"] for e in ents]), f2, g, n, params)
+            if budget is not None:
+                add = within_budget(add, n, budget - spent)
+            if not add.any():
+                break
+            spent += int(add.sum())
+            rnd += 1
+            sel = np.flatnonzero(add)
+            m0 = self.missions
+            self._fly_up_to(np.array([ents[i]["x"] for i in sel], float), n[sel] + add[sel])
+            self.race_log.append({"generation": self.generation, "round": rnd, "designs": len(keys),
+                                  "designs_added_to": int(len(sel)), "missions": int(self.missions - m0)})
+        return [self._summary_of_design(self.designs[_design_key(x)]) for x in X]
+
+
+class AdaptiveNSGA2(NSGA2):
+    """pymoo's NSGA-II with the race of adaptive replication before every survival.
+
+    After the offspring are evaluated (on ``initial_worlds``), :meth:`SegregationProblem.race`
+    runs on the current population merged with them, and every individual's ``F`` and ``G`` are
+    refreshed from its worlds before rank and crowding are computed, so survival and the running
+    front always judge the current numbers. Everything else is :class:`NSGA2`.
+    """
+
+    def _refresh(self, pop) -> None:
+        if pop is None or len(pop) == 0:
+            return
+        summaries = self.problem.race(pop.get("X"))
+        if not summaries:
+            return
+        pop.set("F", np.array([[s["f1"], -s["f2"]] for s in summaries], dtype=float))
+        pop.set("G", np.array([[s["g1"], s["g2"]] for s in summaries], dtype=float))
+        for ind in pop:
+            ind.CV = None  # pymoo caches the violation: recomputed from the new G
+
+    def _initialize_advance(self, infills=None, **kwargs):
+        self._refresh(infills)
+        super()._initialize_advance(infills=infills, **kwargs)
+
+    def _advance(self, infills=None, **kwargs):
+        if infills is not None:
+            merged = Population.merge(self.pop, infills)
+            self._refresh(merged)
+            self.pop = merged[:len(self.pop)]
+            infills = merged[len(self.pop):]
+        return super()._advance(infills=infills, **kwargs)

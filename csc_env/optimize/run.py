@@ -28,6 +28,7 @@ import numpy as np
 import yaml
 from pymoo.algorithms.moo.nsga2 import NSGA2
 from pymoo.config import Config
+from pymoo.indicators.hv import HV
 from pymoo.operators.crossover.sbx import SBX
 from pymoo.operators.mutation.pm import PM
 from pymoo.operators.sampling.rnd import FloatRandomSampling
@@ -42,6 +43,7 @@ from csc_env.optimize.executors import make_executor
 from csc_env.optimize.plots import plot_pareto_front
 from csc_env.optimize.problem import (
     INTEGER_COLUMNS,
+    AdaptiveNSGA2,
     VARIABLE_NAMES,
     IntegerRepair,
     SegregationProblem,
@@ -55,7 +57,7 @@ from csc_env.runs.folders import RunFolder, check_run_kind
 from csc_env.runs.procs import cap_workers, sigterm_raises
 
 __all__ = ["build_algorithm", "optimize", "load_checkpoint", "front_of_records", "best_by_agents",
-           "CHECKPOINT", "EVALUATIONS_CSV"]
+           "hypervolume", "hypervolume_reference", "CHECKPOINT", "EVALUATIONS_CSV"]
 
 CHECKPOINT = "checkpoint.pkl"
 CHECKPOINT_INFO = "checkpoint.json"
@@ -78,11 +80,14 @@ def build_algorithm(cfg: CSCConfig):
     ``SBX(prob=crossover_prob)`` (probability that a pair of parents is crossed) and
     ``PM(prob=1, prob_var=mutation_prob)`` (each variable of each child mutated with probability
     ``mutation_prob``, the usual GA reading of the paper's "mutation 0.2"), real-coded, followed
-    by :class:`IntegerRepair` on the integer columns; duplicates eliminated.
+    by :class:`IntegerRepair` on the integer columns; duplicates eliminated. With
+    ``optimizer.replication: adaptive``, :class:`AdaptiveNSGA2` (the same, with the race of
+    adaptive replication before every survival).
     """
 
     o = cfg.optimizer
-    return NSGA2(pop_size=o.population, sampling=FloatRandomSampling(),
+    algo = AdaptiveNSGA2 if o.replication == "adaptive" else NSGA2
+    return algo(pop_size=o.population, sampling=FloatRandomSampling(),
                  crossover=SBX(prob=o.crossover_prob, eta=15),
                  mutation=PM(prob=1.0, prob_var=o.mutation_prob, eta=20),
                  repair=IntegerRepair(), eliminate_duplicates=True)
@@ -127,7 +132,24 @@ def _csv_text(rows: list[dict], columns: Optional[list[str]] = None) -> str:
 
 
 EVAL_COLUMNS = ["eval_id", "generation", *VARIABLE_NAMES, "f1", "f2", "g1", "g2", "feasible",
-                "f2_sd", "feasible_share", "detected_fraction"]
+                "f2_sd", "feasible_share", "detected_fraction", "f2_mean", "worlds"]
+
+
+def hypervolume_reference(cfg: CSCConfig) -> tuple[float, float]:
+    """The fixed reference point ``(f1, f2)`` of every hypervolume a run reports: one agent more
+    than the largest design the bounds allow (``4 * bounds.team_size[1] + 1``: 81 for the paper's
+    Table 2) and no uncertainty removed (``f2 = 0``), so every design with ``f2 > 0`` counts."""
+    return float(4 * cfg.bounds.team_size[1] + 1), 0.0
+
+
+def hypervolume(f1, f2, ref: tuple[float, float]) -> float:
+    """pymoo's hypervolume (``pymoo.indicators.hv.HV``) of the points ``(f1, -f2)`` (both minimised)
+    from ``(ref_f1, -ref_f2)``; 0 for no points. Dominated points add nothing."""
+    f1 = np.asarray(f1, float)
+    if f1.size == 0:
+        return 0.0
+    F = np.column_stack([f1, -np.asarray(f2, float)])
+    return float(HV(ref_point=np.array([ref[0], -ref[1]]))(F))
 
 
 # ---------------------------------------------------------------------------- checkpoints
@@ -320,6 +342,7 @@ def _optimize(cfg, out: Path, run, *, executor, workers, address, resume, genera
                 front = front_of_records(problem.records)
                 row = {
                     "generation": gen, "evaluations": len(problem.records), "new_evaluations": len(new),
+                    "missions": problem.missions,
                     "feasible_share": float(np.mean([r["feasible"] for r in new])) if new else 0.0,
                     "wall_s": dt, "evals_per_s": len(new) / dt if dt > 0 else 0.0,
                     "front_size": len(front),
@@ -381,7 +404,11 @@ def _finish(cfg: CSCConfig, out: Path, state: dict, ex, log) -> dict[str, Any]:
         r = reeval[i]
         p.update({"reeval_f2_mean": r["f2"], "reeval_f2_sd": r["f2_sd"], "reeval_g1_mean": r["g1"],
                   "reeval_g2_mean": r["g2"], "reeval_feasible_share": r["feasible_share"],
-                  "reeval_detected_fraction": r["detected_fraction"]})
+                  "reeval_detected_fraction": r["detected_fraction"],
+                  # the constraints as the search judged them (optimizer.constraint), on fresh worlds
+                  "reeval_feasible": problem._summary_of_result(r)["feasible"]})
+        if problem.adaptive:
+            p["worlds"] = len(problem.designs[tuple(float(v) for v in front_x[i])]["f2"])
         points.append(p)
 
     f1_ref, f2_ref = ref_search["f1"], ref_search["f2"]
@@ -401,19 +428,50 @@ def _finish(cfg: CSCConfig, out: Path, state: dict, ex, log) -> dict[str, Any]:
     }
     n_eval = len(problem.records)
     k = len(se_seeds)
+    missions = problem.missions if problem.missions is not None else n_eval * k
+    o = cfg.optimizer
+    hv_ref = hypervolume_reference(cfg)
+    ok = [q for q in points if q["reeval_feasible"]]
+    hv = {"reference_point": {"f1": hv_ref[0], "f2": hv_ref[1]},
+          "of": "(f1, -f2), both minimised, pymoo.indicators.hv.HV; reference (4 * bounds.team_size[1] + 1, 0)",
+          "search": hypervolume([q["f1"] for q in points], [q["f2"] for q in points], hv_ref),
+          "reeval": hypervolume([q["f1"] for q in ok], [q["reeval_f2_mean"] for q in ok], hv_ref),
+          "reeval_all_points": hypervolume([q["f1"] for q in points],
+                                           [q["reeval_f2_mean"] for q in points], hv_ref),
+          "reeval_points": len(ok)}
+    replication = {"mode": o.replication, "objective": o.objective, "constraint": o.constraint}
+    if o.objective == "quantile":
+        replication["objective_quantile"] = o.objective_quantile
+    if o.objective == "mean_minus_se":
+        replication["objective_k"] = o.objective_k
+    if o.constraint == "share":
+        replication["constraint_share"] = o.constraint_share
+    if problem.adaptive:
+        worlds = np.array([len(e["f2"]) for e in problem.designs.values()])
+        replication.update({
+            "initial_worlds": o.initial_worlds, "cap": k, "worlds_step": o.worlds_step,
+            "race_budget": o.race_budget,
+            "race_z": o.race_z, "race_sd_floor": o.race_sd_floor, "designs": int(len(worlds)),
+            "race_rounds": len(problem.race_log),
+            "designs_by_worlds": {int(w): int((worlds == w).sum()) for w in np.unique(worlds)},
+        })
     summary = {
         "complete": True,
         "generations": state["generations_done"], "population": cfg.optimizer.population,
-        "evaluations": n_eval, "missions": n_eval * k, "seeds_per_individual": k,
+        "evaluations": n_eval, "missions": missions, "seeds_per_individual": k,
+        "replication": replication,
+        "hypervolume": hv,
+        "reeval_missions": len(front_x) * len(re_seeds),
         "search_wall_s": state["search_wall_s"],
-        "missions_per_s": n_eval * k / state["search_wall_s"] if state["search_wall_s"] > 0 else None,
+        "missions_per_s": missions / state["search_wall_s"] if state["search_wall_s"] > 0 else None,
         "reeval_wall_s": reeval_wall, "executor": ex.name, "workers": ex.workers,
         "policy": cfg.optimizer.policy, "seed": cfg.optimizer.seed,
         "search_seeds": se_seeds, "reeval_seeds": re_seeds,
         "front_size": len(points), "reference": reference,
     }
     cols = ["index", *VARIABLE_NAMES, "f1", "f2", "g1", "g2", "reeval_f2_mean", "reeval_f2_sd",
-            "reeval_g1_mean", "reeval_g2_mean", "reeval_feasible_share", "reeval_detected_fraction"]
+            "reeval_g1_mean", "reeval_g2_mean", "reeval_feasible_share", "reeval_detected_fraction",
+            "reeval_feasible", *(["worlds"] if problem.adaptive else [])]
     write_text(out / PARETO_CSV, _csv_text(points, cols))
     write_json(out / PARETO_JSON, {"variables": list(VARIABLE_NAMES), "objectives": ["f1 (min)", "f2 (max)"],
                                    "search_seeds": se_seeds, "reeval_seeds": re_seeds,
@@ -421,10 +479,13 @@ def _finish(cfg: CSCConfig, out: Path, state: dict, ex, log) -> dict[str, Any]:
 
     plot_pareto_front(problem.records, points, reference, out / PARETO_PNG,
                       title=f"NSGA-II mission segregation: pop {cfg.optimizer.population}, "
-                            f"{state['generations_done']} generations, {k} seed(s) per design")
+                            f"{state['generations_done']} generations, "
+                            + (f"{o.initial_worlds} to {k} worlds per design (adaptive)" if problem.adaptive
+                               else f"{k} seed(s) per design"))
     write_json(out / SUMMARY_JSON, summary)
-    log(f"done: {n_eval} evaluations ({n_eval * k} missions) in {state['search_wall_s']:.1f} s "
-        f"search + {reeval_wall:.1f} s re-evaluation; {len(points)} non-dominated designs; "
+    log(f"done: {n_eval} evaluations ({missions} missions) in {state['search_wall_s']:.1f} s "
+        f"search + {reeval_wall:.1f} s re-evaluation; {len(points)} non-dominated designs, "
+        f"hypervolume {hv['search']:.3f} searched, {hv['reeval']:.3f} re-evaluated; "
         f"{reference['label']}: f1={f1_ref}, f2={f2_ref:.4f} "
         f"({'dominated by the front' if dominating else 'reached by the front' if reaching else 'not reached'}); "
         f"results in {out}")
