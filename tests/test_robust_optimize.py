@@ -1,0 +1,364 @@
+"""Robust segregation (csc_env.optimize.replication): aggregates, the race, adaptive NSGA-II runs.
+
+The race is tested on hand-made per-world results whose decisions are worked out by hand; the
+runs on the tiny budget (configs/tiny_nsga2.yaml, 40 x 40 cells) against missions flown one
+world at a time, across executors and worker counts, and through an interrupted run resumed.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from csc_env.config import ConfigError, load_config
+from csc_env.optimize.replication import RaceParams, aggregate, feasibility, replication_plan
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY = ROOT / "configs" / "tiny_nsga2.yaml"
+NAMES = ("n_cX", "n_cY", "N_S1", "N_S2", "N_S3", "N_S4", "psi0_deg", "v_m_s")
+# the tiny budget with adaptive replication: 2 worlds to start, up to 8, 2 at a time
+ADAPTIVE = {"optimizer.replication": "adaptive", "optimizer.seeds_per_individual": 8,
+            "optimizer.initial_worlds": 2, "optimizer.worlds_step": 2, "optimizer.reeval_seeds": 3}
+QUIET = dict(progress=False, log=lambda s: None)
+
+
+# ---------------------------------------------------------------------------- aggregates
+def test_aggregate_mean_quantile_mean_minus_se_and_share():
+    f2 = np.array([0.5, 0.3, 0.7, 0.6, 0.4])
+    g = np.array([[-0.1, -0.2], [0.2, -0.2], [-0.3, -0.2], [-0.05, -0.2], [0.1, -0.2]])
+    val, G = aggregate(f2, g)
+    assert val == pytest.approx(0.5) and G == pytest.approx([-0.03, -0.2])
+    # inverted cdf: q = 0.2 of 5 worlds is the ceil(1)-th smallest (0.3), q = 0.3 the 2nd (0.4)
+    assert aggregate(f2, g, objective="quantile", quantile=0.2)[0] == 0.3
+    assert aggregate(f2, g, objective="quantile", quantile=0.3)[0] == 0.4
+    # sd = sqrt((0 + .04 + .04 + .01 + .01) / 4) = 0.158114, se = sd / sqrt(5) = 0.0707107
+    assert aggregate(f2, g, objective="mean_minus_se", k=1.0)[0] == pytest.approx(0.5 - 0.0707107, abs=1e-7)
+    assert aggregate(f2, g, objective="mean_minus_se", k=0.0)[0] == pytest.approx(0.5)
+    # g1 met (<= 0) on 3 of 5 worlds: a share of 0.6 holds (3rd smallest -0.05), 0.8 does not (4th, 0.1)
+    assert aggregate(f2, g, constraint="share", share=0.6)[1] == pytest.approx([-0.05, -0.2])
+    assert aggregate(f2, g, constraint="share", share=0.8)[1] == pytest.approx([0.1, -0.2])
+    assert aggregate(f2[:1], g[:1], objective="mean_minus_se")[0] == 0.5  # one world: no sd
+
+
+# ---------------------------------------------------------------------------- the race
+P = RaceParams(cap=10, step=2, z=2.0, sd_floor=0.01)
+OK = -0.5  # a constraint met by far on every world
+
+
+def _arrays(rows, cap=10, g_rows=None):
+    """(f2, g, n) of designs given as lists of per-world f2 (g: met by far unless given)."""
+    D = len(rows)
+    f2 = np.full((D, cap), np.nan)
+    g = np.full((D, cap, 2), np.nan)
+    n = np.array([len(r) for r in rows])
+    for i, r in enumerate(rows):
+        f2[i, :len(r)] = r
+        g[i, :len(r)] = OK if g_rows is None or g_rows[i] is None else np.asarray(g_rows[i])
+    return f2, g, n
+
+
+def test_clearly_dominated_design_stops_close_rivals_get_more_worlds():
+    # A (10 agents) beats B (12) by 0.20 +- 0.01 / sqrt(3) world by world: B stops.
+    # A and C (12 agents) differ by (0, -0.01, +0.01) per world: mean 0, undecided: both get 2.
+    f1 = np.array([10, 12, 12])
+    f2, g, n = _arrays([[0.60, 0.62, 0.61], [0.40, 0.41, 0.42], [0.60, 0.63, 0.60]])
+    det = {}
+    add = replication_plan(f1, f2, g, n, P, details=det)
+    assert add.tolist() == [2, 0, 2]
+    assert det["dominated"].tolist() == [False, True, False]
+    assert det["beats"][0, 1] and det["undecided"][0, 2] and not det["undecided"][0, 1]
+
+
+def test_undecided_pair_tops_up_the_one_with_fewer_worlds_and_stops_at_the_cap():
+    f1 = np.array([10, 12])
+    f2, g, n = _arrays([[0.60, 0.62, 0.61, 0.60, 0.62], [0.60, 0.63, 0.60]])
+    assert replication_plan(f1, f2, g, n, P).tolist() == [0, 2]
+    f2, g, n = _arrays([[0.60, 0.62, 0.61], [0.60, 0.63, 0.60]], cap=3)
+    assert replication_plan(f1, f2, g, n, RaceParams(cap=3)).tolist() == [0, 0]
+    f2, g, n = _arrays([[0.6] * 9, [0.6] * 8 + [0.61]])  # 9 and 9 worlds: the step is cut at the cap
+    f2[1, 8] = 0.59
+    assert replication_plan(f1, f2, g, n, P).tolist() == [1, 1]
+
+
+def test_a_pair_becomes_clear_as_its_common_worlds_grow():
+    # d = f2_A - f2_B = 0.03, 0.005, 0.03, 0.005, ... world by world. m = 2: mean 0.0175,
+    # sd 0.01768, se 0.0125, 0.0175 - 2 se < 0: undecided. m = 3: mean 0.02167, sd 0.01443,
+    # se 0.00833, 0.02167 - 2 se = 0.005 > 0: A clearly beats B; from then on se only shrinks.
+    base = np.array([0.50, 0.52, 0.49, 0.55, 0.51, 0.53, 0.50, 0.54])
+    d = np.array([0.03, 0.005] * 4)
+    f1 = np.array([10, 12])
+    for m in range(2, 9):
+        f2, g, n = _arrays([list(base[:m] + d[:m]), list(base[:m])])
+        assert replication_plan(f1, f2, g, n, P).tolist() == ([2, 2] if m == 2 else [0, 0]), m
+
+
+def test_identical_missions_are_a_tie_and_more_agents_with_the_same_record_is_dominated():
+    rec = [0.55, 0.60, 0.52]
+    f2, g, n = _arrays([rec, rec])
+    assert replication_plan(np.array([10, 10]), f2, g, n, P).tolist() == [0, 0]
+    det = {}
+    assert replication_plan(np.array([10, 11]), f2, g, n, P, details=det).tolist() == [0, 0]
+    assert det["dominated"].tolist() == [False, True]
+    # same agents, same missions on the 3 common worlds, but one holds 5 worlds: it is judged on
+    # a different mean, so the twin with 3 catches up
+    f2, g, n = _arrays([rec + [0.7, 0.7], rec])
+    assert replication_plan(np.array([10, 10]), f2, g, n, P).tolist() == [0, 2]
+
+
+def test_feasibility_in_doubt_gets_worlds_a_clearly_infeasible_design_stops_and_dominates_nobody():
+    # B: g2 = +0.3 on every world (clearly infeasible): it stops, and although its f2 is far
+    # above C's it does not dominate C. C: g1 = -0.01 +- 0.05 (in doubt): C gets worlds.
+    f1 = np.array([10, 12])
+    g_b = [[OK, 0.3]] * 3
+    g_c = [[-0.06, OK], [0.04, OK], [-0.01, OK]]
+    f2, g, n = _arrays([[0.9, 0.9, 0.9], [0.5, 0.5, 0.5]], g_rows=[g_b, g_c])
+    ok, bad = feasibility(g, n, P)
+    assert ok.tolist() == [False, False] and bad.tolist() == [True, False]
+    det = {}
+    assert replication_plan(f1, f2, g, n, P, details=det).tolist() == [0, 2]
+    assert not det["dominated"][1]
+
+
+def test_share_constraints_decide_on_the_smoothed_share():
+    # g met on 3 of 3 worlds, share 0.5: smoothed share (3+1)/(3+2) = 0.8, se = sqrt(.8 * .2 / 3)
+    # = 0.231; 1 - 2 * 0.231 = 0.538 >= 0.5: clearly feasible. Share 0.8: 0.538 < 0.8, in doubt.
+    g = np.full((1, 10, 2), np.nan)
+    g[0, :3] = -0.1
+    n = np.array([3])
+    for share, ok_want in ((0.5, True), (0.8, False)):
+        ok, bad = feasibility(g, n, RaceParams(cap=10, constraint="share", constraint_share=share))
+        assert ok.tolist() == [ok_want] and bad.tolist() == [False]
+
+
+def test_rivals_only_with_fewer_or_equal_agents():
+    # B has more agents and a clearly higher f2: B is not dominated, A is not dominated by B
+    # (B cannot dominate a design with fewer agents): nobody races
+    f2, g, n = _arrays([[0.50, 0.51, 0.52], [0.70, 0.71, 0.72]])
+    det = {}
+    assert replication_plan(np.array([10, 12]), f2, g, n, P, details=det).tolist() == [0, 0]
+    assert det["dominated"].tolist() == [False, False]
+
+
+# ---------------------------------------------------------------------------- config
+@pytest.mark.parametrize("overrides, words", [
+    ({"optimizer.replication": "adaptive", "optimizer.initial_worlds": 3}, "initial_worlds (3) must not exceed seeds_per_individual (2)"),
+    ({"optimizer.reeval_offset": 1}, "reeval_offset (1) must be >= seeds_per_individual (2)"),
+    ({"optimizer.replication": "racing"}, "optimizer.replication"),
+    ({"optimizer.initial_worlds": 0}, "optimizer.initial_worlds"),
+    ({"optimizer.worlds_step": 0}, "optimizer.worlds_step"),
+    ({"optimizer.race_z": 0}, "optimizer.race_z"),
+    ({"optimizer.race_sd_floor": -0.1}, "optimizer.race_sd_floor"),
+    ({"optimizer.objective": "median"}, "optimizer.objective"),
+    ({"optimizer.objective_quantile": 1.0}, "optimizer.objective_quantile"),
+    ({"optimizer.constraint_share": 0.0}, "optimizer.constraint_share"),
+    ({"optimizer.constraint": "all"}, "optimizer.constraint"),
+])
+def test_bad_robust_settings_named(overrides, words):
+    with pytest.raises(ConfigError, match=words.replace("(", r"\(").replace(")", r"\)")):
+        load_config(TINY, overrides=overrides)
+
+
+def test_cli_names_an_inconsistent_setting(tmp_path, capsys):
+    from csc_env.cli.main import main
+
+    rc = main(["optimize", "--config", str(TINY), "--out", str(tmp_path / "o"), "--no-progress",
+               "--set", "optimizer.replication=adaptive", "--set", "optimizer.initial_worlds=5"])
+    assert rc == 2
+    assert "initial_worlds (5) must not exceed seeds_per_individual (2)" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
+def test_shipped_robust_config_is_the_papers_budget_adaptive():
+    cfg = load_config(ROOT / "configs" / "robust_nsga2.yaml")
+    o = cfg.optimizer
+    assert (o.population, o.generations, o.crossover_prob, o.mutation_prob) == (50, 30, 0.8, 0.2)
+    assert o.replication == "adaptive" and o.initial_worlds < o.seeds_per_individual
+    assert cfg.region.nx == 200  # the paper's world
+
+
+def test_reeval_offset_moves_the_reevaluation_worlds():
+    from csc_env.optimize.problem import reeval_seeds, search_seeds
+
+    cfg = load_config(TINY, overrides={"optimizer.reeval_offset": 100})
+    assert search_seeds(cfg) == [0, 1] and reeval_seeds(cfg) == [100, 101, 102, 103]
+
+
+# ---------------------------------------------------------------------------- adaptive runs
+@pytest.fixture(scope="module")
+def cfg():
+    return load_config(TINY, overrides=ADAPTIVE)
+
+
+@pytest.fixture(scope="module")
+def serial_run(tmp_path_factory, cfg):
+    from csc_env.optimize.run import optimize
+
+    out = tmp_path_factory.mktemp("adaptive")
+    return out, optimize(cfg, out, executor="serial", **QUIET)
+
+
+def _front(out: Path):
+    pts = json.loads((out / "pareto.json").read_text())["points"]
+    return (np.array([[p[n] for n in NAMES] for p in pts], float),
+            np.array([[p["f1"], p["f2"], p["reeval_f2_mean"]] for p in pts], float))
+
+
+def _same_run(a: Path, b: Path) -> None:
+    for u, v in zip(_front(a), _front(b)):
+        np.testing.assert_array_equal(u, v)
+    assert (a / "evaluations.csv").read_text() == (b / "evaluations.csv").read_text()
+    sa, sb = (json.loads((p / "summary.json").read_text()) for p in (a, b))
+    assert sa["missions"] == sb["missions"] and sa["hypervolume"] == sb["hypervolume"]
+
+
+def test_adaptive_run_records_worlds_and_missions(serial_run, cfg):
+    from csc_env.optimize.run import load_checkpoint
+
+    out, summary = serial_run
+    rows = list(csv.DictReader((out / "evaluations.csv").open()))
+    assert len(rows) == 24 == summary["evaluations"]
+    worlds = {tuple(r[n] for n in NAMES): int(r["worlds"]) for r in rows}
+    assert all(2 <= w <= 8 and w % 2 == 0 for w in worlds.values())
+    assert summary["missions"] == sum(worlds.values())        # every world flown once, cached
+    assert 2 * 24 <= summary["missions"] < 8 * 24
+    by_worlds = {int(w): c for w, c in summary["replication"]["designs_by_worlds"].items()}
+    assert by_worlds == {w: list(worlds.values()).count(w) for w in set(worlds.values())}
+    problem = load_checkpoint(out)["algorithm"].problem      # the per-world results are checkpointed
+    assert sorted(len(e["f2"]) for e in problem.designs.values()) == sorted(worlds.values())
+
+
+def test_adaptive_objectives_are_means_over_each_designs_own_worlds(serial_run, cfg):
+    """Every front point's search f2 is the mean of single missions on its first `worlds` worlds."""
+    from csc_baselines import make_policy
+    from csc_env.experiment.missions import run_missions
+    from csc_env.optimize.problem import validate_design_vector
+
+    policy = make_policy("gradient", cfg)
+    pts = json.loads((serial_run[0] / "pareto.json").read_text())["points"]
+    assert pts and all("worlds" in p for p in pts)
+    for p in pts[:2]:
+        design = validate_design_vector([p[n] for n in NAMES], cfg)
+        f2 = [run_missions(cfg, policy, design=design, world_seeds=[s], record_paths=False).metrics[0].f2
+              for s in range(p["worlds"])]
+        np.testing.assert_allclose(p["f2"], np.mean(f2), rtol=1e-12)
+
+
+def test_summary_hypervolume_against_an_independent_computation(serial_run):
+    """HV of (f1, re-evaluated mean f2) from (17, 0), computed here as a sum of rectangles."""
+    out, summary = serial_run
+    hv = summary["hypervolume"]
+    assert hv["reference_point"] == {"f1": 17.0, "f2": 0.0}   # 4 * team_size max (4) + 1
+    pts = [p for p in json.loads((out / "pareto.json").read_text())["points"] if p["reeval_feasible"]]
+    # integer f1: the dominated region is, for each unit strip [a, a + 1) below 17, as high as the
+    # best re-evaluated f2 of the points with f1 <= a
+    exact = sum(max([p["reeval_f2_mean"] for p in pts if p["f1"] <= a] + [0.0]) for a in range(17))
+    assert hv["reeval"] == pytest.approx(exact, rel=1e-12) and hv["reeval"] > 0
+
+
+def test_two_processes_give_the_same_adaptive_run(serial_run, cfg, tmp_path):
+    from csc_env.optimize.run import optimize
+
+    optimize(cfg, tmp_path / "p2", executor="process", workers=2, **QUIET)
+    _same_run(serial_run[0], tmp_path / "p2")
+
+
+def test_interrupted_mid_generation_then_resumed_is_the_uninterrupted_run(serial_run, cfg, tmp_path, monkeypatch):
+    """A run stopped in the middle of generation 2's race resumes to the same run."""
+    import csc_env.optimize.run as run_mod
+    from csc_env.optimize.executors import SerialExecutor
+
+    out = tmp_path / "stopped"
+    calls = {"n": 0}
+
+    class Stopper(SerialExecutor):
+        def evaluate_each(self, X, seed_lists):
+            # after generation 1's checkpoint: the 1st call flies generation 2's offspring on
+            # their initial worlds, the 2nd is a round of its race: stop there
+            if (out / "checkpoint.json").is_file():
+                calls["n"] += 1
+                if calls["n"] == 2:
+                    raise KeyboardInterrupt
+            return super().evaluate_each(X, seed_lists)
+
+    monkeypatch.setattr(run_mod, "make_executor", lambda kind, cfg, spec, **kw: Stopper(cfg, spec))
+    with pytest.raises(KeyboardInterrupt):
+        run_mod.optimize(cfg, out, executor="serial", **QUIET)
+    info = json.loads((out / "checkpoint.json").read_text())
+    assert info["generation"] == 1 and not (out / "summary.json").exists()
+    assert calls["n"] == 2
+    monkeypatch.undo()
+    run_mod.optimize(None, out, executor="serial", resume=True, **QUIET)
+    _same_run(serial_run[0], out)
+
+
+def test_fixed_mode_robust_objective_changes_what_nsga2_sees(cfg, tmp_path):
+    """quantile objective + share constraints with fixed replication: F and G as aggregate() says."""
+    from csc_env.optimize.executors import SerialExecutor
+    from csc_env.optimize.problem import SegregationProblem
+
+    c = load_config(TINY, overrides={"optimizer.seeds_per_individual": 4, "optimizer.objective": "quantile",
+                                     "optimizer.objective_quantile": 0.25, "optimizer.constraint": "share",
+                                     "optimizer.constraint_share": 0.75})
+    prob = SegregationProblem(c, executor=SerialExecutor(c, "gradient"))
+    x = np.array([20, 14, 1, 3, 2, 4, 33.3, 22.2])
+    out = {}
+    prob._evaluate(x[None], out)
+    r = SerialExecutor(c, "gradient").evaluate(x[None], [0, 1, 2, 3])[0]
+    assert out["F"][0, 1] == -min(r["f2_per_seed"])            # q = 0.25 of 4 worlds: the smallest
+    assert out["G"][0, 0] == sorted(r["g1_per_seed"])[2]       # share 0.75 of 4: the 3rd smallest
+    assert out["G"][0, 1] == sorted(r["g2_per_seed"])[2]
+    assert prob.missions == 4 and prob.records[0]["f2_mean"] == pytest.approx(np.mean(r["f2_per_seed"]))
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_ray_cluster_by_address_gives_the_process_pool_run(serial_run, cfg, tmp_path):
+    """A local Ray head started here (loopback only, no dashboard), joined with --address: the
+    same adaptive run as the process pool (which equals the serial one). The head is stopped by
+    its own process."""
+    pytest.importorskip("ray")
+    from csc_env.optimize.run import optimize
+
+    optimize(cfg, tmp_path / "pool", executor="process", workers=2, **QUIET)
+    env = dict(os.environ, RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER="0")
+    port = _free_port()
+    head = subprocess.Popen(
+        [sys.executable, "-c",
+         "import sys, ray; ray.init(num_cpus=2, include_dashboard=False, _node_ip_address='127.0.0.1',"
+         f" _temp_dir={str(tmp_path / 'ray')!r}, log_to_driver=False);"
+         "print(ray.get_runtime_context().gcs_address, flush=True); sys.stdin.read(); ray.shutdown()"],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, env=env, text=True)
+    try:
+        address = head.stdout.readline().strip()
+        assert address.startswith("127.0.0.1:"), address
+        code = ("import sys; from csc_env.cli.main import main; sys.exit(main(sys.argv[1:]))")
+        args = ["optimize", "--config", str(TINY), "--out", str(tmp_path / "ray_run"), "--no-progress",
+                "--executor", "ray", "--address", address]
+        for k, v in ADAPTIVE.items():
+            args += ["--set", f"{k}={v}"]
+        rc = subprocess.run([sys.executable, "-c", code, *args], env=env, cwd=ROOT, timeout=600,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        assert rc.returncode == 0, rc.stderr[-2000:]
+    finally:
+        head.stdin.close()
+        try:
+            head.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            head.kill()
+            head.wait()
+    _same_run(tmp_path / "pool", tmp_path / "ray_run")
+    _same_run(serial_run[0], tmp_path / "ray_run")
+    assert json.loads((tmp_path / "ray_run" / "summary.json").read_text())["executor"] == "ray"
