@@ -1,0 +1,148 @@
+"""Robust segregation: one world per design (the paper), fixed 10 worlds, and adaptive replication,
+back to back on this machine, each front re-evaluated on the same fresh worlds.
+
+Three ``csc optimize`` runs at the paper's population and generations (50 x 30), in one process
+one after the other, on the same executor and worker count:
+
+* ``one-world``: ``configs/paper_nsga2.yaml`` (``seeds_per_individual: 1``);
+* ``adaptive``: ``configs/robust_nsga2.yaml`` (adaptive replication, see docs/optimize.md);
+* ``fixed-10``: ``configs/paper_nsga2.yaml`` with ``seeds_per_individual: 10``.
+
+All three re-evaluate their fronts on ``--reeval`` worlds (default 30) from world
+``--reeval-offset`` (default 1000), so the fresh worlds are the same for all and disjoint from
+every search world. For each run: the hypervolume of the re-evaluated front (pymoo ``HV`` of
+``(f1, -f2)`` from the fixed reference point ``(4 * bounds.team_size[1] + 1, 0) = (81, 0)``,
+points feasible on the re-evaluation means), the search missions, the search wall time and the
+whole run's wall time, and ``uptime`` before and after. Writes ``OUT.json``, ``OUT.md`` (the
+table) and ``OUT.png`` (the three re-evaluated fronts with error bars: mean +- sd over the
+re-evaluation worlds), and keeps the run folders under ``--runs-dir`` (default ``OUT_runs/``).
+
+    python benchmarks/compare_robust.py --out docs/results/robust/compare --workers 2
+    python benchmarks/compare_robust.py --out /tmp/c --generations 3      # a quick look
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+RUNS = (
+    ("one-world", "paper_nsga2.yaml", {}),
+    ("adaptive", "robust_nsga2.yaml", {}),
+    ("fixed-10", "paper_nsga2.yaml", {"optimizer.seeds_per_individual": 10}),
+)
+
+
+def uptime() -> str:
+    try:
+        return subprocess.run(["uptime"], capture_output=True, text=True, timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return ""
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", required=True, help="output path without suffix")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--executor", default="process", choices=("process", "ray", "serial"))
+    ap.add_argument("--reeval", type=int, default=30)
+    ap.add_argument("--reeval-offset", type=int, default=1000)
+    ap.add_argument("--generations", type=int)
+    ap.add_argument("--only", action="append", help="run only these labels (repeatable)")
+    ap.add_argument("--runs-dir", help="where the three run folders go (default OUT_runs)")
+    args = ap.parse_args(argv)
+
+    from csc_env.config import load_config
+    from csc_env.optimize.run import optimize
+    from csc_env.runs.files import write_json, write_text
+
+    out = Path(args.out)
+    runs_dir = Path(args.runs_dir) if args.runs_dir else out.parent / f"{out.name}_runs"
+    runs_dir.mkdir(parents=True, exist_ok=True)
+    record = {"command": " ".join([Path(sys.executable).name, *sys.argv]),
+              "machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
+                          "platform": platform.platform()},
+              "executor": args.executor, "workers": args.workers,
+              "reeval_worlds": f"{args.reeval} worlds from world_seed + {args.reeval_offset}",
+              "runs": {}}
+    for label, config, extra in RUNS:
+        if args.only and label not in args.only:
+            continue
+        overrides = {"optimizer.reeval_seeds": args.reeval, "optimizer.reeval_offset": args.reeval_offset,
+                     **extra}
+        if args.generations:
+            overrides["optimizer.generations"] = args.generations
+        cfg = load_config(ROOT / "configs" / config, overrides=overrides)
+        folder = runs_dir / label
+        before = uptime()
+        t0 = time.perf_counter()
+        s = optimize(cfg, folder, executor=args.executor, workers=args.workers, progress=False,
+                     reuse=True, log=lambda m: print(f"[{label}] {m}", file=sys.stderr))
+        wall = time.perf_counter() - t0
+        pts = json.loads((folder / "pareto.json").read_text())["points"]
+        record["runs"][label] = {
+            "config": f"configs/{config}", "overrides": overrides, "folder": str(folder),
+            "hv_reeval": s["hypervolume"]["reeval"], "hv_search": s["hypervolume"]["search"],
+            "hv_reference_point": s["hypervolume"]["reference_point"],
+            "missions": s["missions"], "evaluations": s["evaluations"],
+            "search_wall_s": s["search_wall_s"], "reeval_wall_s": s["reeval_wall_s"],
+            "run_wall_s": wall, "front_size": s["front_size"],
+            "reeval_feasible_points": s["hypervolume"]["reeval_points"],
+            "replication": s["replication"], "uptime_before": before, "uptime_after": uptime(),
+            "front": [{k: p.get(k) for k in ("f1", "f2", "reeval_f2_mean", "reeval_f2_sd", "reeval_feasible",
+                                             "worlds")} for p in pts],
+        }
+        print(f"{label:10s} HV re-evaluated {s['hypervolume']['reeval']:.3f}, {s['missions']} missions, "
+              f"search {s['search_wall_s']:.1f} s, run {wall:.1f} s", file=sys.stderr)
+        write_json(out.with_suffix(".json"), record)  # after every run: a kill keeps what is done
+
+    runs = record["runs"]
+    base = runs.get("one-world")
+    lines = ["| run | HV re-evaluated | HV search | front (feasible re-evaluated) | missions | "
+             "search wall (s) | run wall (s) | x one-world run wall | load (uptime before) |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for label, r in runs.items():
+        ratio = f"{r['run_wall_s'] / base['run_wall_s']:.2f}" if base else ""
+        load = r["uptime_before"].split("load average:")[-1].strip()
+        lines.append(f"| {label} | {r['hv_reeval']:.3f} | {r['hv_search']:.3f} | {r['front_size']} "
+                     f"({r['reeval_feasible_points']}) | {r['missions']} | {r['search_wall_s']:.1f} | "
+                     f"{r['run_wall_s']:.1f} | {ratio} | {load} |")
+    write_text(out.with_suffix(".md"), "\n".join(lines) + "\n")
+    _plot(runs, out.with_suffix(".png"), args)
+    print("\n".join(lines))
+    return 0
+
+
+def _plot(runs: dict, path: Path, args) -> None:
+    from csc_env.experiment.plots import pyplot, save_figure
+
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(7.5, 4.8))
+    shift = {"one-world": -0.25, "adaptive": 0.0, "fixed-10": 0.25}
+    for label, r in runs.items():
+        pts = [p for p in r["front"] if p["reeval_feasible"]]
+        f1 = np.array([p["f1"] for p in pts], float)
+        m = np.array([p["reeval_f2_mean"] for p in pts])
+        sd = np.array([p["reeval_f2_sd"] for p in pts])
+        ax.errorbar(f1 + shift.get(label, 0.0), 100 * m, yerr=100 * sd, fmt="o", ms=3.5, capsize=2,
+                    lw=0.8, label=f"{label}: HV {r['hv_reeval']:.2f}, {r['missions']} missions, "
+                                  f"{r['run_wall_s']:.0f} s")
+    ax.set_xlabel("f1: number of UAVs")
+    ax.set_ylabel(f"f2 re-evaluated: uncertainty removed (%), mean ± sd over {args.reeval} worlds")
+    ax.set_title("NSGA-II fronts (pop 50, 30 gens) re-evaluated on the same fresh worlds", fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="lower right")
+    save_figure(fig, path)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
