@@ -10,17 +10,17 @@ from __future__ import annotations
 import csv
 import json
 import os
-import socket
+import shutil
 import subprocess
 import sys
-import time
+import tempfile
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from csc_env.config import ConfigError, load_config
-from csc_env.optimize.replication import RaceParams, aggregate, feasibility, replication_plan
+from csc_env.optimize.replication import RaceParams, aggregate, feasibility, replication_plan, within_budget
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ROOT / "configs" / "tiny_nsga2.yaml"
@@ -146,6 +146,34 @@ def test_rivals_only_with_fewer_or_equal_agents():
     det = {}
     assert replication_plan(np.array([10, 12]), f2, g, n, P, details=det).tolist() == [0, 0]
     assert det["dominated"].tolist() == [False, False]
+
+
+def test_budget_serves_the_fewest_worlds_first():
+    add = np.array([2, 2, 0, 2, 1])
+    n = np.array([6, 2, 2, 2, 9])
+    # 5 worlds: designs 1 and 3 (2 worlds each) in full, then design 0 (6) gets the last one
+    assert within_budget(add, n, 5).tolist() == [1, 2, 0, 2, 0]
+    assert within_budget(add, n, 100).tolist() == add.tolist()
+    assert within_budget(add, n, 0).tolist() == [0] * 5
+    # the current front first: design 4 (9 worlds, on the front) before the others
+    front = np.array([False, False, False, False, True])
+    assert within_budget(add, n, 3, first=front).tolist() == [0, 2, 0, 0, 1]
+
+
+def test_current_front_and_its_designs_get_worlds_up_to_the_cap():
+    from csc_env.optimize.replication import current_front
+
+    # A (10 agents, .60), B (12, .55: dominated by A), C (12, .70), D (11, .80 but infeasible)
+    f1 = np.array([10, 12, 12, 11])
+    f2m = np.array([0.60, 0.55, 0.70, 0.80])
+    G = np.array([[-1, -1], [-1, -1], [-1, -1], [0.1, -1]])
+    assert current_front(f1, f2m, G).tolist() == [True, False, True, False]
+    # A and C far apart (no race between them), both on the front: A (3 worlds) gets a step,
+    # C (at the cap, 10) nothing
+    f2, g, n = _arrays([[0.60, 0.61, 0.59], [0.70] * 10])
+    front = np.array([True, True])
+    assert replication_plan(np.array([10, 12]), f2, g, n, P).tolist() == [0, 0]
+    assert replication_plan(np.array([10, 12]), f2, g, n, P, front=front).tolist() == [2, 0]
 
 
 # ---------------------------------------------------------------------------- config
@@ -300,6 +328,17 @@ def test_interrupted_mid_generation_then_resumed_is_the_uninterrupted_run(serial
     _same_run(serial_run[0], out)
 
 
+def test_race_budget_bounds_the_missions(cfg, tmp_path):
+    """race_budget 3: each generation adds at most 3 worlds to the 8 offspring's 2 each."""
+    from csc_env.optimize.run import optimize
+
+    s = optimize(cfg.replace(**{"optimizer.race_budget": 3}), tmp_path / "b", executor="serial", **QUIET)
+    gens = list(csv.DictReader((tmp_path / "b" / "generations.csv").open()))
+    per_gen = np.diff([0] + [int(r["missions"]) for r in gens])
+    assert s["missions"] == int(gens[-1]["missions"]) and s["replication"]["race_budget"] == 3
+    assert all(m <= 2 * 8 + 3 for m in per_gen), per_gen  # (a design proposed again flies nothing)
+
+
 def test_fixed_mode_robust_objective_changes_what_nsga2_sees(cfg, tmp_path):
     """quantile objective + share constraints with fixed replication: F and G as aggregate() says."""
     from csc_env.optimize.executors import SerialExecutor
@@ -319,12 +358,6 @@ def test_fixed_mode_robust_objective_changes_what_nsga2_sees(cfg, tmp_path):
     assert prob.missions == 4 and prob.records[0]["f2_mean"] == pytest.approx(np.mean(r["f2_per_seed"]))
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def test_ray_cluster_by_address_gives_the_process_pool_run(serial_run, cfg, tmp_path):
     """A local Ray head started here (loopback only, no dashboard), joined with --address: the
     same adaptive run as the process pool (which equals the serial one). The head is stopped by
@@ -334,11 +367,12 @@ def test_ray_cluster_by_address_gives_the_process_pool_run(serial_run, cfg, tmp_
 
     optimize(cfg, tmp_path / "pool", executor="process", workers=2, **QUIET)
     env = dict(os.environ, RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER="0")
-    port = _free_port()
+    # a short temp folder of its own: Ray's socket paths must stay under 108 characters
+    ray_tmp = tempfile.mkdtemp(prefix="csc-ray-", dir="/tmp")
     head = subprocess.Popen(
         [sys.executable, "-c",
          "import sys, ray; ray.init(num_cpus=2, include_dashboard=False, _node_ip_address='127.0.0.1',"
-         f" _temp_dir={str(tmp_path / 'ray')!r}, log_to_driver=False);"
+         f" _temp_dir={ray_tmp!r}, log_to_driver=False);"
          "print(ray.get_runtime_context().gcs_address, flush=True); sys.stdin.read(); ray.shutdown()"],
         stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, env=env, text=True)
     try:
@@ -359,6 +393,7 @@ def test_ray_cluster_by_address_gives_the_process_pool_run(serial_run, cfg, tmp_
         except subprocess.TimeoutExpired:
             head.kill()
             head.wait()
+        shutil.rmtree(ray_tmp, ignore_errors=True)
     _same_run(tmp_path / "pool", tmp_path / "ray_run")
     _same_run(serial_run[0], tmp_path / "ray_run")
     assert json.loads((tmp_path / "ray_run" / "summary.json").read_text())["executor"] == "ray"

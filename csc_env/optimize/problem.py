@@ -42,7 +42,7 @@ from pymoo.core.repair import Repair
 from csc_env.config import ConfigError, CSCConfig, DesignConfig
 from csc_env.core.layout import design_from_vector
 from csc_env.experiment.runner import fly
-from csc_env.optimize.replication import RaceParams, aggregate, replication_plan, within_budget
+from csc_env.optimize.replication import RaceParams, aggregate, current_front, replication_plan, within_budget
 
 __all__ = [
     "VARIABLE_NAMES", "INTEGER_COLUMNS", "design_bounds", "validate_design_vector",
@@ -247,11 +247,11 @@ class SegregationProblem(Problem):
                 "feasible": bool(np.all(G <= 0)), "feasible_share": float(np.mean(feas)),
                 "detected_fraction": float(np.mean(det)), "worlds": int(f2.size)}
 
-    def _summary_of_result(self, r: dict) -> dict[str, Any]:
+    def summary_of_result(self, r: dict) -> dict[str, Any]:
         return self.summarize(r["f1"], r["f2_per_seed"], r["g1_per_seed"], r["g2_per_seed"],
                               r["detected_per_seed"], r["feasible_per_seed"])
 
-    def _summary_of_design(self, e: dict) -> dict[str, Any]:
+    def summary_of_design(self, e: dict) -> dict[str, Any]:
         return self.summarize(e["f1"], e["f2"], e["g1"], e["g2"], e["det"], e["feas"])
 
     # ------------------------------------------------------------------ evaluation
@@ -266,13 +266,13 @@ class SegregationProblem(Problem):
             raise RuntimeError("SegregationProblem has no executor attached (attach one after loading a checkpoint)")
         if self.adaptive:
             keys = self._fly_up_to(X, self.cfg.optimizer.initial_worlds)
-            summaries = [self._summary_of_design(self.designs[k]) for k in keys]
+            summaries = [self.summary_of_design(self.designs[k]) for k in keys]
         else:
             results = self.executor.evaluate(X, self.world_seeds)
             if len(results) != len(X):
                 raise RuntimeError(f"executor returned {len(results)} results for {len(X)} designs")
             self.missions = (self.missions or 0) + sum(r["missions"] for r in results)
-            summaries = [self._summary_of_result(r) for r in results]
+            summaries = [self.summary_of_result(r) for r in results]
             keys = [None] * len(X)
         out["F"] = np.array([[s["f1"], -s["f2"]] for s in summaries], dtype=float)
         out["G"] = np.array([[s["g1"], s["g2"]] for s in summaries], dtype=float)
@@ -316,7 +316,7 @@ class SegregationProblem(Problem):
                 e["feas"] += r["feasible_per_seed"]
                 self.missions = (self.missions or 0) + r["missions"]
                 for idx in e["records"]:
-                    self.records[idx].update(self._summary_of_design(e))
+                    self.records[idx].update(self.summary_of_design(e))
         return keys
 
     def race(self, X: np.ndarray) -> list[dict[str, Any]]:
@@ -340,9 +340,12 @@ class SegregationProblem(Problem):
                 f2[i, :n[i]] = e["f2"]
                 g[i, :n[i], 0] = e["g1"]
                 g[i, :n[i], 1] = e["g2"]
-            add = replication_plan(np.array([e["f1"] for e in ents]), f2, g, n, params)
+            now = [self.summary_of_design(e) for e in ents]
+            front = current_front([s["f1"] for s in now], [s["f2"] for s in now],
+                                  [[s["g1"], s["g2"]] for s in now])
+            add = replication_plan(np.array([e["f1"] for e in ents]), f2, g, n, params, front=front)
             if budget is not None:
-                add = within_budget(add, n, budget - spent)
+                add = within_budget(add, n, budget - spent, first=front)
             if not add.any():
                 break
             spent += int(add.sum())
@@ -352,7 +355,7 @@ class SegregationProblem(Problem):
             self._fly_up_to(np.array([ents[i]["x"] for i in sel], float), n[sel] + add[sel])
             self.race_log.append({"generation": self.generation, "round": rnd, "designs": len(keys),
                                   "designs_added_to": int(len(sel)), "missions": int(self.missions - m0)})
-        return [self._summary_of_design(self.designs[_design_key(x)]) for x in X]
+        return [self.summary_of_design(self.designs[_design_key(x)]) for x in X]
 
 
 class AdaptiveNSGA2(NSGA2):

@@ -37,11 +37,16 @@ world, ``dbar`` its mean and ``se = max(sd(d), sd_floor) / sqrt(m)``:
   pair's common worlds grow; a design whose own feasibility is in doubt gets a ``step`` as well.
   Nobody goes past ``cap`` worlds.
 
-A design clearly on the front (it beats every rival) or clearly off it therefore stops after its
-first worlds; only designs whose place on the front is in doubt, against a rival that is itself
-still in the running, are flown again. Neighbours on the front often differ by less than the
+A design clearly off the front therefore stops after its first worlds; designs whose place on
+the front is in doubt, against a rival that is itself still in the running, are flown again. Neighbours on the front often differ by less than the
 noise can resolve within the cap, so a generation's race may also be given a budget of worlds
-(:func:`within_budget`), spent on the doubtful designs with the fewest worlds first.
+(:func:`within_budget`), spent on the designs of the current front first, the fewest worlds first.
+
+The designs on the current front (:func:`current_front`: feasible and non-dominated as NSGA-II
+sees them now) are given worlds as well, up to the cap, whatever their rivals: unequal numbers of
+worlds favour the designs with few (the extreme means of small samples), so a design that has
+just entered the front on a couple of lucky worlds is flown again before it can push out designs
+measured on ten.
 """
 
 from __future__ import annotations
@@ -51,7 +56,7 @@ from typing import Optional
 
 import numpy as np
 
-__all__ = ["RaceParams", "aggregate", "feasibility", "replication_plan", "within_budget"]
+__all__ = ["RaceParams", "aggregate", "feasibility", "replication_plan", "within_budget", "current_front"]
 
 
 @dataclass(frozen=True)
@@ -153,7 +158,8 @@ def feasibility(g: np.ndarray, n: np.ndarray, p: RaceParams) -> tuple[np.ndarray
 
 
 def replication_plan(f1: np.ndarray, f2: np.ndarray, g: np.ndarray, n: np.ndarray,
-                     p: RaceParams, *, details: Optional[dict] = None) -> np.ndarray:
+                     p: RaceParams, *, front: Optional[np.ndarray] = None,
+                     details: Optional[dict] = None) -> np.ndarray:
     """How many more worlds each of ``D`` designs gets in this round (the race of the module docstring).
 
     Args:
@@ -162,6 +168,9 @@ def replication_plan(f1: np.ndarray, f2: np.ndarray, g: np.ndarray, n: np.ndarra
         g: ``(D, cap, c)`` per-world constraints, likewise.
         n: ``(D,)`` worlds flown so far (``1 <= n <= cap``).
         p: the rule's parameters.
+        front: optional ``(D,)`` mask of the designs on the current front (what NSGA-II sees:
+            feasible and non-dominated, :func:`current_front`); each of them below the cap
+            gets a step too, since the front is the answer of the run.
         details: if given, filled with the masks ``stopped``, ``dominated``, ``infeasible``,
             ``feasible`` and the matrices ``beats[j, i]``, ``undecided[j, i]`` (for tests and logs).
 
@@ -201,6 +210,8 @@ def replication_plan(f1: np.ndarray, f2: np.ndarray, g: np.ndarray, n: np.ndarra
     want[jj[n[jj] == low]] = True
     want[ii[n[ii] == low]] = True
     want |= ~stopped & ~feasible                                              # feasibility in doubt
+    if front is not None:
+        want |= np.asarray(front, bool)
     add = np.where(want, np.minimum(p.step, cap - n), 0)
     if details is not None:
         details.update(stopped=stopped, dominated=dominated, infeasible=infeasible, feasible=feasible,
@@ -208,9 +219,11 @@ def replication_plan(f1: np.ndarray, f2: np.ndarray, g: np.ndarray, n: np.ndarra
     return np.maximum(add, 0).astype(int)
 
 
-def within_budget(add: np.ndarray, n: np.ndarray, budget: int) -> np.ndarray:
-    """``add`` cut to at most ``budget`` worlds in all: the designs with the fewest worlds are
-    served first (ties by position), each in full while the budget lasts, the next one in part.
+def within_budget(add: np.ndarray, n: np.ndarray, budget: int,
+                  first: Optional[np.ndarray] = None) -> np.ndarray:
+    """``add`` cut to at most ``budget`` worlds in all: the designs of ``first`` (the current
+    front) are served first, then the others; within each, those with the fewest worlds first
+    (ties by position), each in full while the budget lasts, the next one in part.
 
     The race of a generation stops when its budget (``optimizer.race_budget``) is spent, so the
     missions of a run are bounded by ``initial_worlds x evaluations + race_budget x generations``.
@@ -218,9 +231,21 @@ def within_budget(add: np.ndarray, n: np.ndarray, budget: int) -> np.ndarray:
     add = np.asarray(add, int)
     out = np.zeros_like(add)
     left = int(budget)
-    for i in sorted(np.flatnonzero(add > 0), key=lambda i: (int(n[i]), int(i))):
+    first = np.zeros(len(add), bool) if first is None else np.asarray(first, bool)
+    for i in sorted(np.flatnonzero(add > 0), key=lambda i: (not first[i], int(n[i]), int(i))):
         if left <= 0:
             break
         out[i] = min(int(add[i]), left)
         left -= out[i]
     return out
+
+
+def current_front(f1: np.ndarray, f2: np.ndarray, G: np.ndarray) -> np.ndarray:
+    """Mask of the designs NSGA-II now sees on the front: ``G <= 0`` and no feasible design with
+    ``f1`` no larger and ``f2`` no smaller, one of them strictly (``f2``, ``G``: the aggregates)."""
+    f1 = np.asarray(f1, float)
+    f2 = np.asarray(f2, float)
+    ok = np.all(np.asarray(G, float).reshape(len(f1), -1) <= 0, axis=1)
+    dom = ((f1[:, None] <= f1[None, :]) & (f2[:, None] >= f2[None, :])
+           & ((f1[:, None] < f1[None, :]) | (f2[:, None] > f2[None, :])) & ok[:, None])
+    return ok & ~dom.any(axis=0)

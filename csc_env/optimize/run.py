@@ -406,7 +406,7 @@ def _finish(cfg: CSCConfig, out: Path, state: dict, ex, log) -> dict[str, Any]:
                   "reeval_g2_mean": r["g2"], "reeval_feasible_share": r["feasible_share"],
                   "reeval_detected_fraction": r["detected_fraction"],
                   # the constraints as the search judged them (optimizer.constraint), on fresh worlds
-                  "reeval_feasible": problem._summary_of_result(r)["feasible"]})
+                  "reeval_feasible": problem.summary_of_result(r)["feasible"]})
         if problem.adaptive:
             p["worlds"] = len(problem.designs[tuple(float(v) for v in front_x[i])]["f2"])
         points.append(p)
