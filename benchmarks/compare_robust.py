@@ -14,8 +14,8 @@ every search world. For each run: the hypervolume of the re-evaluated front (pym
 ``(f1, -f2)`` from the fixed reference point ``(4 * bounds.team_size[1] + 1, 0) = (81, 0)``,
 points feasible on the re-evaluation means), the search missions, the search wall time and the
 whole run's wall time, and ``uptime`` before and after. Writes ``OUT.json``, ``OUT.md`` (the
-table) and ``OUT.png`` (the three re-evaluated fronts with error bars: mean +- sd over the
-re-evaluation worlds), and keeps the run folders under ``--runs-dir`` (default ``OUT_runs/``).
+table) and ``OUT.png`` (the three re-evaluated fronts with error bars: mean +- standard error over
+the re-evaluation worlds, sd / sqrt(30)), and keeps the run folders under ``--runs-dir`` (default ``OUT_runs/``).
 
     python benchmarks/compare_robust.py --out docs/results/robust/compare --workers 2
     python benchmarks/compare_robust.py --out /tmp/c --generations 3      # a quick look
@@ -59,7 +59,12 @@ def main(argv=None) -> int:
     ap.add_argument("--generations", type=int)
     ap.add_argument("--only", action="append", help="run only these labels (repeatable)")
     ap.add_argument("--runs-dir", help="where the three run folders go (default OUT_runs)")
+    ap.add_argument("--from-json", action="append", metavar="FILE:LABEL[=NEW]",
+                    help="fly nothing: take run LABEL from an earlier OUT.json (as NEW), repeatable; "
+                         "writes the table and the plot of the runs taken")
     args = ap.parse_args(argv)
+    if args.from_json:
+        return _combine(args)
 
     from csc_env.config import load_config
     from csc_env.optimize.run import optimize
@@ -105,21 +110,49 @@ def main(argv=None) -> int:
               f"search {s['search_wall_s']:.1f} s, run {wall:.1f} s", file=sys.stderr)
         write_json(out.with_suffix(".json"), record)  # after every run: a kill keeps what is done
 
+    _write_table_and_plot(record, out, args)
+    return 0
+
+
+def _combine(args) -> int:
+    from csc_env.runs.files import write_json
+
+    out = Path(args.out)
+    record = {"combined_from": args.from_json, "runs": {}}
+    for spec in args.from_json:
+        file, _, labels = spec.rpartition(":")
+        old, _, new = labels.partition("=")
+        src = json.loads(Path(file).read_text())
+        record.setdefault("machine", src.get("machine"))
+        record.setdefault("reeval_worlds", src.get("reeval_worlds"))
+        record["runs"][new or old] = {**src["runs"][old], "from": f"{file}:{old}",
+                                      "command": src.get("command")}
+    write_json(out.with_suffix(".json"), record)
+    _write_table_and_plot(record, out, args)
+    return 0
+
+
+def _write_table_and_plot(record: dict, out: Path, args) -> None:
+    from csc_env.runs.files import write_text
+
     runs = record["runs"]
     base = runs.get("one-world")
     lines = ["| run | HV re-evaluated | HV search | front (feasible re-evaluated) | missions | "
-             "search wall (s) | run wall (s) | x one-world run wall | load (uptime before) |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "search wall s (x one-world) | run wall s (x one-world) | load before -> after |",
+             "|---|---|---|---|---|---|---|---|"]
+
+    def x(r, key):
+        return f" ({r[key] / base[key]:.2f}x)" if base else ""
+
     for label, r in runs.items():
-        ratio = f"{r['run_wall_s'] / base['run_wall_s']:.2f}" if base else ""
-        load = r["uptime_before"].split("load average:")[-1].strip()
+        load = (r["uptime_before"].split("load average:")[-1].split(",")[0].strip() + " -> "
+                + r["uptime_after"].split("load average:")[-1].split(",")[0].strip())
         lines.append(f"| {label} | {r['hv_reeval']:.3f} | {r['hv_search']:.3f} | {r['front_size']} "
-                     f"({r['reeval_feasible_points']}) | {r['missions']} | {r['search_wall_s']:.1f} | "
-                     f"{r['run_wall_s']:.1f} | {ratio} | {load} |")
+                     f"({r['reeval_feasible_points']}) | {r['missions']} | {r['search_wall_s']:.1f}"
+                     f"{x(r, 'search_wall_s')} | {r['run_wall_s']:.1f}{x(r, 'run_wall_s')} | {load} |")
     write_text(out.with_suffix(".md"), "\n".join(lines) + "\n")
     _plot(runs, out.with_suffix(".png"), args)
     print("\n".join(lines))
-    return 0
 
 
 def _plot(runs: dict, path: Path, args) -> None:
@@ -127,17 +160,18 @@ def _plot(runs: dict, path: Path, args) -> None:
 
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(7.5, 4.8))
-    shift = {"one-world": -0.25, "adaptive": 0.0, "fixed-10": 0.25}
-    for label, r in runs.items():
+    shifts = np.linspace(-0.25, 0.25, max(len(runs), 2))
+    for (label, r), shift in zip(runs.items(), shifts):
         pts = [p for p in r["front"] if p["reeval_feasible"]]
         f1 = np.array([p["f1"] for p in pts], float)
         m = np.array([p["reeval_f2_mean"] for p in pts])
         sd = np.array([p["reeval_f2_sd"] for p in pts])
-        ax.errorbar(f1 + shift.get(label, 0.0), 100 * m, yerr=100 * sd, fmt="o", ms=3.5, capsize=2,
+        se = sd / np.sqrt(args.reeval)  # the precision of each mean, not the world-to-world scatter
+        ax.errorbar(f1 + shift, 100 * m, yerr=100 * se, fmt="o", ms=3.5, capsize=2,
                     lw=0.8, label=f"{label}: HV {r['hv_reeval']:.2f}, {r['missions']} missions, "
                                   f"{r['run_wall_s']:.0f} s")
     ax.set_xlabel("f1: number of UAVs")
-    ax.set_ylabel(f"f2 re-evaluated: uncertainty removed (%), mean ± sd over {args.reeval} worlds")
+    ax.set_ylabel(f"f2 re-evaluated (%): mean ± se, {args.reeval} worlds")
     ax.set_title("NSGA-II fronts (pop 50, 30 gens) re-evaluated on the same fresh worlds", fontsize=9)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="lower right")
