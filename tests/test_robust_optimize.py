@@ -176,6 +176,18 @@ def test_current_front_and_its_designs_get_worlds_up_to_the_cap():
     assert replication_plan(np.array([10, 12]), f2, g, n, P, front=front).tolist() == [2, 0]
 
 
+def test_world_effects_by_hand():
+    from csc_env.optimize.replication import world_effects
+
+    rows = [[0.5, 0.4], [0.6, 0.5, 0.7], [0.7, 0.6, 0.8, 0.9]]
+    # b_k - b_0: world 1: -0.1 (three designs), world 2: +0.1 (two), world 3: +0.2 (one);
+    # centred on worlds 0..3 (mean 0.05): -0.05, -0.15, 0.05, 0.15; world 4 flown by nobody: 0
+    np.testing.assert_allclose(world_effects(rows, 5), [-0.05, -0.15, 0.05, 0.15, 0.0], atol=1e-12)
+    # a design flown on worlds 0, 1 only is then judged as if on all four: 0.45 + 0.1 = 0.55
+    b = world_effects(rows, 5)
+    assert np.mean(np.array(rows[0]) - b[:2]) == pytest.approx(0.55)
+
+
 # ---------------------------------------------------------------------------- config
 @pytest.mark.parametrize("overrides, words", [
     ({"optimizer.replication": "adaptive", "optimizer.initial_worlds": 3}, "initial_worlds (3) must not exceed seeds_per_individual (2)"),
@@ -265,19 +277,39 @@ def test_adaptive_run_records_worlds_and_missions(serial_run, cfg):
 
 
 def test_adaptive_objectives_are_means_over_each_designs_own_worlds(serial_run, cfg):
-    """Every front point's search f2 is the mean of single missions on its first `worlds` worlds."""
+    """Every front point's search f2 is the mean of single missions on its first `worlds` worlds,
+    less the mean world effect of those worlds (world_correction)."""
     from csc_baselines import make_policy
     from csc_env.experiment.missions import run_missions
     from csc_env.optimize.problem import validate_design_vector
+    from csc_env.optimize.replication import world_effects
+    from csc_env.optimize.run import load_checkpoint
 
     policy = make_policy("gradient", cfg)
+    problem = load_checkpoint(serial_run[0])["algorithm"].problem
+    b = world_effects([e["f2"] for e in problem.designs.values()], 8)
+    np.testing.assert_allclose(problem.world_effect, b, rtol=1e-12)
     pts = json.loads((serial_run[0] / "pareto.json").read_text())["points"]
     assert pts and all("worlds" in p for p in pts)
-    for p in pts[:2]:
+    for p in sorted(pts, key=lambda p: p["worlds"])[:2]:
         design = validate_design_vector([p[n] for n in NAMES], cfg)
         f2 = [run_missions(cfg, policy, design=design, world_seeds=[s], record_paths=False).metrics[0].f2
               for s in range(p["worlds"])]
-        np.testing.assert_allclose(p["f2"], np.mean(f2), rtol=1e-12)
+        np.testing.assert_allclose(p["f2"], np.mean(f2) - np.mean(b[:p["worlds"]]), rtol=1e-12, atol=1e-15)
+
+
+def test_world_correction_off_gives_the_plain_mean(cfg):
+    from csc_env.optimize.executors import SerialExecutor
+    from csc_env.optimize.problem import SegregationProblem
+
+    c = cfg.replace(**{"optimizer.world_correction": False})
+    prob = SegregationProblem(c, executor=SerialExecutor(c, "gradient"))
+    X = np.array([[20, 14, 1, 3, 2, 4, 33.3, 22.2], [16, 24, 2, 2, 2, 2, 10.0, 28.0]])
+    out = {}
+    prob._evaluate(X, out)
+    for row, x in enumerate(X):
+        r = SerialExecutor(c, "gradient").evaluate(x[None], [0, 1])[0]
+        assert out["F"][row, 1] == -np.mean(r["f2_per_seed"])
 
 
 def test_summary_hypervolume_against_an_independent_computation(serial_run):

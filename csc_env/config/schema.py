@@ -328,6 +328,10 @@ class OptimizerConfig(FrozenModel):
     race_budget: Int = Field(0, ge=0, le=10_000_000, description=(
         "adaptive: most worlds the race adds per generation, given to the doubtful designs with "
         "the fewest worlds first (0: no limit)"))
+    world_correction: Bool = Field(True, description=(
+        "adaptive: judge each design's f2 net of how easy its worlds are (world effects estimated "
+        "from every design's results on the common worlds), so designs with few worlds and "
+        "designs with many are compared on one scale"))
     race_z: Float = Field(2.0, gt=0, le=10, description=(
         "adaptive: a paired difference (or a constraint) is clear once its mean is race_z "
         "standard errors from 0"))

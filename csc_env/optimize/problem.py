@@ -42,7 +42,8 @@ from pymoo.core.repair import Repair
 from csc_env.config import ConfigError, CSCConfig, DesignConfig
 from csc_env.core.layout import design_from_vector
 from csc_env.experiment.runner import fly
-from csc_env.optimize.replication import RaceParams, aggregate, current_front, replication_plan, within_budget
+from csc_env.optimize.replication import (RaceParams, aggregate, current_front, replication_plan,
+                                          within_budget, world_effects)
 
 __all__ = [
     "VARIABLE_NAMES", "INTEGER_COLUMNS", "design_bounds", "validate_design_vector",
@@ -218,6 +219,7 @@ class SegregationProblem(Problem):
         self.missions = 0                       # missions flown by the search
         self.designs: dict[tuple, dict] = {}    # adaptive: per-world results by design vector
         self.race_log: list[dict] = []          # adaptive: one row per round of the race
+        self.world_effect = np.zeros(len(self.world_seeds))  # adaptive: world_effects() of designs
 
     def __getstate__(self):
         state = self.__dict__.copy()
@@ -228,6 +230,7 @@ class SegregationProblem(Problem):
         state.setdefault("missions", None)  # a checkpoint of an older csc-env
         state.setdefault("designs", {})
         state.setdefault("race_log", [])
+        state.setdefault("world_effect", np.zeros(len(state["world_seeds"])))
         self.__dict__.update(state)
 
     @property
@@ -252,7 +255,15 @@ class SegregationProblem(Problem):
                               r["detected_per_seed"], r["feasible_per_seed"])
 
     def summary_of_design(self, e: dict) -> dict[str, Any]:
-        return self.summarize(e["f1"], e["f2"], e["g1"], e["g2"], e["det"], e["feas"])
+        """A design's summary; with ``optimizer.world_correction`` its ``f2`` (what NSGA-II sees)
+        is judged net of the world effects (``f2_mean`` stays the plain mean)."""
+        f2 = np.asarray(e["f2"], float)
+        if self.cfg.optimizer.world_correction:
+            s = self.summarize(e["f1"], f2 - self.world_effect[:f2.size], e["g1"], e["g2"], e["det"], e["feas"])
+            s["f2_mean"] = float(f2.mean())
+            s["f2_sd"] = float(f2.std(ddof=1)) if f2.size > 1 else 0.0
+            return s
+        return self.summarize(e["f1"], f2, e["g1"], e["g2"], e["det"], e["feas"])
 
     # ------------------------------------------------------------------ evaluation
     def _evaluate(self, X, out, *args, **kwargs):
@@ -315,6 +326,9 @@ class SegregationProblem(Problem):
                 e["det"] += r["detected_per_seed"]
                 e["feas"] += r["feasible_per_seed"]
                 self.missions = (self.missions or 0) + r["missions"]
+            self.world_effect = world_effects([e["f2"] for e in self.designs.values()], len(self.world_seeds))
+            for key in todo:
+                e = self.designs[key]
                 for idx in e["records"]:
                     self.records[idx].update(self.summary_of_design(e))
         return keys

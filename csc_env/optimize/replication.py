@@ -56,7 +56,8 @@ from typing import Optional
 
 import numpy as np
 
-__all__ = ["RaceParams", "aggregate", "feasibility", "replication_plan", "within_budget", "current_front"]
+__all__ = ["RaceParams", "aggregate", "feasibility", "replication_plan", "within_budget", "current_front",
+           "world_effects"]
 
 
 @dataclass(frozen=True)
@@ -249,3 +250,34 @@ def current_front(f1: np.ndarray, f2: np.ndarray, G: np.ndarray) -> np.ndarray:
     dom = ((f1[:, None] <= f1[None, :]) & (f2[:, None] >= f2[None, :])
            & ((f1[:, None] < f1[None, :]) | (f2[:, None] > f2[None, :])) & ok[:, None])
     return ok & ~dom.any(axis=0)
+
+
+def world_effects(rows, cap: int) -> np.ndarray:
+    """How much easier or harder each common world is, from every design's per-world ``f2``.
+
+    With common worlds, ``f2`` of design ``i`` on world ``k`` is roughly ``mu_i + b_k + noise``,
+    and every design flies the same first worlds: a design judged on worlds 0 and 1 only carries
+    their ``b`` into its mean, and when those are easy worlds it looks better than a design
+    judged on ten. ``b_k - b_0`` is the mean, over the designs that flew world ``k``, of
+    ``f2_ik - f2_i0``; the effects are then centred on the worlds flown so far, so that
+    ``mean_k<n (f2_ik - b_k)`` estimates the design's mean over all of them whatever its ``n``.
+
+    Args:
+        rows: per design, its per-world ``f2`` (worlds ``0 .. n-1``).
+        cap: length of the world list.
+
+    Returns:
+        ``(cap,)`` effects; 0 for a world nobody has flown.
+    """
+    total = np.zeros(cap)
+    count = np.zeros(cap)
+    for r in rows:
+        r = np.asarray(r, float)[:cap]
+        if r.size:
+            total[:r.size] += r - r[0]
+            count[:r.size] += 1
+    known = count > 0
+    rel = np.where(known, total / np.maximum(count, 1), 0.0)
+    if known.any():
+        rel[known] -= rel[known].mean()
+    return rel
