@@ -342,12 +342,12 @@ def _optimize(cfg, out: Path, run, *, executor, workers, address, resume, genera
                 front = front_of_records(problem.records)
                 row = {
                     "generation": gen, "evaluations": len(problem.records), "new_evaluations": len(new),
-                    "missions": problem.missions,
                     "feasible_share": float(np.mean([r["feasible"] for r in new])) if new else 0.0,
                     "wall_s": dt, "evals_per_s": len(new) / dt if dt > 0 else 0.0,
                     "front_size": len(front),
                     "best_feasible_f2": max(best.values()) if best else float("nan"),
                     "front": ";".join(f"{r['f1']}:{r['f2']:.4f}" for r in front),
+                    "missions": problem.missions,  # last: the earlier columns keep their places
                 }
                 state["history"].append(row)
                 state["generations_done"] = gen
