@@ -1,44 +1,54 @@
 """The scripted policies, registered with :mod:`csc_env.policy` (entry point ``csc_env.policies``).
 
-One line per spec; the factory gets ``(arg, cfg)``.
+One line per spec; the factory gets ``(arg, cfg)`` and imports its policy's module when a
+policy is built, so listing the specs (``csc --help``, ``policy_names()``) loads no kernels.
 """
 
 from __future__ import annotations
 
-from csc_baselines.gradient import GradientPolicy
-from csc_baselines.greedy import GreedyPolicy
-from csc_baselines.lawnmower import LawnmowerPolicy
-from csc_baselines.planner import PlannerPolicy
-from csc_baselines.random_policy import RandomPolicy
 from csc_env.policy import register_policy
 
 
 def _gradient(arg, cfg):
+    from csc_baselines.gradient import GradientPolicy
+
     return GradientPolicy.from_config(cfg)
 
 
 def _gradient_exact(arg, cfg):
+    from csc_baselines.gradient import GradientPolicy
+
     return GradientPolicy("exact")
 
 
 def _gradient_iter(arg, cfg):
+    from csc_baselines.gradient import GradientPolicy
+
     c = cfg.controller
     return GradientPolicy("gradient", c.gradient_iterations, c.gradient_step)
 
 
 def _lawnmower(arg, cfg):
+    from csc_baselines.lawnmower import LawnmowerPolicy
+
     return LawnmowerPolicy()
 
 
 def _random(arg, cfg):
+    from csc_baselines.random_policy import RandomPolicy
+
     return RandomPolicy()
 
 
 def _greedy(arg, cfg):
+    from csc_baselines.greedy import GreedyPolicy
+
     return GreedyPolicy.from_config(cfg)
 
 
 def _planner(arg, cfg):
+    from csc_baselines.planner import PlannerPolicy
+
     return PlannerPolicy.from_config(cfg)
 
 

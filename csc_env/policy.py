@@ -28,7 +28,7 @@ from typing import Callable, Optional
 import numpy as np
 
 from csc_env.config import ConfigError, CSCConfig
-from csc_env.envs.observation import ObservationSettings
+from csc_env.envs.settings import ObservationSettings
 
 __all__ = ["Policy", "SimView", "register_policy", "make_policy", "policy_names", "policy_help",
            "PolicyFactory", "POLICY_ENTRY_POINT_GROUP",

@@ -192,6 +192,8 @@ def test_imports_inside_functions_only_for_heavy_optional_dependencies():
                 continue
             if (name, mod) in LAZY_ON_PURPOSE or (name, mod.split(".")[0]) in LAZY_ON_PURPOSE:
                 continue
+            if name.endswith(".registry") and mod.split(".")[0] == name.split(".")[0]:
+                continue  # a registry imports an entry's module when the entry is built
             bad.append(f"{path.relative_to(ROOT)}:{node.lineno}: {mod}")
     assert bad == []
 

@@ -10,8 +10,6 @@ from csc_env.config import ConfigError, load_config
 from csc_env.config.presets import resolve_config
 from csc_env.extras import require
 from csc_env.policy import register_policy
-from csc_train.marl.policy import BenchMARLPolicy
-from csc_train.rllib.rllib_run import RLlibPolicy
 from csc_train.shipped import resolve_checkpoint, shipped_checkpoint
 
 
@@ -34,12 +32,14 @@ register_policy("ppo", _ppo, arg="PATH", help="a stable-baselines3 PPO checkpoin
 
 def _benchmarl(arg, cfg):
     require("marl", what=f"policy 'benchmarl:{arg}'")
+    from csc_train.marl.policy import BenchMARLPolicy  # a back end: loaded when its policy is built
 
     return BenchMARLPolicy.load(arg, cfg)
 
 
 def _rllib(arg, cfg):
     require("rllib", what=f"policy 'rllib:{arg}'")
+    from csc_train.rllib.rllib_run import RLlibPolicy  # a back end: loaded when its policy is built
 
     return RLlibPolicy.load(arg, cfg)
 

@@ -18,15 +18,15 @@ The flat observation is ``concat(window.ravel(), coarse.ravel(), state)``; its s
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
 
-from csc_env.config import CSCConfig, EnvConfig
+from csc_env.config import EnvConfig
 from csc_env.core.simulation import Simulation
+from csc_env.envs.settings import ObservationSettings
 
-__all__ = ["ObservationBuilder", "ObservationSettings", "observation_builder_for", "N_WINDOW_CHANNELS",
+__all__ = ["ObservationBuilder", "observation_builder_for", "N_WINDOW_CHANNELS",
            "N_STATE"]
 
 N_WINDOW_CHANNELS = 4
@@ -272,24 +272,6 @@ class ObservationBuilder:
             "coarse": flat[..., w:w + c].reshape(*lead, 1, self.G, self.G),
             "state": flat[..., w + c:],
         }
-
-
-@dataclass(frozen=True)
-class ObservationSettings:
-    """What fixes a learned policy's observation: window sizes and normalisation constants.
-
-    Attributes:
-        env: the env section (``obs_window``, ``obs_coarse``) the observations are built with.
-        speed_max: the speed that normalises ``v`` in the state vector (m/s).
-    """
-
-    env: object
-    speed_max: float
-
-    @classmethod
-    def of_config(cls, cfg: CSCConfig) -> "ObservationSettings":
-        """The settings a config gives its env: its ``env`` section and ``bounds.speed_m_s[1]``."""
-        return cls(env=cfg.env, speed_max=float(cfg.bounds.speed_m_s[1]))
 
 
 def observation_builder_for(sim: Simulation, settings=None):

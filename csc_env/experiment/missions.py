@@ -16,7 +16,8 @@ from tqdm.auto import tqdm
 
 from csc_env.config import CSCConfig, DesignConfig
 from csc_env.core.simulation import Simulation
-from csc_env.envs.observation import ObservationSettings, observation_builder_for
+from csc_env.envs.observation import observation_builder_for
+from csc_env.envs.settings import ObservationSettings
 from csc_env.policy import SimView
 
 __all__ = ["MissionResult", "run_missions", "default_sensor_seeds", "DEFAULT_POLICY_SEED"]

@@ -13,7 +13,8 @@ from typing import Optional
 import numpy as np
 
 from csc_env.config import ConfigError, load_config
-from csc_env.envs.observation import N_STATE, N_WINDOW_CHANNELS, ObservationSettings
+from csc_env.envs.observation import N_STATE, N_WINDOW_CHANNELS
+from csc_env.envs.settings import ObservationSettings
 from csc_env.extras import require
 from csc_env.policy import Policy, SimView, check_observations
 

@@ -34,6 +34,7 @@ import torch  # noqa: E402
 from tensordict import TensorDict, TensorDictBase  # noqa: E402
 from torchrl.data import Categorical, Composite, Unbounded  # noqa: E402
 from torchrl.envs import EnvBase  # noqa: E402
+
 # TorchRL's own gym -> spec conversion has no public name; the [marl] extra pins torchrl to the
 # tested 0.11 line and tests/test_marl_torchrl.py::test_private_spec_transform_is_pinned fails
 # first if either changes

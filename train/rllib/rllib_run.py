@@ -47,7 +47,8 @@ from csc_env.config import (
     read_yaml_file,
 )
 from csc_env.config.presets import resolve_config
-from csc_env.envs.observation import N_STATE, N_WINDOW_CHANNELS, ObservationSettings
+from csc_env.envs.observation import N_STATE, N_WINDOW_CHANNELS
+from csc_env.envs.settings import ObservationSettings
 from csc_env.extras import require
 from csc_env.policy import Policy, SimView, check_observations
 from csc_env.runs.procs import held_stderr, start_local_ray

@@ -18,7 +18,8 @@ import torch
 import yaml
 
 from csc_env.config import ConfigError
-from csc_env.envs.observation import N_STATE, N_WINDOW_CHANNELS, ObservationSettings
+from csc_env.envs.observation import N_STATE, N_WINDOW_CHANNELS
+from csc_env.envs.settings import ObservationSettings
 from csc_env.policy import Policy, SimView, check_observations
 from csc_env.runs.folders import open_finished_run, read_status
 from csc_train.sb3.vec_env import action_to_unit
