@@ -133,15 +133,20 @@ def _holder(folder: Path) -> Optional[dict]:
         except OSError as exc:
             if exc.errno not in (errno.EAGAIN, errno.EACCES, errno.EWOULDBLOCK):
                 raise
-            try:
-                rec = json.loads(lock.read_text() or "{}")
-            except (OSError, ValueError):
-                rec = {}
-            return rec if isinstance(rec, dict) else {}
+            return _lock_record(lock)
         fcntl.flock(fd, fcntl.LOCK_UN)
         return None
     finally:
         os.close(fd)
+
+
+def _lock_record(lock: Path) -> dict:
+    """The live holder's record in ``lock.json`` (``{}`` if unreadable or not a mapping)."""
+    try:
+        rec = json.loads(lock.read_text() or "{}")
+    except (OSError, ValueError):
+        rec = {}
+    return rec if isinstance(rec, dict) else {}
 
 
 def _describe_holder(rec: dict) -> str:
@@ -195,11 +200,7 @@ class RunFolder:
             os.close(fd)
             if exc.errno not in (errno.EAGAIN, errno.EACCES, errno.EWOULDBLOCK):
                 raise
-            try:
-                rec = json.loads(lock.read_text() or "{}")
-            except (OSError, ValueError):
-                rec = {}
-            raise RunLockedError(f"{self.path} is in use by another run ({_describe_holder(rec)}); "
+            raise RunLockedError(f"{self.path} is in use by another run ({_describe_holder(_lock_record(lock))}); "
                                  f"wait for it, stop it, or use another folder") from None
         self._fd = fd
         self.started_at = _now()
