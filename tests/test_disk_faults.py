@@ -415,6 +415,22 @@ def test_a_warning_is_one_line_of_the_command_once(capsys):
     assert warnings.showwarning is not None and "command_warnings" not in repr(warnings.showwarning)
 
 
+def test_a_warning_line_is_one_write_with_its_newline(monkeypatch, tmp_path):
+    # Pool workers share the command's stderr: a line written as text then newline (print) can
+    # interleave with another worker's ("...from a workercsc compare: warning: ...", seen in CI).
+    from csc_env.runs import procs
+
+    writes = []
+    real_write = os.write
+    monkeypatch.setattr(procs.os, "write", lambda fd, data: writes.append(data) or real_write(fd, data))
+    with open(tmp_path / "err", "w") as stream:
+        show = procs.warning_lines("compare", stream)
+        show(UserWarning("from a worker"), UserWarning, procs.__file__, 1)
+        show(UserWarning("from a worker"), UserWarning, procs.__file__, 1)  # once only
+    assert writes == [b"csc compare: warning: from a worker\n"]
+    assert (tmp_path / "err").read_text() == "csc compare: warning: from a worker\n"
+
+
 def _warn_task(i: int) -> int:
     warnings.warn("from a worker", UserWarning)
     return i

@@ -580,7 +580,7 @@ COMPARE = ("compare", "--config", str(ROOT / "configs" / "small.yaml"), "--world
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM, signal.SIGINT], ids=["SIGKILL", "SIGTERM", "SIGINT"])
 def test_killing_csc_compare_with_workers_leaves_no_process_and_a_true_status(tmp_path, sig):
     out = tmp_path / "cmp"
-    proc = _csc(*COMPARE, "--workers", "2", "--out", str(out))
+    proc = _csc(*COMPARE[:4], "5000", *COMPARE[5:], "--workers", "2", "--out", str(out))
     before = _wait_children(proc, 2)
     time.sleep(0.5)
     before = sorted(set(before) | set(_session(proc.pid)))

@@ -5,6 +5,7 @@ from __future__ import annotations
 import warnings
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
@@ -40,11 +41,13 @@ def _fly_env_with_module(pol: RLlibPolicy, env_cfg, world: int, sensor: int) -> 
     env = csc_env.parallel_env(env_cfg)
     obs, _ = env.reset(options={"world_seed": world, "sensor_seed": sensor})
     while env.agents:
-        acts = {}
-        for a in env.agents:
-            with torch.no_grad():
-                out = pol.module.forward_inference({"obs": torch.as_tensor(obs[a])[None]})
-            acts[a] = out["action_dist_inputs"][0, :1].numpy()  # the Gaussian's mean
+        # every UAV's row in one forward pass, as the runner's batch of one world: a float32
+        # matrix product may round differently for another number of rows, and a mission
+        # amplifies a last-bit difference in a turn rate to about 1e-6 of f2
+        x = torch.as_tensor(np.stack([obs[a] for a in env.agents]))
+        with torch.no_grad():
+            out = pol.module.forward_inference({"obs": x})["action_dist_inputs"].numpy()
+        acts = {a: out[i, :1] for i, a in enumerate(env.agents)}  # the Gaussian's mean
         obs, *_ = env.step(acts)
     return env.metrics["f2"]
 
@@ -70,8 +73,8 @@ def test_rllib_run_on_a_local_two_worker_ray_saves_loads_and_evaluates(tmp_path,
     assert isinstance(pol, RLlibPolicy) and pol.observation["obs_window"] == 11
     cfg = load_config(SMALL)
     env_cfg = load_config(SMALL, overrides={"env.obs_window": 11})
-    out = run_missions(cfg, pol, world_seeds=[5, 6], sensor_seeds=[1, 2])
-    for m, w, z in zip(out.metrics, [5, 6], [1, 2]):
+    for w, z in zip([5, 6], [1, 2]):
+        m, = run_missions(cfg, pol, world_seeds=[w], sensor_seeds=[z]).metrics  # one world per batch
         assert m.f2 == pytest.approx(_fly_env_with_module(pol, env_cfg, w, z), rel=1e-6)
 
     rc = main(["evaluate", "--config", str(SMALL), "--policies", f"rllib:{ck},lawnmower",

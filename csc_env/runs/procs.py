@@ -115,9 +115,24 @@ def warning_lines(command: str, stream=None) -> Callable[..., None]:
         if (category, text) in seen:
             return
         seen.add((category, text))
-        print(f"csc {command}: warning: {text}{origin}", file=stream or sys.stderr)
+        write_line(f"csc {command}: warning: {text}{origin}", stream or sys.stderr)
 
     return show
+
+
+def write_line(text: str, stream) -> None:
+    """Write ``text`` and its newline to ``stream`` in one ``os.write`` where the stream has a file
+    descriptor, so that lines of processes sharing a pipe (pool workers on one stderr) never
+    interleave; ``print`` writes the text and the newline separately."""
+    data = text + "\n"
+    try:
+        fd = stream.fileno()
+    except (AttributeError, OSError, ValueError):  # an in-memory stream (io.StringIO, pytest's capsys)
+        stream.write(data)
+        stream.flush()
+        return
+    stream.flush()  # whatever the stream holds goes first
+    os.write(fd, data.encode(getattr(stream, "encoding", None) or "utf-8", "replace"))
 
 
 def _package_of(filename: str) -> str:
