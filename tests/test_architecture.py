@@ -194,8 +194,19 @@ def test_imports_inside_functions_only_for_heavy_optional_dependencies():
                 continue
             if name.endswith(".registry") and mod.split(".")[0] == name.split(".")[0]:
                 continue  # a registry imports an entry's module when the entry is built
+            if name in ("csc_env.cli.optimize", "csc_train.cli") and mod.split(".")[0] in PACKAGES:
+                continue  # a command's implementation when the command runs: csc's parser stays light
             bad.append(f"{path.relative_to(ROOT)}:{node.lineno}: {mod}")
     assert bad == []
+
+
+def test_building_the_csc_parser_loads_no_command_implementation():
+    code = ("import sys, csc_env.cli.main as m\n"
+            "m.build_parser()\n"
+            "print(sorted(x for x in ('pymoo', 'torch', 'csc_env.optimize.run', 'csc_train.bc.config',\n"
+            "                         'csc_train.marl.benchmarl_run', 'csc_train.rllib.rllib_run') if x in sys.modules))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
 
 
 def test_scripted_use_never_loads_torch_ray_or_matplotlib():

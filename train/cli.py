@@ -22,11 +22,8 @@ from csc_env.cli.args import (
 )
 from csc_env.config import ConfigError, read_yaml_file
 from csc_env.config.presets import resolve_config
-from csc_train.bc.config import load_bc_config
 from csc_train.config import ALGOS, BENCHMARL_ALGOS, DEFAULT_CONFIGS, Args, BackendArgs
-from csc_train.marl.benchmarl_run import BenchMARLArgs, train_benchmarl
 from csc_train.registry import require_rl
-from csc_train.rllib.rllib_run import RLlibArgs, train_rllib
 
 __all__ = ["register"]
 
@@ -36,7 +33,9 @@ MAX_TOTAL_STEPS = 10 ** 12
 
 def _train_marl(args, algo: str) -> int:
     """``--algo`` a BenchMARL algorithm or ``rllib-ppo``."""
-
+    # each back end's module when its command runs (the parser stays light)
+    from csc_train.marl.benchmarl_run import BenchMARLArgs, train_benchmarl
+    from csc_train.rllib.rllib_run import RLlibArgs, train_rllib
 
     sb3_only = [f for f, v in (("--total-steps", args.total_steps), ("--resume", args.resume),
                                ("--adapter", args.adapter), ("--out", args.out),
@@ -50,7 +49,6 @@ def _train_marl(args, algo: str) -> int:
         check_range("--seed", args.seed, 0)
     check_out(args.runs_dir, "--runs-dir")
     if algo in BENCHMARL_ALGOS:
-
         exp = train_benchmarl(BenchMARLArgs(
             config=args.config, algo=algo, seed=args.seed, max_iters=args.max_iters,
             name=args.name, runs_dir=args.runs_dir, progress=not args.quiet))
@@ -69,7 +67,6 @@ def _train_marl(args, algo: str) -> int:
 
 def _config_algo(source: str) -> "str | None":
     """The top-level ``algo`` key of a run config (``configs/bc_*.yaml`` name theirs), or None."""
-
     try:
         tree = read_yaml_file(resolve_config(source))
     except ConfigError:
@@ -79,7 +76,7 @@ def _config_algo(source: str) -> "str | None":
 
 def _train_bc(args) -> int:
     """``--algo bc``: behaviour cloning + DAgger (train/imitation.py), one run folder."""
-
+    from csc_train.bc.config import load_bc_config  # the back end's module when its command runs
 
     other = [f for f, v in (("--total-steps", args.total_steps), ("--resume", args.resume),
                             ("--adapter", args.adapter), ("--max-iters", args.max_iters),
@@ -133,7 +130,6 @@ def _train(args) -> int:
                           "algorithms only")
 
     require_rl("csc train")
-
     from csc_train.sb3.ppo import Args, check_run_name, train  # torch: only for a ppo run
 
     if args.total_steps is not None:

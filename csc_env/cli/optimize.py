@@ -9,8 +9,6 @@ from pathlib import Path
 from csc_env.cli.args import add_common, add_workers, check_out, check_range, parse_overrides
 from csc_env.config import ConfigError, load_config
 from csc_env.config.limits import check_size
-from csc_env.optimize.report import default_out, report
-from csc_env.optimize.run import optimize
 from csc_env.runs.folders import open_finished_run
 from csc_env.runs.procs import usable_cpus
 
@@ -22,6 +20,8 @@ EXECUTOR_HELP = ("where designs are evaluated: process (a pool of --workers spaw
 
 
 def _cmd_optimize(args: argparse.Namespace) -> int:
+    from csc_env.optimize.run import optimize  # pymoo and scipy: loaded when the command runs
+
     overrides = parse_overrides(args.set)
     for flag, key in (("population", "optimizer.population"), ("seed", "optimizer.seed"),
                       ("policy", "optimizer.policy")):
@@ -70,6 +70,8 @@ def _check_optimizer_size(cfg, args) -> None:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
+    from csc_env.optimize.report import default_out, report  # pymoo, scipy: when the command runs
+
     run = Path(args.run_dir)
     if args.agents is not None:
         check_range("--agents", args.agents, 1)
