@@ -57,10 +57,17 @@ def _session(sid: int) -> list[int]:
     return out
 
 
+def _ctrl_c_default() -> None:
+    """In the child: Ctrl-C as at a terminal. A test runner started in the background (``pytest
+    &`` from a script) ignores SIGINT, and its children inherit that, so Python would never raise
+    KeyboardInterrupt there."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _csc(*args: str, **kw) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "csc_env.cli.main", *args], cwd=ROOT, env=ENV,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True, **kw)
+                            start_new_session=True, preexec_fn=_ctrl_c_default, **kw)
 
 
 def _wait_generation(out: Path, proc: subprocess.Popen, generation: int, timeout: float = 180) -> int:

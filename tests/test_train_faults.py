@@ -206,9 +206,12 @@ def test_ppo_checkpoint_of_an_unfinished_run_is_refused(run_copy):
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT, signal.SIGKILL])
 def test_killed_training_is_marked_and_leaves_no_temporary(tmp_path, sig):
     cfg = _tiny(tmp_path, total_timesteps=3_200_000, checkpoint_every_steps=320)
+    # Ctrl-C as at a terminal in the child: a test runner started in the background ignores
+    # SIGINT, and its children would inherit that
     p = subprocess.Popen([sys.executable, "-m", "csc_env.cli.main", "train", "--config", cfg, "--out",
                           tmp_path / "run", "--quiet"], cwd=ROOT, env=ENV,
-                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.time() + 240
     while time.time() < deadline and not (tmp_path / "run" / "checkpoints" / "last.zip").exists():
         assert p.poll() is None, p.stderr.read()
