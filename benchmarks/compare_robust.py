@@ -19,6 +19,11 @@ the re-evaluation worlds, sd / sqrt(30)), and keeps the run folders under ``--ru
 
     python benchmarks/compare_robust.py --out docs/results/robust/compare --workers 2
     python benchmarks/compare_robust.py --out /tmp/c --generations 3      # a quick look
+    python benchmarks/compare_robust.py --out docs/results/robust/seeds --workers 1 --seeds 2,3
+
+With ``--seeds``, each of the three runs is repeated for every NSGA-II seed (``optimizer.seed``;
+labels ``one-world-s2`` ...) and the table ends with the mean and sd over the seeds of each
+run's re-evaluated hypervolume, with the number of seeds on which it beats the one-world run.
 """
 
 from __future__ import annotations
@@ -58,6 +63,7 @@ def main(argv=None) -> int:
     ap.add_argument("--reeval-offset", type=int, default=1000)
     ap.add_argument("--generations", type=int)
     ap.add_argument("--only", action="append", help="run only these labels (repeatable)")
+    ap.add_argument("--seeds", help="comma-separated NSGA-II seeds (optimizer.seed); default the config's")
     ap.add_argument("--runs-dir", help="where the three run folders go (default OUT_runs)")
     ap.add_argument("--from-json", action="append", metavar="FILE:LABEL[=NEW]",
                     help="fly nothing: take run LABEL from an earlier OUT.json (as NEW), repeatable; "
@@ -79,9 +85,11 @@ def main(argv=None) -> int:
               "executor": args.executor, "workers": args.workers,
               "reeval_worlds": f"{args.reeval} worlds from world_seed + {args.reeval_offset}",
               "runs": {}}
-    for label, config, extra in RUNS:
-        if args.only and label not in args.only:
-            continue
+    seeds = [int(v) for v in args.seeds.split(",")] if args.seeds else [None]
+    todo = [(label if seed is None else f"{label}-s{seed}", config,
+             {**extra, **({} if seed is None else {"optimizer.seed": seed})})
+            for seed in seeds for label, config, extra in RUNS if not args.only or label in args.only]
+    for label, config, extra in todo:
         overrides = {"optimizer.reeval_seeds": args.reeval, "optimizer.reeval_offset": args.reeval_offset,
                      **extra}
         if args.generations:
@@ -150,9 +158,32 @@ def _write_table_and_plot(record: dict, out: Path, args) -> None:
         lines.append(f"| {label} | {r['hv_reeval']:.3f} | {r['hv_search']:.3f} | {r['front_size']} "
                      f"({r['reeval_feasible_points']}) | {r['missions']} | {r['search_wall_s']:.1f}"
                      f"{x(r, 'search_wall_s')} | {r['run_wall_s']:.1f}{x(r, 'run_wall_s')} | {load} |")
+    lines += _seed_summary(runs)
     write_text(out.with_suffix(".md"), "\n".join(lines) + "\n")
     _plot(runs, out.with_suffix(".png"), args)
     print("\n".join(lines))
+
+
+def _seed_summary(runs: dict) -> list:
+    """Lines of the per-run mean and sd over NSGA-II seeds (labels ``RUN-sSEED``), with the number of
+    seeds on which the run's re-evaluated hypervolume beats the one-world run's; [] for one seed."""
+    by = {}
+    for label, r in runs.items():
+        base, sep, seed = label.rpartition("-s")
+        if sep and seed.isdigit():
+            by.setdefault(base, {})[int(seed)] = r["hv_reeval"]
+    if not by or max(len(v) for v in by.values()) < 2:
+        return []
+    one = by.get("one-world", {})
+    lines = ["", "| run | seeds | HV re-evaluated, mean ± sd over seeds | seeds beating one-world |",
+             "|---|---|---|---|"]
+    for base, hv in by.items():
+        v = np.array(list(hv.values()))
+        sd = f" ± {v.std(ddof=1):.3f}" if len(v) > 1 else ""
+        wins = sum(hv[k] > one[k] for k in hv if k in one) if base != "one-world" else None
+        lines.append(f"| {base} | {', '.join(map(str, hv))} | {v.mean():.3f}{sd} | "
+                     f"{'-' if wins is None else f'{wins} of {sum(k in one for k in hv)}'} |")
+    return lines
 
 
 def _plot(runs: dict, path: Path, args) -> None:

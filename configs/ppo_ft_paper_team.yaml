@@ -1,4 +1,4 @@
-# PPO fine-tuning of the shipped paper clone (train/checkpoints/learned_paper.zip, a behaviour
+# PPO fine-tuning of the shipped paper clone (train/checkpoints/bc_paper.zip, a behaviour
 # clone of greedy) at paper scale with the team reward (every UAV is paid its team's whole
 # uncertainty drop): the ablation of configs/ppo_ft_paper.yaml (difference reward), otherwise the same.
 # `csc train --config configs/ppo_ft_paper_team.yaml`; every key is validated (train/config.py).
@@ -10,8 +10,7 @@ env_overrides:                # the clone's observation and action space (config
   env.reward.credit: team
 adapter: batched
 n_copies: 4                   # 4 x 54 UAVs = 216 SB3 envs
-total_timesteps: 3732480      # agent-steps: 144 rollouts of one 120-step mission x 4 copies
-                              # (about 65 min with two runs sharing one core)
+total_timesteps: 7464960      # agent-steps: 288 rollouts of one 120-step mission x 4 copies
 seed: 0
 checkpoint_every_steps: 933120
 torch_threads: 1
@@ -36,11 +35,11 @@ ppo:
   shared_trunk: 1
   reward_scale: 10.0          # as configs/ppo_paper.yaml
 finetune:
-  checkpoint: learned_paper   # a shipped checkpoint (train/checkpoints/), or a path relative to this file
+  checkpoint: bc_paper        # the greedy clone (configs/bc_paper.yaml), shipped in train/checkpoints/; or a path relative to this file
   critic_warmup_updates: 16   # 16 rollouts (414 720 agent-steps) fit the untrained critic first
   kl_coef: 0.5                # weight of KL(clone || policy) after the warm-up ...
   kl_anneal_fraction: 0.5     # ... falling linearly to 0 at half the run
 eval:
-  every_steps: 311040         # 12 rollouts
+  every_steps: 622080         # 24 rollouts
   worlds: 8                   # held-out paper world seeds 10000..10007 (< 2**31, never trained on)
   first_world_seed: 10000
