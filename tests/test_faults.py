@@ -527,8 +527,10 @@ def test_reusing_a_run_folder_deletes_the_old_run_first(tmp_path):
 
 def test_second_csc_optimize_into_the_same_folder_fails_at_once(tmp_path):
     out = tmp_path / "shared"
+    # 12 generations (about 12 s idle): the first run is still live when the second has started
+    # up, even on a loaded machine (3 generations ended first there)
     first = _csc("optimize", "--config", str(TINY), "--out", str(out), "--executor", "serial", "--no-progress",
-                 *SLOW)
+                 "--generations", "12", *SLOW)
     deadline = time.time() + 60
     while time.time() < deadline and (read_status(out) or {}).get("state") != "running":
         time.sleep(0.02)

@@ -200,9 +200,15 @@ def test_a_clone_with_another_observation_is_refused_before_training(tmp_path):
 def test_shipped_finetune_configs_load():
     for name, credit in (("ppo_ft_paper", "difference"), ("ppo_ft_paper_team", "team")):
         tc = load_train_config(ROOT / "configs" / f"{name}.yaml")
-        assert tc.finetune_checkpoint_path() == shipped_checkpoint("learned_paper")
+        # the greedy clone (configs/bc_paper.yaml), shipped under its own name: learned_paper is
+        # what the fine-tuning made of it
+        assert tc.finetune_checkpoint_path() == shipped_checkpoint("bc_paper")
         env = tc.load_env_config()
         assert env.env.reward.credit == credit and env.n_agents == 54
         assert env.env.action_mode == "discrete" and env.env.obs_window == 21
         assert tc.eval.first_world_seed == 10000
+    tc = load_train_config(ROOT / "configs" / "ppo_ft_small.yaml")
+    assert tc.finetune_checkpoint_path() == shipped_checkpoint("bc_small")
+    env = tc.load_env_config()
+    assert env.env.reward.credit == "difference" and env.n_agents == 8 and env.env.obs_window == 21
     assert np.isclose(load_config(ROOT / "configs" / "paper.yaml").env.reward.team_credit, 1.0)

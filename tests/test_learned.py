@@ -166,6 +166,36 @@ def test_learned_flies_the_shipped_checkpoint(preset, window):
     assert shipped_checkpoint(f"learned_{preset}").stat().st_size <= 20 * 2 ** 20
 
 
+@pytest.mark.parametrize("preset, checkpoint", [("small", "ppo_small"), ("paper", "scratch_paper")])
+def test_learned_scratch_flies_the_shipped_reward_only_checkpoint(preset, checkpoint):
+    from csc_train.registry import learned_checkpoint
+    from csc_train.sb3.policy import SB3Policy
+    from csc_train.shipped import shipped_checkpoint
+
+    cfg = load_config(str(ROOT / "configs" / f"{preset}.yaml"))
+    assert learned_checkpoint(cfg, "learned-scratch") == checkpoint
+    pol = make_policy("learned-scratch", cfg)
+    assert pol.name == "learned-scratch"
+    ref = SB3Policy.load(shipped_checkpoint(checkpoint), cfg)
+    for a, b in zip(pol.policy.state_dict().values(), ref.policy.state_dict().values()):
+        assert np.array_equal(a.numpy(), b.numpy())
+    assert shipped_checkpoint(checkpoint).stat().st_size <= 20 * 2 ** 20
+
+
+def test_learned_scratch_without_a_shipped_policy_is_one_line(capsys):
+    cfg = load_config(str(ROOT / "configs" / "small.yaml"), overrides={"uav.altitude_m": 800.0})
+    with pytest.raises(ConfigError) as err:
+        make_policy("learned-scratch", cfg)
+    msg = str(err.value)
+    assert "\n" not in msg and msg.startswith(
+        "policy 'learned-scratch': no shipped from-scratch learned policy for this config (2000 x 2000 m")
+    assert "configs with one: configs/paper.yaml, configs/small.yaml" in msg
+    assert main(["simulate", "--config", str(ROOT / "configs" / "small.yaml"), "--set", "uav.altitude_m=800",
+                 "--policy", "learned-scratch", "--quiet", "--out", "/tmp/never_written_scratch"]) == 2
+    assert "policy 'learned-scratch': no shipped" in capsys.readouterr().err
+    assert not Path("/tmp/never_written_scratch").exists()
+
+
 def test_same_bc_config_and_seed_give_the_same_policy(tmp_path):
     # one csc train --config reproduces a shipped policy: same seed, same weights and curve
     cfg = _tiny_yaml(tmp_path)

@@ -50,9 +50,12 @@ register_policy("rllib", _rllib, arg="PATH",
                 help="an RLlib checkpoint folder (csc train --algo rllib-ppo)")
 
 
-#: ``learned``: the shipped learned policy of each preset (train/checkpoints/NAME.zip), trained by
-#: ``csc train --config configs/bc_<preset>.yaml`` (docs/rl.md)
+#: ``learned``: the shipped learned policy of each preset (train/checkpoints/NAME.zip), the best
+#: learned policy for that world, each trained by one ``csc train --config ...`` (docs/rl.md)
 LEARNED = {"paper": "learned_paper", "small": "learned_small"}
+#: ``learned-scratch``: the best shipped policy trained from the reward alone (no teacher data, no
+#: clone weights) for each preset (docs/rl.md)
+LEARNED_SCRATCH = {"paper": "scratch_paper", "small": "ppo_small"}
 
 
 def _world_key(cfg) -> tuple:
@@ -64,33 +67,45 @@ def _world_key(cfg) -> tuple:
             float(cfg.uav.altitude_m))
 
 
-def learned_checkpoint(cfg) -> str:
-    """The shipped checkpoint name of ``learned`` for ``cfg`` (``"learned_paper"`` for any config
-    whose region, grid and altitude equal configs/paper.yaml's).
+def learned_checkpoint(cfg, spec: str = "learned") -> str:
+    """The shipped checkpoint name of ``spec`` (``learned`` or ``learned-scratch``) for ``cfg``
+    (``"learned_paper"`` for ``learned`` and any config whose region, grid and altitude equal
+    configs/paper.yaml's).
 
     Raises:
-        ConfigError: no shipped learned policy for this world; the message names the configs
-            that have one.
+        ConfigError: no shipped policy of that kind for this world; the message names the
+            configs that have one.
     """
-
+    table = {"learned": LEARNED, "learned-scratch": LEARNED_SCRATCH}[spec]
     key = _world_key(cfg)
-    for preset, checkpoint in LEARNED.items():
+    for preset, checkpoint in table.items():
         if _world_key(load_config(resolve_config(preset))) == key:
             return checkpoint
     w, h, dx, _, alt = key
-    have = ", ".join(f"configs/{p}.yaml" for p in LEARNED)
-    raise ConfigError(f"policy 'learned': no shipped learned policy for this config ({w:g} x "
+    have = ", ".join(f"configs/{p}.yaml" for p in table)
+    kind = "learned" if spec == "learned" else "from-scratch learned"
+    raise ConfigError(f"policy {spec!r}: no shipped {kind} policy for this config ({w:g} x "
                       f"{h:g} m, {dx:g} m cells, altitude {alt:g} m); configs with one: {have} "
                       "(same region, grid and altitude); otherwise train one and fly ppo:PATH")
 
 
-def _learned(arg, cfg):
-    require_rl("policy 'learned'")
-    from csc_train.sb3.policy import SB3Policy  # torch: only when the policy is built
+def _shipped_learned(spec: str):
+    def build(arg, cfg):
+        require_rl(f"policy {spec!r}")
+        from csc_train.sb3.policy import SB3Policy  # torch: only when the policy is built
 
-    return SB3Policy.load(shipped_checkpoint(learned_checkpoint(cfg)), cfg, name="learned")
+        return SB3Policy.load(shipped_checkpoint(learned_checkpoint(cfg, spec)), cfg, name=spec)
+
+    return build
+
+
+_learned = _shipped_learned("learned")
 
 
 register_policy("learned", _learned,
-                help="the shipped learned policy of the config flown (configs/paper.yaml, "
-                     "configs/small.yaml: greedy cloned by csc train --config configs/bc_*.yaml)")
+                help="the shipped learned policy of the config flown (configs/paper.yaml: a greedy "
+                     "clone fine-tuned by PPO, configs/ppo_ft_paper.yaml; configs/small.yaml: a "
+                     "planner clone, configs/bc_small.yaml)")
+register_policy("learned-scratch", _shipped_learned("learned-scratch"),
+                help="the shipped policy trained from the reward alone for the config flown "
+                     "(configs/paper.yaml, configs/small.yaml; docs/rl.md)")

@@ -226,14 +226,12 @@ def run_experiment(cfg: CSCConfig, settings: Sequence[Setting], world_seeds: Seq
         prepared = prepare_settings(cfg, prepared)
     flown = [(p.setting, p.cfg, p.design) for p in prepared]
     built = {(p.setting.policy, p.setting.fusion): p.policy for p in prepared}
-    # tasks: each setting's worlds in chunks of `batch` (serial) or spread over the workers
-    n_tasks_serial = len(settings) * -(-len(seeds) // batch)
-    workers = cap_workers(workers, n_tasks=n_tasks_serial, note=log if progress else (lambda s: None))
-    if workers == 1:
-        chunks = [seeds[i:i + batch] for i in range(0, len(seeds), batch)]
-    else:
-        n = min(workers, len(seeds))
-        chunks = [sorted(seeds[i::n]) for i in range(n)]
+    # tasks: each setting's worlds in chunks of `batch`, in this process or spread over the
+    # workers; a task is small, so an interrupted run stops within a chunk (the queued ones are
+    # cancelled) and the progress bar moves chunk by chunk
+    chunks = [seeds[i:i + batch] for i in range(0, len(seeds), batch)]
+    workers = cap_workers(workers, n_tasks=len(settings) * len(chunks),
+                          note=log if progress else (lambda s: None))
     run_id = uuid.uuid4().hex
     tasks = [(run_id, k, c, int(policy_seed), batch) for k in range(len(flown)) for c in chunks]
     # in this process the policies built above fly; a worker starts with none
