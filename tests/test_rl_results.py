@@ -46,16 +46,22 @@ def test_table_pools_seeds_and_orders_rows(tmp_path):
         rl_table.main(["--out", str(out), f"small={a}+{c}"])
 
 
-def test_ppo_paper_config_trains_end_to_end(tmp_path):
-    # one rollout of configs/ppo_paper.yaml: 4 copies x 54 UAVs x 120 steps = 25 920 agent-steps
+@pytest.mark.parametrize("config", ["ppo_paper", "ppo_scratch_paper"])
+def test_ppo_paper_config_trains_end_to_end(tmp_path, config):
+    # one rollout of configs/ppo_paper.yaml: 4 copies x 54 UAVs x 120 steps = 25 920 agent-steps;
+    # ppo_scratch_paper is the same with the difference reward (learned-scratch's recipe)
     pytest.importorskip("stable_baselines3")
     from csc_env.cli.main import main
 
     run = tmp_path / "r"
-    assert main(["train", "--config", str(ROOT / "configs" / "ppo_paper.yaml"),
+    assert main(["train", "--config", str(ROOT / "configs" / f"{config}.yaml"),
                  "--total-steps", "25920", "--set", "eval.worlds=1", "--set",
                  "eval.every_steps=25920", "--out", str(run), "--quiet"]) == 0
     rows = list(csv.DictReader((run / "evaluations.csv").open()))
     assert [int(r["timesteps"]) for r in rows] == [25920]
     assert 0.0 < float(rows[0]["f2_mean"]) < 1.0
     assert (run / "final.zip").is_file()
+    import yaml
+
+    credit = yaml.safe_load((run / "config.yaml").read_text())
+    assert ("difference" in str(credit)) == (config == "ppo_scratch_paper")
