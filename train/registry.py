@@ -99,10 +99,8 @@ def _shipped_learned(spec: str):
     return build
 
 
-_learned = _shipped_learned("learned")
 
-
-register_policy("learned", _learned,
+register_policy("learned", _shipped_learned("learned"),
                 help="the shipped learned policy of the config flown (configs/paper.yaml: a greedy "
                      "clone fine-tuned by PPO, configs/ppo_ft_paper.yaml; configs/small.yaml: a "
                      "planner clone, configs/bc_small.yaml)")

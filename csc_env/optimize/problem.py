@@ -48,7 +48,7 @@ from csc_env.optimize.replication import (RaceParams, aggregate, current_front, 
 __all__ = [
     "VARIABLE_NAMES", "INTEGER_COLUMNS", "design_bounds", "validate_design_vector",
     "search_seeds", "reeval_seeds", "evaluate_design", "IntegerRepair", "SegregationProblem",
-    "AdaptiveNSGA2", "SUMMARY_FIELDS",
+    "AdaptiveNSGA2", "SUMMARY_FIELDS", "design_key",
 ]
 
 #: Column names of the design vector (Table 2).
@@ -170,7 +170,8 @@ SUMMARY_FIELDS = ("f1", "f2", "f2_mean", "g1", "g2", "f2_sd", "feasible", "feasi
                   "detected_fraction", "worlds")
 
 
-def _design_key(x: np.ndarray) -> tuple:
+def design_key(x: np.ndarray) -> tuple:
+    """The key of a design vector in :attr:`SegregationProblem.designs` (adaptive replication)."""
     return tuple(float(v) for v in np.asarray(x, float))
 
 
@@ -303,7 +304,7 @@ class SegregationProblem(Problem):
         want = np.broadcast_to(np.asarray(want, int), (len(X),))
         keys, todo, seeds = [], {}, []
         for x, w in zip(X, want):
-            key = _design_key(x)
+            key = design_key(x)
             keys.append(key)
             e = self.designs.get(key)
             if e is None:
@@ -342,7 +343,7 @@ class SegregationProblem(Problem):
             return []
         params = RaceParams.from_config(self.cfg.optimizer)
         budget = self.cfg.optimizer.race_budget or None
-        keys = list(dict.fromkeys(_design_key(x) for x in X))
+        keys = list(dict.fromkeys(design_key(x) for x in X))
         rnd = spent = 0
         while budget is None or spent < budget:
             ents = [self.designs[k] for k in keys]
@@ -369,7 +370,7 @@ class SegregationProblem(Problem):
             self._fly_up_to(np.array([ents[i]["x"] for i in sel], float), n[sel] + add[sel])
             self.race_log.append({"generation": self.generation, "round": rnd, "designs": len(keys),
                                   "designs_added_to": int(len(sel)), "missions": int(self.missions - m0)})
-        return [self.summary_of_design(self.designs[_design_key(x)]) for x in X]
+        return [self.summary_of_design(self.designs[design_key(x)]) for x in X]
 
 
 class AdaptiveNSGA2(NSGA2):

@@ -47,6 +47,7 @@ from csc_env.optimize.problem import (
     VARIABLE_NAMES,
     IntegerRepair,
     SegregationProblem,
+    design_key,
     reeval_seeds,
     search_seeds,
     validate_design_vector,
@@ -408,7 +409,7 @@ def _finish(cfg: CSCConfig, out: Path, state: dict, ex, log) -> dict[str, Any]:
                   # the constraints as the search judged them (optimizer.constraint), on fresh worlds
                   "reeval_feasible": problem.summary_of_result(r)["feasible"]})
         if problem.adaptive:
-            p["worlds"] = len(problem.designs[tuple(float(v) for v in front_x[i])]["f2"])
+            p["worlds"] = len(problem.designs[design_key(front_x[i])]["f2"])
         points.append(p)
 
     f1_ref, f2_ref = ref_search["f1"], ref_search["f2"]
