@@ -180,6 +180,51 @@ def test_pdeathsig_kills_a_pool_worker_of_a_killed_parent():
     assert [q for q in before if _alive(q)] == []
 
 
+def _nap_then_mark(task) -> int:
+    """A task of a test pool: sleep, then leave a marker file (so a finished task shows)."""
+    seconds, marker = task
+    if seconds < 0:
+        raise ValueError("a task's error")
+    time.sleep(seconds)
+    Path(marker).write_text("done")
+    return seconds
+
+
+@pytest.mark.parametrize("where", ["reader", "task"])
+def test_an_interrupted_pool_stops_its_workers_without_waiting_for_their_tasks(tmp_path, where):
+    import multiprocessing as mp
+
+    from csc_env.runs.pool import TaskPool
+
+    first = -1.0 if where == "task" else 0.0  # the first task fails, or the reader stops after it
+    tasks = [(first, tmp_path / "m0")] + [(60.0, tmp_path / f"m{i}") for i in range(1, 5)]
+    with pytest.raises(KeyboardInterrupt if where == "reader" else ValueError):
+        with TaskPool(2) as pool:
+            for _ in pool.imap(_nap_then_mark, tasks):
+                raise KeyboardInterrupt  # Ctrl-C in the reader's loop
+    # the 60-s tasks were running or queued: none finished, and no worker is left
+    assert mp.active_children() == []
+    assert sorted(p.name for p in tmp_path.glob("m*")) == ([] if where == "task" else ["m0"])
+
+
+def test_a_pool_queues_two_tasks_per_worker_ahead_and_keeps_the_order():
+    from csc_env.runs.pool import TaskPool
+
+    drawn = []
+
+    def tasks():
+        for i in range(-40, 0):
+            drawn.append(i)
+            yield i
+
+    with TaskPool(2) as pool:
+        results = pool.imap(abs, tasks())
+        assert next(results) == 40
+        assert len(drawn) == 2 * 2 + 1  # four queued at the start, one more for the one read
+        assert list(results) == list(range(39, 0, -1))
+    assert len(drawn) == 40
+
+
 def test_atomic_write_removes_its_temporary_on_failure(tmp_path):
     from csc_env.runs.files import atomic_write
 

@@ -4,13 +4,20 @@ process executor both evaluate through it.
 Workers are ``spawn``ed (safe wherever numba and torch are loaded), run one numba/BLAS thread
 each, die with the parent process whatever kills it (:func:`csc_env.runs.procs.pool_initializer`)
 and return results in task order, so a result never depends on the worker count.
+
+A pool holds only a few tasks ahead of the results read (two per worker), so a run of many tasks
+queues little; if reading stops early (Ctrl-C, SIGTERM, a task's error), the queued tasks are
+cancelled and the workers are stopped at once, not waited for: a worker still starting (imports,
+numba's cache) or halfway through a task would otherwise hold the interrupt for its whole length.
 """
 
 from __future__ import annotations
 
 import multiprocessing as mp
 import os
+from collections import deque
 from concurrent.futures import ProcessPoolExecutor
+from itertools import islice
 from typing import Optional
 
 from csc_env.core.warmup import warmup
@@ -59,15 +66,45 @@ class TaskPool:
                                              initargs=(os.getpid(), init, args))
         return self._pool
 
+    #: tasks submitted ahead of the result being read, per worker
+    AHEAD = 2
+
     def imap(self, fn, tasks):
-        tasks = list(tasks)
         if self.workers == 1:
             for t in tasks:
                 yield fn(t)
             return
-        yield from self._ensure().map(fn, tasks, chunksize=1)
+        pool = self._ensure()
+        todo = iter(tasks)
+        pending = deque(pool.submit(fn, t) for t in islice(todo, self.AHEAD * self.workers))
+        try:
+            while pending:
+                result = pending.popleft().result()
+                pending.extend(pool.submit(fn, t) for t in islice(todo, 1))
+                yield result
+        except BaseException:  # interrupted, a task failed, or the reader stopped early
+            for f in pending:
+                f.cancel()
+            self.stop()
+            raise
+
+    def stop(self) -> None:
+        """Stop the workers now (queued tasks are dropped) and release the pool."""
+        pool, self._pool = self._pool, None
+        if pool is None:
+            return
+        procs = list((getattr(pool, "_processes", None) or {}).values())
+        for p in procs:
+            try:
+                p.terminate()
+            except (OSError, ValueError):  # already gone, or closed
+                pass
+        pool.shutdown(wait=True, cancel_futures=True)
+        for p in procs:
+            p.join(timeout=5.0)
 
     def close(self) -> None:
+        """Let the running tasks finish, then release the pool."""
         if self._pool is not None:
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
@@ -75,5 +112,8 @@ class TaskPool:
     def __enter__(self):
         return self
 
-    def __exit__(self, *exc):
-        self.close()
+    def __exit__(self, exc_type, *exc):
+        if exc_type is None:
+            self.close()
+        else:  # an interrupt or error in the reader's loop: nothing more of the pool is wanted
+            self.stop()
