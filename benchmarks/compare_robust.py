@@ -65,6 +65,9 @@ def main(argv=None) -> int:
     ap.add_argument("--only", action="append", help="run only these labels (repeatable)")
     ap.add_argument("--seeds", help="comma-separated NSGA-II seeds (optimizer.seed); default the config's")
     ap.add_argument("--runs-dir", help="where the three run folders go (default OUT_runs)")
+    ap.add_argument("--resume", action="store_true",
+                    help="continue a run whose folder holds an unfinished run's checkpoint (its wall "
+                         "times are then marked resumed: not comparable)")
     ap.add_argument("--from-json", action="append", metavar="FILE:LABEL[=NEW]",
                     help="fly nothing: take run LABEL from an earlier OUT.json (as NEW), repeatable; "
                          "writes the table and the plot of the runs taken")
@@ -98,8 +101,15 @@ def main(argv=None) -> int:
         folder = runs_dir / label
         before = uptime()
         t0 = time.perf_counter()
-        s = optimize(cfg, folder, executor=args.executor, workers=args.workers, progress=False,
-                     reuse=True, log=lambda m: print(f"[{label}] {m}", file=sys.stderr))
+        resumed = bool(args.resume and (folder / "checkpoint.json").exists()
+                       and (_status(folder) or {}).get("state") != "finished")
+        log = lambda m, label=label: print(f"[{label}] {m}", file=sys.stderr)  # noqa: E731
+        if resumed:
+            s = optimize(None, folder, executor=args.executor, workers=args.workers, progress=False,
+                         resume=True, log=log)
+        else:
+            s = optimize(cfg, folder, executor=args.executor, workers=args.workers, progress=False,
+                         reuse=True, log=log)
         wall = time.perf_counter() - t0
         pts = json.loads((folder / "pareto.json").read_text())["points"]
         record["runs"][label] = {
@@ -111,6 +121,7 @@ def main(argv=None) -> int:
             "run_wall_s": wall, "front_size": s["front_size"],
             "reeval_feasible_points": s["hypervolume"]["reeval_points"],
             "replication": s["replication"], "uptime_before": before, "uptime_after": uptime(),
+            **({"resumed": "wall times cover the resumed part only: not comparable"} if resumed else {}),
             "front": [{k: p.get(k) for k in ("f1", "f2", "reeval_f2_mean", "reeval_f2_sd", "reeval_feasible",
                                              "worlds")} for p in pts],
         }
@@ -120,6 +131,12 @@ def main(argv=None) -> int:
 
     _write_table_and_plot(record, out, args)
     return 0
+
+
+def _status(folder: Path):
+    from csc_env.runs.folders import read_status
+
+    return read_status(folder)
 
 
 def _combine(args) -> int:
@@ -155,7 +172,8 @@ def _write_table_and_plot(record: dict, out: Path, args) -> None:
     for label, r in runs.items():
         load = (r["uptime_before"].split("load average:")[-1].split(",")[0].strip() + " -> "
                 + r["uptime_after"].split("load average:")[-1].split(",")[0].strip())
-        lines.append(f"| {label} | {r['hv_reeval']:.3f} | {r['hv_search']:.3f} | {r['front_size']} "
+        name = f"{label} (resumed)" if r.get("resumed") else label
+        lines.append(f"| {name} | {r['hv_reeval']:.3f} | {r['hv_search']:.3f} | {r['front_size']} "
                      f"({r['reeval_feasible_points']}) | {r['missions']} | {r['search_wall_s']:.1f}"
                      f"{x(r, 'search_wall_s')} | {r['run_wall_s']:.1f}{x(r, 'run_wall_s')} | {load} |")
     lines += _seed_summary(runs)

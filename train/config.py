@@ -31,7 +31,8 @@ from csc_env.config.presets import resolve_config
 from csc_env.core.simulation import STREAM_SEED_FLOOR
 from csc_train.shipped import resolve_checkpoint
 
-__all__ = ["PPOHyper", "EvalSettings", "FinetuneSettings", "TrainConfig", "load_train_config", "Args"]
+__all__ = ["PPOHyper", "EvalSettings", "FinetuneSettings", "CurriculumStage", "TrainConfig",
+           "load_train_config", "Args"]
 
 
 class PPOHyper(FrozenModel):
@@ -118,6 +119,20 @@ class FinetuneSettings(FrozenModel):
     kl_anneal_fraction: Float = Field(0.5, gt=0, le=1, description="fraction of total_timesteps over which kl_coef falls linearly to 0")
 
 
+class CurriculumStage(FrozenModel):
+    """A stage flown before the run's own env: until ``until * total_timesteps`` agent-steps the
+    rollouts come from the run's env with these ``env_overrides`` added (for example fewer UAVs
+    per team: ``mission.design.team_sizes``), in ``n_copies`` missions. Every stage keeps the run's
+    observation and action spaces and its number of SB3 envs (``n_copies`` x UAVs), so one PPO
+    model and rollout buffer serve the whole run; the held-out evaluation always flies the run's
+    own env."""
+
+    until: Float = Field(..., gt=0, lt=1, description="the stage ends at this fraction of total_timesteps")
+    env_overrides: Dict[str, Any] = Field(default_factory=dict, description="dotted env overrides, "
+                                                                             "on top of the run's")
+    n_copies: Int = Field(..., ge=1, le=4096, description="missions stepped together in this stage")
+
+
 class TrainConfig(FrozenModel):
     """One PPO training run (parameter sharing over all UAVs of all copies)."""
 
@@ -134,6 +149,8 @@ class TrainConfig(FrozenModel):
     ppo: PPOHyper = Field(default_factory=PPOHyper)
     eval: EvalSettings = Field(default_factory=EvalSettings)
     finetune: Optional[FinetuneSettings] = Field(None, description="start from a behaviour clone (null: from scratch)")
+    curriculum: List[CurriculumStage] = Field(default_factory=list, description="stages flown "
+                                              "before the run's own env, in order of until")
     source_dir: str = Field(".", description="directory env_config is relative to (set by the loader)")
 
     def finetune_checkpoint_path(self) -> Optional[Path]:
@@ -149,9 +166,41 @@ class TrainConfig(FrozenModel):
         p = Path(self.env_config)
         return p if p.is_absolute() else Path(self.source_dir) / p
 
+    @model_validator(mode="after")
+    def _stages(self) -> "TrainConfig":
+        ends = [s.until for s in self.curriculum]
+        if any(b <= a for a, b in zip(ends, ends[1:])):
+            raise ValueError(f"curriculum: the stages' until must increase, got {ends}")
+        if self.curriculum and self.adapter != "batched":
+            raise ValueError("curriculum needs adapter: batched")
+        return self
+
     def load_env_config(self) -> CSCConfig:
         """The validated env config with ``env_overrides`` applied."""
         return load_config(self.env_config_path(), overrides=self.env_overrides)
+
+    def load_stage_config(self, k: int) -> CSCConfig:
+        """Curriculum stage ``k``'s env config: the run's, with the stage's overrides on top
+        (``k == len(curriculum)``: the run's own)."""
+        if k == len(self.curriculum):
+            return self.load_env_config()
+        try:
+            return load_config(self.env_config_path(),
+                               overrides={**self.env_overrides, **self.curriculum[k].env_overrides})
+        except ConfigError as exc:
+            raise ConfigError(f"training config: curriculum[{k}]: {exc}") from None
+
+    def stage_ends(self) -> List[int]:
+        """The agent-step at which each curriculum stage ends (the run's own env: total_timesteps)."""
+        return [int(round(s.until * self.total_timesteps)) for s in self.curriculum] + [self.total_timesteps]
+
+    def stage_at(self, timesteps: int) -> int:
+        """The stage whose rollouts start at ``timesteps`` (a stage ends at the first rollout end
+        at or past its end)."""
+        return sum(timesteps >= e for e in self.stage_ends()[:-1])
+
+    def stage_copies(self, k: int) -> int:
+        return self.n_copies if k == len(self.curriculum) else self.curriculum[k].n_copies
 
 
 def config_tree(source: "str | Path | Mapping[str, Any]", overrides: Optional[Mapping[str, Any]],
@@ -211,6 +260,23 @@ def load_train_config(source: "str | Path | Mapping[str, Any]",
         except ConfigError as exc:
             raise ConfigError(f"training config: finetune.checkpoint: {exc}") from None
     rollout = tc.ppo.n_steps * tc.n_copies * env_cfg.n_agents
+    if tc.curriculum:
+        from csc_train.sb3.vec_env import make_spaces  # gymnasium: only for a curriculum
+
+        own = make_spaces(env_cfg)
+    for k, stage in enumerate(tc.curriculum):
+        stage_cfg = tc.load_stage_config(k)
+        spaces = make_spaces(stage_cfg)
+        if spaces != own:
+            raise ConfigError(f"training config: curriculum[{k}]: its observation or action space "
+                              f"({spaces[0]}, {spaces[1]}) is not the run's ({own[0]}, {own[1]}); "
+                              "keep env.obs_* and env.action_* as the run's")
+        n_envs = stage.n_copies * stage_cfg.n_agents
+        if n_envs != tc.n_copies * env_cfg.n_agents:
+            raise ConfigError(
+                f"training config: curriculum[{k}]: n_copies {stage.n_copies} x {stage_cfg.n_agents} UAVs "
+                f"= {n_envs} SB3 envs; every stage needs the run's n_copies {tc.n_copies} x "
+                f"{env_cfg.n_agents} UAVs = {tc.n_copies * env_cfg.n_agents}")
     if tc.ppo.batch_size > rollout:
         raise ConfigError(f"ppo.batch_size ({tc.ppo.batch_size}) exceeds one rollout of "
                           f"n_steps * n_copies * agents = {rollout} agent-steps")

@@ -55,17 +55,29 @@ def set_torch_determinism(threads: int, deterministic: bool) -> None:
         torch.use_deterministic_algorithms(True)
 
 
-def make_vec_env(tc: TrainConfig, seed: int, speed_max=None):
+def stage_seed(tc: TrainConfig, k: int) -> int:
+    """The world-stream seed of curriculum stage ``k`` (the run's own env: the run's seed)."""
+    return int(tc.seed) if k == len(tc.curriculum) else int(tc.seed) + 100_003 * (k + 1)
+
+
+def make_vec_env(tc: TrainConfig, seed: int, speed_max=None, stage: Optional[int] = None):
     """The SB3 ``VecEnv`` of a run, with the reward scale applied; returns ``(venv, base)``.
 
     ``speed_max`` normalises the speed in the observations (default the env config's bound; a
-    fine-tuning run passes its clone's, batched adapter only)."""
+    fine-tuning run passes its clone's, batched adapter only). ``stage``: a curriculum stage's env
+    (default the run's own); its observations normalise the speed as the run's own env does.
+    """
     from stable_baselines3.common.vec_env import VecEnvWrapper
 
     if tc.adapter == "batched":
         from csc_train.sb3.vec_env import CSCVecEnv
 
-        base = CSCVecEnv(tc.load_env_config(), n_copies=tc.n_copies, seed=seed, speed_max=speed_max)
+        k = len(tc.curriculum) if stage is None else int(stage)
+        cfg = tc.load_stage_config(k)
+        if k < len(tc.curriculum) and speed_max is None:
+            speed_max = float(tc.load_env_config().bounds.speed_m_s[1])
+        # a stage's spaces and env count are the run's (checked by load_train_config)
+        base = CSCVecEnv(cfg, n_copies=tc.stage_copies(k), seed=seed, speed_max=speed_max)
     else:
         if speed_max is not None:
             raise ConfigError("finetune: the supersuit adapter cannot keep the clone's speed "
@@ -118,7 +130,9 @@ def save_model(model, path: Path) -> None:
 
 
 def _make_callback(run: Path, tc: TrainConfig, env_cfg, base_env, state: dict, total: int,
-                   progress: bool):
+                   progress: bool, next_stage=None):
+    """``next_stage(t)``: ``(venv, base)`` of the curriculum stage starting at ``t`` if it is not
+    the one flying, else ``None``."""
     from stable_baselines3.common.callbacks import BaseCallback
 
     eval_seeds = range(tc.eval.first_world_seed, tc.eval.first_world_seed + tc.eval.worlds)
@@ -161,6 +175,9 @@ def _make_callback(run: Path, tc: TrainConfig, env_cfg, base_env, state: dict, t
                 self.logger.record("rollout/detections", float(np.mean(self._det)))
                 self._f2, self._det = [], []
             t = self.num_timesteps
+            nxt = None if next_stage is None else next_stage(t)
+            if nxt is not None:  # the next curriculum stage: its env flies from the next rollout
+                self._swap(*nxt)
             if t >= self._next_eval:
                 self._next_eval += tc.eval.every_steps * max(1, (t - self._next_eval) // tc.eval.every_steps + 1)
                 self._evaluate(t)
@@ -186,12 +203,22 @@ def _make_callback(run: Path, tc: TrainConfig, env_cfg, base_env, state: dict, t
         def _elapsed(self) -> float:
             return time.perf_counter() - state["_t0"]
 
+        def _swap(self, venv, base) -> None:
+            """Fly ``venv`` from the next rollout on (same number of envs and spaces)."""
+            nonlocal base_env
+            old = self.model.get_env()
+            self.model.set_env(venv)
+            self.model._last_obs = venv.reset()
+            self.model._last_episode_starts = np.ones((venv.num_envs,), dtype=bool)
+            base_env = base
+            old.close()
+
         def _checkpoint(self, t: int) -> None:
             save_model(self.model, run / "checkpoints" / "last.zip")
             nxt = getattr(base_env, "_next_episode", None)
             state.update(timesteps=t, next_episode=None if nxt is None else int(nxt),
                          stream_seed=int(base_env.stream_seed), next_eval=self._next_eval,
-                         next_ckpt=self._next_ckpt)
+                         next_ckpt=self._next_ckpt, stage=tc.stage_at(t))
             _write_state(run, state, self._elapsed())
 
         def _on_training_end(self) -> None:
@@ -421,7 +448,19 @@ def _train(args: Args, run: Path, tc: TrainConfig, state: dict, env_cfg, log):
         # the clone's observations, speed normalisation included, are the run's
         clone = load_clone(tc.finetune_checkpoint_path())
     clone_norm = getattr(clone, "csc_normalisation", None) or {}
-    venv, base = make_vec_env(tc, seed=tc.seed, speed_max=clone_norm.get("speed_max"))
+    speed_max = clone_norm.get("speed_max")
+    stage = tc.stage_at(int(state["timesteps"]))  # 0 for a fresh run of a curriculum
+    venv, base = make_vec_env(tc, seed=stage_seed(tc, stage), speed_max=speed_max, stage=stage)
+    flying = {"stage": stage}
+
+    def next_stage(t: int):
+        k = tc.stage_at(t)
+        if k == flying["stage"]:
+            return None
+        flying["stage"] = k
+        log(f"curriculum: stage {k} of {len(tc.curriculum)} from agent-step {t}")
+        return make_vec_env(tc, seed=stage_seed(tc, k), speed_max=speed_max, stage=k)
+
     p = tc.ppo
     if args.resume is not None:
         if tc.finetune is not None:
@@ -458,6 +497,7 @@ def _train(args: Args, run: Path, tc: TrainConfig, state: dict, env_cfg, log):
             normalize_advantage=p.normalize_advantage, seed=tc.seed, device="cpu", verbose=0,
             policy_kwargs=policy_kwargs(p.net_arch, p.activation, p.log_std_init, p.shared_trunk),
             **extra)
+        base.seed(stage_seed(tc, stage))  # SB3 seeded the env with the run's seed: a stage has its own
         # saved with every checkpoint: the policy later builds the observations it was trained on
         model.csc_observation, model.csc_normalisation = observation_record(env_cfg)
         if tc.finetune is not None:
@@ -472,7 +512,8 @@ def _train(args: Args, run: Path, tc: TrainConfig, state: dict, env_cfg, log):
                                        _csv_format(run / csv_name)]))
     remaining = tc.total_timesteps - model.num_timesteps
     state["_t0"] = time.perf_counter()
-    cb = _make_callback(run, tc, env_cfg, base, state, tc.total_timesteps, args.progress)
+    cb = _make_callback(run, tc, env_cfg, base, state, tc.total_timesteps, args.progress,
+                        next_stage=next_stage if tc.curriculum else None)
     if remaining > 0:
         model.learn(total_timesteps=remaining, callback=cb, reset_num_timesteps=False,
                     tb_log_name="tb")
@@ -482,6 +523,6 @@ def _train(args: Args, run: Path, tc: TrainConfig, state: dict, env_cfg, log):
         cb._evaluate(model.num_timesteps)  # always end with an evaluation of the final model
     state["timesteps"] = model.num_timesteps
     _write_state(run, state, time.perf_counter() - state["_t0"])
-    venv.close()
+    model.get_env().close()
     model.csc_run_dir = run
     return model
