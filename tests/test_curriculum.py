@@ -114,6 +114,23 @@ def test_a_run_stopped_in_a_stage_resumes_there_and_moves_on(tmp_path, flown, mo
     assert flown.first() == [0, 2, 0]  # the resumed stage continues its world stream
 
 
+def test_the_stage_ends_are_fixed_when_the_run_starts(tmp_path, flown):
+    """A finished run extended by --resume --total-steps stays in its own env: the ends are not
+    recomputed from the new total (0.75 x 8 rollouts would put it back in stage 0)."""
+    from csc_train.sb3 import ppo
+
+    stages = [{"until": 0.75, "env_overrides": {"mission.design.team_sizes": [1, 1, 1, 1]}, "n_copies": 4}]
+    ppo.train(ppo.Args(config=_config(tmp_path, stages=stages), out=str(tmp_path / "run"),
+                       progress=False, log=lambda *_: None))
+    model = ppo.train(ppo.Args(resume=str(tmp_path / "run"), total_steps=8 * ROLLOUT, progress=False,
+                               log=lambda *_: None))
+    assert model.num_timesteps == 8 * ROLLOUT
+    # 3 rollouts of stage 0, 1 of the run's env; the resumed leg: 4 more of the run's env
+    assert [(r[0], r[1], r[3]) for r in flown()] == [(4, 4, 60), (2, 8, 20), (2, 8, 80)]
+    state = json.loads((tmp_path / "run" / "state.json").read_text())
+    assert state["stage_ends"] == [3 * ROLLOUT] and state["stage"] == 1
+
+
 @pytest.mark.parametrize("stages,words", [
     ([{"until": 0.5, "env_overrides": {"mission.design.team_sizes": [1, 1, 1, 1]}, "n_copies": 3}],
      ["curriculum[0]", "n_copies 3 x 4 UAVs = 12", "n_copies 2 x 8 UAVs = 16"]),

@@ -194,10 +194,11 @@ class TrainConfig(FrozenModel):
         """The agent-step at which each curriculum stage ends (the run's own env: total_timesteps)."""
         return [int(round(s.until * self.total_timesteps)) for s in self.curriculum] + [self.total_timesteps]
 
-    def stage_at(self, timesteps: int) -> int:
+    def stage_at(self, timesteps: int, ends: Optional[List[int]] = None) -> int:
         """The stage whose rollouts start at ``timesteps`` (a stage ends at the first rollout end
-        at or past its end)."""
-        return sum(timesteps >= e for e in self.stage_ends()[:-1])
+        at or past its end); ``ends``: the run's :meth:`stage_ends` as fixed when it started."""
+        ends = self.stage_ends() if ends is None else ends
+        return sum(timesteps >= e for e in ends[:len(self.curriculum)])
 
     def stage_copies(self, k: int) -> int:
         return self.n_copies if k == len(self.curriculum) else self.curriculum[k].n_copies

@@ -218,7 +218,9 @@ def _make_callback(run: Path, tc: TrainConfig, env_cfg, base_env, state: dict, t
             nxt = getattr(base_env, "_next_episode", None)
             state.update(timesteps=t, next_episode=None if nxt is None else int(nxt),
                          stream_seed=int(base_env.stream_seed), next_eval=self._next_eval,
-                         next_ckpt=self._next_ckpt, stage=tc.stage_at(t))
+                         next_ckpt=self._next_ckpt)
+            if tc.curriculum:
+                state["stage"] = tc.stage_at(t, state["stage_ends"])
             _write_state(run, state, self._elapsed())
 
         def _on_training_end(self) -> None:
@@ -449,12 +451,14 @@ def _train(args: Args, run: Path, tc: TrainConfig, state: dict, env_cfg, log):
         clone = load_clone(tc.finetune_checkpoint_path())
     clone_norm = getattr(clone, "csc_normalisation", None) or {}
     speed_max = clone_norm.get("speed_max")
-    stage = tc.stage_at(int(state["timesteps"]))  # 0 for a fresh run of a curriculum
+    # the stage ends are fixed when the run starts (a --resume --total-steps does not move them)
+    ends = [int(e) for e in state.setdefault("stage_ends", tc.stage_ends()[:-1])] if tc.curriculum else []
+    stage = tc.stage_at(int(state["timesteps"]), ends)  # 0 for a fresh run of a curriculum
     venv, base = make_vec_env(tc, seed=stage_seed(tc, stage), speed_max=speed_max, stage=stage)
     flying = {"stage": stage}
 
     def next_stage(t: int):
-        k = tc.stage_at(t)
+        k = tc.stage_at(t, ends)
         if k == flying["stage"]:
             return None
         flying["stage"] = k
