@@ -184,23 +184,33 @@ def _write_table_and_plot(record: dict, out: Path, args) -> None:
 
 def _seed_summary(runs: dict) -> list:
     """Lines of the per-run mean and sd over NSGA-II seeds (labels ``RUN-sSEED``), with the number of
-    seeds on which the run's re-evaluated hypervolume beats the one-world run's; [] for one seed."""
-    by = {}
+    seeds on which the run's re-evaluated hypervolume beats the one-world run's and is at least
+    the fixed-10 run's, and the mean missions; [] for one seed."""
+    by, missions = {}, {}
     for label, r in runs.items():
         base, sep, seed = label.rpartition("-s")
         if sep and seed.isdigit():
             by.setdefault(base, {})[int(seed)] = r["hv_reeval"]
+            missions.setdefault(base, []).append(r["missions"])
     if not by or max(len(v) for v in by.values()) < 2:
         return []
-    one = by.get("one-world", {})
-    lines = ["", "| run | seeds | HV re-evaluated, mean ± sd over seeds | seeds beating one-world |",
-             "|---|---|---|---|"]
+    one, ten = by.get("one-world", {}), by.get("fixed-10", {})
+
+    def count(hv, other, better):
+        if not other:
+            return "-"
+        shared = [k for k in hv if k in other]
+        return f"{sum(better(hv[k], other[k]) for k in shared)} of {len(shared)}"
+
+    lines = ["", "| run | seeds | HV re-evaluated, mean ± sd over seeds | seeds beating one-world | "
+                 "seeds at least fixed-10 | missions, mean |", "|---|---|---|---|---|---|"]
     for base, hv in by.items():
         v = np.array(list(hv.values()))
         sd = f" ± {v.std(ddof=1):.3f}" if len(v) > 1 else ""
-        wins = sum(hv[k] > one[k] for k in hv if k in one) if base != "one-world" else None
-        lines.append(f"| {base} | {', '.join(map(str, hv))} | {v.mean():.3f}{sd} | "
-                     f"{'-' if wins is None else f'{wins} of {sum(k in one for k in hv)}'} |")
+        wins = "-" if base == "one-world" else count(hv, one, lambda a, b: a > b)
+        atleast = "-" if base == "fixed-10" else count(hv, ten, lambda a, b: a >= b)
+        lines.append(f"| {base} | {', '.join(map(str, hv))} | {v.mean():.3f}{sd} | {wins} | {atleast} | "
+                     f"{np.mean(missions[base]):.0f} |")
     return lines
 
 
