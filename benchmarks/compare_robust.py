@@ -215,25 +215,35 @@ def _seed_summary(runs: dict) -> list:
 
 
 def _plot(runs: dict, path: Path, args) -> None:
+    """The re-evaluated fronts with standard-error bars; runs of several seeds (``RUN-sSEED``):
+    one colour per run, one marker per seed."""
     from csc_env.experiment.plots import pyplot, save_figure
 
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(7.5, 4.8))
     shifts = np.linspace(-0.25, 0.25, max(len(runs), 2))
+    bases = list(dict.fromkeys(label.rpartition("-s")[0] or label for label in runs))
+    seeds = list(dict.fromkeys(label.rpartition("-s")[2] for label in runs if label.rpartition("-s")[0]))
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    markers = "os^Dv"
     for (label, r), shift in zip(runs.items(), shifts):
+        base, _, seed = label.rpartition("-s")
+        base = base or label
         pts = [p for p in r["front"] if p["reeval_feasible"]]
         f1 = np.array([p["f1"] for p in pts], float)
         m = np.array([p["reeval_f2_mean"] for p in pts])
         sd = np.array([p["reeval_f2_sd"] for p in pts])
         se = sd / np.sqrt(args.reeval)  # the precision of each mean, not the world-to-world scatter
-        ax.errorbar(f1 + shift, 100 * m, yerr=100 * se, fmt="o", ms=3.5, capsize=2,
-                    lw=0.8, label=f"{label}: HV {r['hv_reeval']:.2f}, {r['missions']} missions, "
-                                  f"{r['run_wall_s']:.0f} s")
+        marker = markers[seeds.index(seed) % len(markers)] if seed in seeds and base != label else "o"
+        ax.errorbar(f1 + shift, 100 * m, yerr=100 * se, fmt=marker, ms=3.5, capsize=2, lw=0.8,
+                    color=colours[bases.index(base) % len(colours)],
+                    label=f"{label}: HV {r['hv_reeval']:.2f}, {r['missions']} missions, "
+                          f"{r['run_wall_s']:.0f} s")
     ax.set_xlabel("f1: number of UAVs")
     ax.set_ylabel(f"f2 re-evaluated (%): mean ± se, {args.reeval} worlds")
     ax.set_title("NSGA-II fronts (pop 50, 30 gens) re-evaluated on the same fresh worlds", fontsize=9)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="lower right")
+    ax.legend(fontsize=7 if len(runs) > 5 else 8, loc="lower right")
     save_figure(fig, path)
 
 
