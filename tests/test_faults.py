@@ -198,12 +198,13 @@ def test_an_interrupted_pool_stops_its_workers_without_waiting_for_their_tasks(t
 
     first = -1.0 if where == "task" else 0.0  # the first task fails, or the reader stops after it
     tasks = [(first, tmp_path / "m0")] + [(60.0, tmp_path / f"m{i}") for i in range(1, 5)]
+    before = set(mp.active_children())  # other tests' processes, if any
     with pytest.raises(KeyboardInterrupt if where == "reader" else ValueError):
         with TaskPool(2) as pool:
             for _ in pool.imap(_nap_then_mark, tasks):
                 raise KeyboardInterrupt  # Ctrl-C in the reader's loop
     # the 60-s tasks were running or queued: none finished, and no worker is left
-    assert mp.active_children() == []
+    assert [p for p in mp.active_children() if p not in before] == []
     assert sorted(p.name for p in tmp_path.glob("m*")) == ([] if where == "task" else ["m0"])
 
 
