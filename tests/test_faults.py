@@ -226,6 +226,54 @@ def test_a_pool_queues_two_tasks_per_worker_ahead_and_keeps_the_order():
     assert len(drawn) == 40
 
 
+@pytest.mark.parametrize("sig,exc", [(signal.SIGTERM, "Terminated"), (signal.SIGINT, "KeyboardInterrupt")])
+def test_a_signal_inside_signals_held_is_handled_when_the_block_ends(sig, exc):
+    from csc_env.runs.procs import Terminated, signals_held, sigterm_raises
+
+    done = []
+    with sigterm_raises():
+        with pytest.raises(Terminated if exc == "Terminated" else KeyboardInterrupt):
+            with signals_held():
+                os.kill(os.getpid(), sig)
+                time.sleep(0.05)  # a handler would have run by now
+                done.append("the block went on")
+        assert done == ["the block went on"]
+        # the handlers are back: outside the block the signal raises at once
+        with pytest.raises(Terminated if exc == "Terminated" else KeyboardInterrupt):
+            os.kill(os.getpid(), sig)
+            time.sleep(0.05)
+
+
+@pytest.mark.parametrize("where", ["zip entry", "torch.save"])
+def test_a_signal_during_a_checkpoint_write_leaves_a_whole_checkpoint_then_interrupts(tmp_path, monkeypatch,
+                                                                                      where):
+    """SIGTERM inside torch's zip writer used to end in a RuntimeError from its cleanup (CI)."""
+    pytest.importorskip("stable_baselines3")
+    import zipfile
+
+    import torch
+    from stable_baselines3 import PPO
+
+    from csc_env.runs.procs import Terminated, sigterm_raises
+    from csc_train.sb3.ppo import save_model
+
+    model = PPO("MlpPolicy", "CartPole-v1", n_steps=16, batch_size=16, device="cpu")
+    owner, name = (zipfile.ZipFile, "writestr") if where == "zip entry" else (torch, "save")
+    real = getattr(owner, name)
+
+    def signalled(*a, **kw):  # the signal lands halfway through the checkpoint
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(0.01)
+        return real(*a, **kw)
+
+    monkeypatch.setattr(owner, name, signalled)
+    with sigterm_raises(), pytest.raises(Terminated):
+        save_model(model, tmp_path / "last.zip")
+    monkeypatch.setattr(owner, name, real)
+    assert PPO.load(tmp_path / "last.zip", device="cpu").n_steps == 16  # whole
+    assert [p.name for p in tmp_path.iterdir()] == ["last.zip"]  # no temporary left
+
+
 def test_atomic_write_removes_its_temporary_on_failure(tmp_path):
     from csc_env.runs.files import atomic_write
 

@@ -191,6 +191,27 @@ def test_resume_of_a_finished_run_extends_it_and_reseals(run_copy):
     assert st.status["timesteps"] == 640 and json.loads((run_copy / "state.json").read_text())["timesteps"] == 640
 
 
+def test_resume_asking_fewer_steps_than_done_seals_the_run_as_it_is(run_copy):
+    """A kill late in a run, then --resume --total-steps below what it did: no training, no
+    traceback (the final evaluation's callback had never been set up)."""
+    from csc_env.runs.folders import open_finished_run
+
+    r = csc("train", "--resume", run_copy, "--total-steps", 640, "--quiet")  # 640 done now
+    assert r.returncode == 0, r.stderr
+    # as a kill leaves a run evaluated every other rollout: its last checkpoint is past its last
+    # evaluation, so the sealing evaluates the model once more
+    state = json.loads((run_copy / "state.json").read_text())
+    state["evaluations"] = [e for e in state["evaluations"] if e["timesteps"] < 640]
+    (run_copy / "state.json").write_text(json.dumps(state))
+    r = csc("train", "--resume", run_copy, "--total-steps", 320)
+    assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr
+    assert "note: the run has done 640 agent-steps, at least the 320 asked: no more training" in r.stdout + r.stderr
+    st = open_finished_run(run_copy, kind="train")
+    assert st.status["timesteps"] == 640 and json.loads((run_copy / "state.json").read_text())["timesteps"] == 640
+    assert (run_copy / "final.zip").is_file()
+    assert [e["timesteps"] for e in json.loads((run_copy / "state.json").read_text())["evaluations"]][-1] == 640
+
+
 def test_ppo_checkpoint_of_an_unfinished_run_is_refused(run_copy):
     from csc_env.runs.folders import RunFolder
 

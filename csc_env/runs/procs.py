@@ -10,6 +10,9 @@
 * :func:`sigterm_raises`: inside it, SIGTERM raises :class:`Terminated` in the main thread, so
   ``finally`` blocks run (pools shut down, temporaries removed, the run marked interrupted)
   as they do for Ctrl-C.
+* :func:`signals_held`: inside it, Ctrl-C and SIGTERM wait until the block ends, so a write that
+  a third-party library cannot undo halfway (torch's zip writer raises from its own cleanup
+  when an exception cuts it) finishes first.
 * :func:`clean_stale_temporaries`: removes ``.<name>.<random>.tmp`` files left by
   :func:`csc_env.runs.files.atomic_write` in a process killed by ``kill -9``; call it once the folder is
   owned (:class:`csc_env.runs.folders.RunFolder` does).
@@ -40,7 +43,7 @@ from typing import Any, Callable, Optional
 
 from csc_env.config import ConfigError
 
-__all__ = ["Terminated", "die_with_parent", "pool_initializer", "sigterm_raises",
+__all__ = ["Terminated", "die_with_parent", "pool_initializer", "sigterm_raises", "signals_held",
            "clean_stale_temporaries", "connect_ray", "start_local_ray", "loopback_ray_env",
            "cap_workers", "usable_cpus", "held_stderr", "warning_lines", "LOOPBACK_RAY_ENV",
            "COMMAND_ENV"]
@@ -168,6 +171,30 @@ def sigterm_raises():
         yield
     finally:
         signal.signal(signal.SIGTERM, old)
+
+
+@contextmanager
+def signals_held():
+    """Within the block, SIGINT and SIGTERM are held; the first that arrived is handled, as it
+    would have been, when the block ends (main thread; a no-op elsewhere). For short writes only:
+    a second Ctrl-C does not cut the block either."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    arrived: list = []
+    sigs = (signal.SIGINT, signal.SIGTERM)
+    old = {s: signal.signal(s, lambda signum, frame: arrived.append(signum)) for s in sigs}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        if arrived:
+            handler = old[arrived[0]]
+            if callable(handler):
+                handler(arrived[0], None)  # raises KeyboardInterrupt / Terminated
+            elif handler == signal.SIG_DFL:
+                signal.raise_signal(arrived[0])
 
 
 def clean_stale_temporaries(folder: "str | Path", subfolders: "tuple[str, ...]" = ()) -> list[Path]:

@@ -41,7 +41,7 @@ from csc_env.experiment.missions import run_missions
 from csc_env.experiment.runner import csv_text
 from csc_env.runs.files import atomic_write, write_json, write_text
 from csc_env.runs.folders import RunFolder, check_run_kind
-from csc_env.runs.procs import sigterm_raises
+from csc_env.runs.procs import signals_held, sigterm_raises
 from csc_train.config import Args, TrainConfig, load_train_config
 from csc_train.sb3.policy import observation_record
 
@@ -123,8 +123,10 @@ _CHECKPOINT_EXCLUDE = ("_last_obs", "_last_original_obs", "_last_episode_starts"
 
 
 def save_model(model, path: Path) -> None:
-    """``model.save`` through an atomic write: a checkpoint is whole or absent."""
-    with atomic_write(path, "wb") as fh:
+    """``model.save`` through an atomic write: a checkpoint is whole or absent. Ctrl-C and
+    SIGTERM wait for the write (milliseconds): cut inside torch's zip writer, its cleanup raises
+    a ``RuntimeError`` of its own that would hide the interrupt."""
+    with signals_held(), atomic_write(path, "wb") as fh:
         model.save(fh, exclude=list(_CHECKPOINT_EXCLUDE))
     os.chmod(path, 0o644)  # mkstemp files are 0600; checkpoints are for sharing
 
@@ -521,6 +523,10 @@ def _train(args: Args, run: Path, tc: TrainConfig, state: dict, env_cfg, log):
     if remaining > 0:
         model.learn(total_timesteps=remaining, callback=cb, reset_num_timesteps=False,
                     tb_log_name="tb")
+    else:  # a resume whose --total-steps the run has already done: seal it as it is
+        log(f"note: the run has done {model.num_timesteps} agent-steps, at least the "
+            f"{tc.total_timesteps} asked: no more training")
+        cb.init_callback(model)
     save_model(model, run / "final.zip")
     evals = state.get("evaluations", [])
     if not evals or evals[-1]["timesteps"] != model.num_timesteps:
