@@ -77,7 +77,8 @@ def main(argv=None) -> int:
 
     from csc_env.config import load_config
     from csc_env.optimize.run import optimize
-    from csc_env.runs.files import write_json, write_text
+    from csc_env.runs.files import write_json
+    from csc_env.runs.folders import read_status
 
     out = Path(args.out)
     runs_dir = Path(args.runs_dir) if args.runs_dir else out.parent / f"{out.name}_runs"
@@ -102,7 +103,7 @@ def main(argv=None) -> int:
         before = uptime()
         t0 = time.perf_counter()
         resumed = bool(args.resume and (folder / "checkpoint.json").exists()
-                       and (_status(folder) or {}).get("state") != "finished")
+                       and (read_status(folder) or {}).get("state") != "finished")
         log = lambda m, label=label: print(f"[{label}] {m}", file=sys.stderr)  # noqa: E731
         if resumed:
             s = optimize(None, folder, executor=args.executor, workers=args.workers, progress=False,
@@ -131,12 +132,6 @@ def main(argv=None) -> int:
 
     _write_table_and_plot(record, out, args)
     return 0
-
-
-def _status(folder: Path):
-    from csc_env.runs.folders import read_status
-
-    return read_status(folder)
 
 
 def _combine(args) -> int:

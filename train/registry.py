@@ -99,7 +99,6 @@ def _shipped_learned(spec: str):
     return build
 
 
-
 register_policy("learned", _shipped_learned("learned"),
                 help="the shipped learned policy of the config flown (configs/paper.yaml: a greedy "
                      "clone fine-tuned by PPO, configs/ppo_ft_paper.yaml; configs/small.yaml: a "
