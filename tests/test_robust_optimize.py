@@ -201,6 +201,9 @@ def test_world_effects_by_hand():
     ({"optimizer.objective_quantile": 1.0}, "optimizer.objective_quantile"),
     ({"optimizer.constraint_share": 0.0}, "optimizer.constraint_share"),
     ({"optimizer.constraint": "all"}, "optimizer.constraint"),
+    ({"optimizer.constraint_correction": True, "optimizer.world_correction": False},
+     "constraint_correction: true needs world_correction: true"),
+    ({"optimizer.constraint_correction": "yes"}, "optimizer.constraint_correction"),
 ])
 def test_bad_robust_settings_named(overrides, words):
     with pytest.raises(ConfigError, match=words.replace("(", r"\(").replace(")", r"\)")):
@@ -312,6 +315,105 @@ def test_world_correction_off_gives_the_plain_mean(cfg):
         assert out["F"][row, 1] == -np.mean(r["f2_per_seed"])
 
 
+def _hand_made_designs(prob):
+    """Design A (key (1.0,), 4 agents) on 4 worlds whose g1 is 0.1 on the first two and -0.1 on the next two;
+    design B ((2.0,), 6 agents) on the first two only, g1 = 0.05 on both; g2 met by far, f2 flat."""
+    prob.designs = {
+        (1.0,): {"x": [1.0], "f1": 4, "f2": [0.5] * 4, "g1": [0.1, 0.1, -0.1, -0.1], "g2": [-0.3] * 4,
+                 "det": [0.9] * 4, "feas": [True] * 4, "records": []},
+        (2.0,): {"x": [2.0], "f1": 6, "f2": [0.6] * 2, "g1": [0.05, 0.05], "g2": [-0.3] * 2,
+                 "det": [0.9] * 2, "feas": [True] * 2, "records": []},
+    }
+    prob.update_world_effects()
+    return prob.designs[(1.0,)], prob.designs[(2.0,)]
+
+
+def test_constraint_correction_judges_g_net_of_the_world_effects_by_hand(cfg):
+    """By hand: g1 - g1 on world 0 is (0, 0, -0.2, -0.2) for A and (0, 0) for B; per world the
+    mean over the designs that flew it is (0, 0, -0.2, -0.2), centred on its mean (-0.1): world
+    effects (0.1, 0.1, -0.1, -0.1) of 8. B's g1 net of them is 0.05 - 0.1 = -0.05: feasible, where
+    its plain mean (0.05) is not; A's is 0 on every world."""
+    from csc_env.optimize.problem import SegregationProblem
+
+    prob = SegregationProblem(cfg.replace(**{"optimizer.constraint_correction": True}))
+    a, b = _hand_made_designs(prob)
+    np.testing.assert_allclose(prob.world_effect_g[:, 0], [0.1, 0.1, -0.1, -0.1, 0, 0, 0, 0], atol=1e-15)
+    np.testing.assert_allclose(prob.world_effect_g[:, 1], 0.0, atol=1e-15)
+    sb = prob.summary_of_design(b)
+    assert sb["g1"] == pytest.approx(-0.05) and sb["g2"] == pytest.approx(-0.3) and sb["feasible"]
+    assert prob.summary_of_design(a)["g1"] == pytest.approx(0.0, abs=1e-15)
+    # off (the default): the plain means, B infeasible
+    plain = SegregationProblem(cfg)
+    _, b0 = _hand_made_designs(plain)
+    s0 = plain.summary_of_design(b0)
+    assert s0["g1"] == pytest.approx(0.05) and not s0["feasible"]
+    assert s0["f2"] == sb["f2"]  # f2 is corrected either way (world_correction)
+
+
+def test_the_race_judges_feasibility_on_the_corrected_constraints(cfg, monkeypatch):
+    """The race hands replication_plan the corrected per-world g: B's two worlds are then
+    -0.05 each (in doubt, so it is flown on), not 0.05 (clearly infeasible: sd floor 0.03,
+    0.05 - 2 x 0.03 / sqrt(2) > 0, so it would stop)."""
+    import csc_env.optimize.problem as problem_mod
+    from csc_env.optimize.problem import SegregationProblem
+
+    seen = []
+
+    def spy(f1, f2, g, n, p, front=None, details=None):
+        seen.append((np.array(n), g.copy(), replication_plan(f1, f2, g, n, p, front=front)))
+        return np.zeros(len(n), int)  # and fly nothing
+
+    monkeypatch.setattr(problem_mod, "replication_plan", spy)
+    for on, g_b, flown_on in ((True, -0.05, True), (False, 0.05, False)):
+        c = cfg.replace(**{"optimizer.constraint_correction": on, "optimizer.race_sd_floor": 0.03,
+                           "optimizer.race_budget": 0})
+        prob = SegregationProblem(c)
+        _hand_made_designs(prob)
+        monkeypatch.setattr(problem_mod, "design_key", lambda x: (float(x[0]),))
+        seen.clear()
+        prob.race(np.array([[1.0], [2.0]]))
+        n, g, add = seen[0]
+        np.testing.assert_allclose(g[1, :2, 0], [g_b, g_b], atol=1e-15)
+        assert (add[1] > 0) == flown_on
+
+
+def test_constraint_corrected_run_reports_its_effects_and_judges_the_front_on_them(cfg, tmp_path):
+    """A tiny adaptive run with constraint_correction: summary.json's g effects are world_effects
+    of the checkpointed per-world g; every front point's g1, g2 are its per-world means less the
+    mean effect of its worlds, and it is feasible on them."""
+    from csc_env.optimize.replication import world_effects
+    from csc_env.optimize.run import load_checkpoint, optimize
+
+    # a small race budget leaves designs below the cap of 8 on the front, where the correction
+    # is not 0 (the effects are centred on the worlds flown, so a design on all 8 has none)
+    c = cfg.replace(**{"optimizer.constraint_correction": True, "optimizer.race_budget": 4})
+    summary = optimize(c, tmp_path / "cc", executor="serial", **QUIET)
+    problem = load_checkpoint(tmp_path / "cc")["algorithm"].problem
+    rep = summary["replication"]
+    assert rep["constraint_correction"] is True
+    for col in ("g1", "g2"):
+        b = world_effects([e[col] for e in problem.designs.values()], 8)
+        np.testing.assert_allclose(rep[f"world_effects_{col}"], b, rtol=1e-12, atol=1e-15)
+    eff = np.column_stack([rep["world_effects_g1"], rep["world_effects_g2"]])
+    assert np.abs(eff).max() > 0  # the worlds differ: the correction is not a no-op here
+    pts = json.loads((tmp_path / "cc" / "pareto.json").read_text())["points"]
+    assert pts and min(p["worlds"] for p in pts) < 8
+
+    def corrected(e, j, col):
+        n = len(e[col])
+        return np.mean(e[col]) - eff[:n, j].mean()
+
+    for p in pts:
+        # the designs behind the point: integer columns rounded as the search rounds them
+        same = [e for e in problem.designs.values()
+                if [int(round(v)) for v in e["x"][:6]] == [p[n] for n in NAMES[:6]]
+                and e["x"][6:] == pytest.approx([p["psi0_deg"], p["v_m_s"]], rel=1e-12)]
+        assert any(len(e["g1"]) == p["worlds"]
+                   and all(p[col] == pytest.approx(corrected(e, j, col), abs=1e-12)
+                           for j, col in enumerate(("g1", "g2"))) for e in same)
+        assert p["g1"] <= 0 and p["g2"] <= 0
+
+
 def test_summary_hypervolume_against_an_independent_computation(serial_run):
     """HV of (f1, re-evaluated mean f2) from (17, 0), computed here as a sum of rectangles."""
     out, summary = serial_run
@@ -401,15 +503,17 @@ def test_ray_cluster_by_address_gives_the_process_pool_run(serial_run, cfg, tmp_
     env = dict(os.environ, RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER="0")
     # a short temp folder of its own: Ray's socket paths must stay under 108 characters
     ray_tmp = tempfile.mkdtemp(prefix="csc-ray-", dir="/tmp")
+    head_err = (tmp_path / "head.err").open("w+")  # what the head said, for a failure's message
     head = subprocess.Popen(
         [sys.executable, "-c",
          "import sys, ray; ray.init(num_cpus=2, include_dashboard=False, _node_ip_address='127.0.0.1',"
          f" _temp_dir={ray_tmp!r}, log_to_driver=False);"
          "print(ray.get_runtime_context().gcs_address, flush=True); sys.stdin.read(); ray.shutdown()"],
-        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, env=env, text=True)
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=head_err, env=env, text=True)
     try:
         address = head.stdout.readline().strip()
-        assert address.startswith("127.0.0.1:"), address
+        head_err.seek(0)
+        assert address.startswith("127.0.0.1:"), (address, head_err.read()[-3000:])
         code = ("import sys; from csc_env.cli.main import main; sys.exit(main(sys.argv[1:]))")
         args = ["optimize", "--config", str(TINY), "--out", str(tmp_path / "ray_run"), "--no-progress",
                 "--executor", "ray", "--address", address]
@@ -425,6 +529,7 @@ def test_ray_cluster_by_address_gives_the_process_pool_run(serial_run, cfg, tmp_
         except subprocess.TimeoutExpired:
             head.kill()
             head.wait()
+        head_err.close()
         shutil.rmtree(ray_tmp, ignore_errors=True)
     _same_run(tmp_path / "pool", tmp_path / "ray_run")
     _same_run(serial_run[0], tmp_path / "ray_run")

@@ -348,6 +348,10 @@ class OptimizerConfig(FrozenModel):
         "adaptive: judge each design's f2 net of how easy its worlds are (world effects estimated "
         "from every design's results on the common worlds), so designs with few worlds and "
         "designs with many are compared on one scale"))
+    constraint_correction: Bool = Field(False, description=(
+        "adaptive, with world_correction: judge g1 and g2 net of each common world's effect too "
+        "(estimated the same way), so that a design first flown on hard worlds is not stopped "
+        "as infeasible for the worlds' sake"))
     race_z: Float = Field(2.0, gt=0, le=10, description=(
         "adaptive: a paired difference (or a constraint) is clear once its mean is race_z "
         "standard errors from 0"))
@@ -370,6 +374,9 @@ class OptimizerConfig(FrozenModel):
         if self.replication == "adaptive" and self.initial_worlds > k:
             raise ValueError(f"initial_worlds ({self.initial_worlds}) must not exceed "
                              f"seeds_per_individual ({k}), the cap of adaptive replication")
+        if self.constraint_correction and not self.world_correction:
+            raise ValueError("constraint_correction: true needs world_correction: true (the world "
+                             "effects of f2 and of the constraints are judged together)")
         if self.reeval_offset is not None and self.reeval_offset < k:
             raise ValueError(f"reeval_offset ({self.reeval_offset}) must be >= seeds_per_individual "
                              f"({k}): the re-evaluation worlds must not overlap the search worlds")

@@ -221,6 +221,7 @@ class SegregationProblem(Problem):
         self.designs: dict[tuple, dict] = {}    # adaptive: per-world results by design vector
         self.race_log: list[dict] = []          # adaptive: one row per round of the race
         self.world_effect = np.zeros(len(self.world_seeds))  # adaptive: world_effects() of designs
+        self.world_effect_g = np.zeros((len(self.world_seeds), 2))  # the same of g1, g2 (constraint_correction)
 
     def __getstate__(self):
         state = self.__dict__.copy()
@@ -232,6 +233,7 @@ class SegregationProblem(Problem):
         state.setdefault("designs", {})
         state.setdefault("race_log", [])
         state.setdefault("world_effect", np.zeros(len(state["world_seeds"])))
+        state.setdefault("world_effect_g", np.zeros((len(state["world_seeds"]), 2)))
         self.__dict__.update(state)
 
     @property
@@ -255,12 +257,32 @@ class SegregationProblem(Problem):
         return self.summarize(r["f1"], r["f2_per_seed"], r["g1_per_seed"], r["g2_per_seed"],
                               r["detected_per_seed"], r["feasible_per_seed"])
 
+    def update_world_effects(self) -> None:
+        """Re-estimate :attr:`world_effect` (and, with ``optimizer.constraint_correction``,
+        :attr:`world_effect_g`) from every design's per-world results
+        (:func:`~csc_env.optimize.replication.world_effects`)."""
+        k = len(self.world_seeds)
+        self.world_effect = world_effects([e["f2"] for e in self.designs.values()], k)
+        if self.cfg.optimizer.constraint_correction:
+            self.world_effect_g = np.column_stack(
+                [world_effects([e[c] for e in self.designs.values()], k) for c in ("g1", "g2")])
+
+    def corrected_constraints(self, e: dict) -> tuple[np.ndarray, np.ndarray]:
+        """A design's per-world ``(g1, g2)``, net of the world effects with
+        ``optimizer.constraint_correction`` (else as flown)."""
+        g1, g2 = np.asarray(e["g1"], float), np.asarray(e["g2"], float)
+        if self.cfg.optimizer.constraint_correction:
+            return g1 - self.world_effect_g[:g1.size, 0], g2 - self.world_effect_g[:g2.size, 1]
+        return g1, g2
+
     def summary_of_design(self, e: dict) -> dict[str, Any]:
         """A design's summary; with ``optimizer.world_correction`` its ``f2`` (what NSGA-II sees)
-        is judged net of the world effects (``f2_mean`` stays the plain mean)."""
+        is judged net of the world effects (``f2_mean`` stays the plain mean), and with
+        ``optimizer.constraint_correction`` its ``g1``, ``g2`` as well."""
         f2 = np.asarray(e["f2"], float)
         if self.cfg.optimizer.world_correction:
-            s = self.summarize(e["f1"], f2 - self.world_effect[:f2.size], e["g1"], e["g2"], e["det"], e["feas"])
+            g1, g2 = self.corrected_constraints(e)
+            s = self.summarize(e["f1"], f2 - self.world_effect[:f2.size], g1, g2, e["det"], e["feas"])
             s["f2_mean"] = float(f2.mean())
             s["f2_sd"] = float(f2.std(ddof=1)) if f2.size > 1 else 0.0
             return s
@@ -327,7 +349,7 @@ class SegregationProblem(Problem):
                 e["det"] += r["detected_per_seed"]
                 e["feas"] += r["feasible_per_seed"]
                 self.missions = (self.missions or 0) + r["missions"]
-            self.world_effect = world_effects([e["f2"] for e in self.designs.values()], len(self.world_seeds))
+            self.update_world_effects()
             for key in todo:
                 e = self.designs[key]
                 for idx in e["records"]:
@@ -353,8 +375,7 @@ class SegregationProblem(Problem):
             g = np.full((len(ents), cap, 2), np.nan)
             for i, e in enumerate(ents):
                 f2[i, :n[i]] = e["f2"]
-                g[i, :n[i], 0] = e["g1"]
-                g[i, :n[i], 1] = e["g2"]
+                g[i, :n[i], 0], g[i, :n[i], 1] = self.corrected_constraints(e)
             now = [self.summary_of_design(e) for e in ents]
             front = current_front([s["f1"] for s in now], [s["f2"] for s in now],
                                   [[s["g1"], s["g2"]] for s in now])

@@ -453,6 +453,10 @@ def _finish(cfg: CSCConfig, out: Path, state: dict, ex, log) -> dict[str, Any]:
             "initial_worlds": o.initial_worlds, "cap": k, "worlds_step": o.worlds_step,
             "race_budget": o.race_budget, "world_correction": o.world_correction,
             "world_effects": [float(v) for v in problem.world_effect],
+            "constraint_correction": o.constraint_correction,
+            **({"world_effects_g1": [float(v) for v in problem.world_effect_g[:, 0]],
+                "world_effects_g2": [float(v) for v in problem.world_effect_g[:, 1]]}
+               if o.constraint_correction else {}),
             "race_z": o.race_z, "race_sd_floor": o.race_sd_floor, "designs": int(len(worlds)),
             "race_rounds": len(problem.race_log),
             "designs_by_worlds": {int(w): int((worlds == w).sum()) for w in np.unique(worlds)},
