@@ -64,6 +64,13 @@ def main(argv=None) -> int:
     ap.add_argument("--generations", type=int)
     ap.add_argument("--only", action="append", help="run only these labels (repeatable)")
     ap.add_argument("--seeds", help="comma-separated NSGA-II seeds (optimizer.seed); default the config's")
+    ap.add_argument("--world-stride", type=int, default=0,
+                    help="with --seeds: seed s also searches on its own worlds, from world_seed = "
+                         "STRIDE * s (the re-evaluation worlds stay the same for every seed); 0 "
+                         "(default): every seed searches on the config's worlds")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="a config override for every run flown (repeatable), e.g. "
+                         "optimizer.constraint_correction=true with --only adaptive")
     ap.add_argument("--runs-dir", help="where the three run folders go (default OUT_runs)")
     ap.add_argument("--resume", action="store_true",
                     help="continue a run whose folder holds an unfinished run's checkpoint (its wall "
@@ -90,12 +97,24 @@ def main(argv=None) -> int:
               "reeval_worlds": f"{args.reeval} worlds from world_seed + {args.reeval_offset}",
               "runs": {}}
     seeds = [int(v) for v in args.seeds.split(",")] if args.seeds else [None]
+    if args.world_stride and (seeds == [None] or args.world_stride < 0):
+        ap.error("--world-stride: needs --seeds and a stride > 0")
     todo = [(label if seed is None else f"{label}-s{seed}", config,
-             {**extra, **({} if seed is None else {"optimizer.seed": seed})})
+             {**extra, **({} if seed is None else {"optimizer.seed": seed})}, seed)
             for seed in seeds for label, config, extra in RUNS if not args.only or label in args.only]
-    for label, config, extra in todo:
+    for label, config, extra, seed in todo:
         overrides = {"optimizer.reeval_seeds": args.reeval, "optimizer.reeval_offset": args.reeval_offset,
                      **extra}
+        if args.set:
+            from csc_env.cli.args import parse_overrides
+            overrides.update(parse_overrides(args.set))
+        if args.world_stride:
+            base_world = int(load_config(ROOT / "configs" / config).world_seed)
+            first = args.world_stride * seed  # this seed's search worlds, and the re-evaluation
+            # worlds of every other run (world_seed + reeval_offset fixed; the config refuses an
+            # offset that would reach into the search worlds)
+            overrides.update({"world_seed": first,
+                              "optimizer.reeval_offset": base_world + args.reeval_offset - first})
         if args.generations:
             overrides["optimizer.generations"] = args.generations
         cfg = load_config(ROOT / "configs" / config, overrides=overrides)
@@ -114,7 +133,7 @@ def main(argv=None) -> int:
         wall = time.perf_counter() - t0
         pts = json.loads((folder / "pareto.json").read_text())["points"]
         record["runs"][label] = {
-            "config": f"configs/{config}", "overrides": overrides, "folder": str(folder),
+            "config": f"configs/{config}", "overrides": overrides, "world_seed": int(cfg.world_seed), "folder": str(folder),
             "hv_reeval": s["hypervolume"]["reeval"], "hv_search": s["hypervolume"]["search"],
             "hv_reference_point": s["hypervolume"]["reference_point"],
             "missions": s["missions"], "evaluations": s["evaluations"],
