@@ -23,7 +23,15 @@ the re-evaluation worlds, sd / sqrt(30)), and keeps the run folders under ``--ru
 
 With ``--seeds``, each of the three runs is repeated for every NSGA-II seed (``optimizer.seed``;
 labels ``one-world-s2`` ...) and the table ends with the mean and sd over the seeds of each
-run's re-evaluated hypervolume, with the number of seeds on which it beats the one-world run.
+run's re-evaluated hypervolume, with the number of seeds on which it beats the one-world run;
+``OUT_hv.png`` plots each run's hypervolume against the seed. The seeds then share the search
+worlds (``world_seed + 0 ..``): with ``--world-stride S`` seed ``s`` searches on its own,
+``world_seed = S * s``, so that the replicates also sample the luck of the search worlds (the
+re-evaluation worlds stay the same, ``world_seed + reeval_offset`` of the config):
+
+    python benchmarks/compare_robust.py --out docs/results/robust/seeds_fresh --workers 1 --seeds 4,5,6 --world-stride 100
+    python benchmarks/compare_robust.py --out /tmp/cc --seeds 1,2,3 --only one-world --only adaptive \
+        --set optimizer.constraint_correction=true
 """
 
 from __future__ import annotations
@@ -193,6 +201,7 @@ def _write_table_and_plot(record: dict, out: Path, args) -> None:
     lines += _seed_summary(runs)
     write_text(out.with_suffix(".md"), "\n".join(lines) + "\n")
     _plot(runs, out.with_suffix(".png"), args)
+    _plot_hv_by_seed(runs, out.with_name(out.name + "_hv.png"))
     print("\n".join(lines))
 
 
@@ -226,6 +235,34 @@ def _seed_summary(runs: dict) -> list:
         lines.append(f"| {base} | {', '.join(map(str, hv))} | {v.mean():.3f}{sd} | {wins} | {atleast} | "
                      f"{np.mean(missions[base]):.0f} |")
     return lines
+
+
+def _plot_hv_by_seed(runs: dict, path: Path) -> None:
+    """Runs of several seeds (``RUN-sSEED``): each run's re-evaluated hypervolume against the seed,
+    one line per run; nothing for fewer than two seeds."""
+    by = {}
+    for label, r in runs.items():
+        base, sep, seed = label.rpartition("-s")
+        if sep and seed.isdigit():
+            by.setdefault(base, {})[int(seed)] = r["hv_reeval"]
+    seeds = sorted({k for v in by.values() for k in v})
+    if len(seeds) < 2:
+        return
+    from csc_env.experiment.plots import pyplot, save_figure
+
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(6.5, 4.0))
+    for base, hv in by.items():
+        ks = sorted(hv)
+        ax.plot(ks, [hv[k] for k in ks], marker="o", lw=1,
+                label=f"{base}: {np.mean(list(hv.values())):.2f} mean")
+    ax.set_xticks(seeds)
+    ax.set_xlabel("NSGA-II seed (optimizer.seed)")
+    ax.set_ylabel("hypervolume of the re-evaluated front")
+    ax.set_title("Re-evaluated hypervolume per seed (same fresh worlds)", fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    save_figure(fig, path)
 
 
 def _plot(runs: dict, path: Path, args) -> None:

@@ -20,6 +20,7 @@ optimizer:
   race_z: 2.0               # a paired f2 difference (or a constraint) is clear at 2 standard errors
   race_sd_floor: 0.03       # least per-world sd of a paired f2 difference assumed (2 worlds lie; measured 0.03-0.04)
   world_correction: true    # judge f2 net of how easy each common world is (designs with 2 and 10 worlds on one scale)
+  constraint_correction: true  # and g1, g2 likewise (the race's feasibility too): 6 NSGA-II seeds, docs/optimize.md
   objective: mean           # f2 NSGA-II sees: mean | quantile (objective_quantile) | mean_minus_se (objective_k)
   constraint: mean          # g1, g2: mean (the paper) | share (met on constraint_share of the worlds)
   reeval_seeds: 30          # fresh worlds re-flown by every front design after the search

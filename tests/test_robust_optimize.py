@@ -225,6 +225,7 @@ def test_shipped_robust_config_is_the_papers_budget_adaptive():
     o = cfg.optimizer
     assert (o.population, o.generations, o.crossover_prob, o.mutation_prob) == (50, 30, 0.8, 0.2)
     assert o.replication == "adaptive" and o.initial_worlds < o.seeds_per_individual
+    assert o.world_correction and o.constraint_correction  # the rule of the six-seed comparison
     assert cfg.region.nx == 200  # the paper's world
 
 
