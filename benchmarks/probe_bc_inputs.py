@@ -1,0 +1,163 @@
+"""Probe: would another observation let a clone of the team planner get closer to it on small?
+
+A quick, self-contained DAgger of ``planner`` on ``configs/small.yaml`` with a plain torch MLP
+(``[128, 128]`` tanh, 5 discrete turn rates: the network of ``configs/bc_small.yaml``), so that
+inputs the env does not offer can be tried without changing it:
+
+* ``--window K``: the heading-up window of ``K x K`` cells (21 in the shipped clone; 41 sees the
+  whole 20 x 20-cell sub-area from anywhere in it);
+* ``--prev-action``: the UAV's own last turn rate, one-hot, appended to the observation (the
+  planner flies blocks of equal turn rates, so its next action repeats its last one 69 % of the
+  time, which the observation does not show).
+
+Round 0: the planner flies ``--episodes`` training missions; then ``--rounds`` DAgger rounds of
+``--dagger-episodes`` missions flown by the student and labelled by the planner; after each round
+the student flies the held-out worlds 10000..10015. Training worlds are ``>= 2**31``.
+
+    python benchmarks/probe_bc_inputs.py                    # the shipped inputs (21 x 21)
+    python benchmarks/probe_bc_inputs.py --prev-action
+    python benchmarks/probe_bc_inputs.py --window 41
+    python benchmarks/probe_bc_inputs.py --agreement         # the planner's repeats, the clone's agreement
+
+``--agreement`` trains nothing: the planner flies worlds 5000..5015 and the script prints how
+often its action repeats its last one and how often the shipped ``learned_small`` clone (its
+deterministic action on the same observation) agrees with it, at the planner's repeats and
+switches. The probes take about 8 to 15 minutes on one core (the planner's labels are most of it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--window", type=int, default=21)
+    ap.add_argument("--prev-action", action="store_true")
+    ap.add_argument("--episodes", type=int, default=128)
+    ap.add_argument("--dagger-episodes", type=int, default=64)
+    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--eval-worlds", type=int, default=16)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--agreement", action="store_true")
+    args = ap.parse_args(argv)
+    if args.agreement:
+        return agreement()
+
+    import torch
+
+    from csc_baselines.planner import PlannerPolicy
+    from csc_env.config import load_config
+    from csc_env.core.simulation import Simulation
+    from csc_env.envs.observation import N_STATE, N_WINDOW_CHANNELS, ObservationBuilder
+
+    torch.set_num_threads(1)
+    torch.manual_seed(args.seed)
+    cfg = load_config("small")
+    env = cfg.env.model_copy(update={"obs_window": args.window, "obs_coarse": 8})
+    umax = float(cfg.uav.turn_rate_max_rad_s)
+    n_act = 5
+    dim = N_WINDOW_CHANNELS * args.window ** 2 + 64 + N_STATE + (n_act if args.prev_action else 0)
+    net = torch.nn.Sequential(torch.nn.Linear(dim, 128), torch.nn.Tanh(), torch.nn.Linear(128, 128),
+                              torch.nn.Tanh(), torch.nn.Linear(128, n_act))
+
+    def fly(seeds, student=False, label=True):
+        B = len(seeds)
+        sim = Simulation(cfg, batch=B, record=False)
+        sim.reset(world_seeds=seeds, sensor_seeds=seeds)
+        teacher = PlannerPolicy.from_config(cfg)
+        teacher.reset(sim, seed=0)
+        builder = ObservationBuilder(sim, env, speed_max=float(cfg.bounds.speed_m_s[1]))
+        prev = np.full((B, cfg.n_agents), n_act // 2)
+        xs, ys = [], []
+        while not sim.done:
+            x = builder.build()
+            if args.prev_action:
+                x = np.concatenate([x, np.eye(n_act, dtype=np.float32)[prev]], axis=-1)
+            a_t = (np.rint((teacher.act(sim) / umax + 1) * (n_act - 1) / 2).astype(np.int64)
+                   if label else None)
+            if student:
+                with torch.no_grad():
+                    a = net(torch.as_tensor(x.reshape(-1, dim))).argmax(-1).numpy().reshape(B, -1)
+            else:
+                a = a_t
+            if label:
+                xs.append(x.reshape(-1, dim))
+                ys.append(a_t.ravel())
+            sim.step((-1 + 2 * a / (n_act - 1)) * umax)
+            prev = a
+        f2 = float(np.mean([sim.metrics(b).f2 for b in range(B)]))
+        return (np.concatenate(xs) if xs else None), (np.concatenate(ys) if ys else None), f2
+
+    def fit(X, Y, seed, epochs=8, batch=512):
+        opt = torch.optim.Adam(net.parameters(), lr=1e-3)
+        gen = torch.Generator().manual_seed(seed)
+        Xt, Yt = torch.as_tensor(X), torch.as_tensor(Y)
+        total = 0.0
+        for _ in range(epochs):
+            total = 0.0
+            for idx in torch.randperm(len(Xt), generator=gen).split(batch):
+                loss = torch.nn.functional.cross_entropy(net(Xt[idx]), Yt[idx])
+                opt.zero_grad()
+                loss.backward()
+                opt.step()
+                total += float(loss.detach()) * len(idx)
+        return total / len(Xt)
+
+    t0 = time.perf_counter()
+    X_all, Y_all, episode = [], [], 0
+    evals = list(range(10000, 10000 + args.eval_worlds))
+    for r in range(args.rounds + 1):
+        n = args.episodes if r == 0 else args.dagger_episodes
+        for start in range(0, n, 32):
+            seeds = [2 ** 31 + 7919 * args.seed + episode + i for i in range(min(32, n - start))]
+            episode += len(seeds)
+            X, Y, _ = fly(seeds, student=r > 0)
+            X_all.append(X)
+            Y_all.append(Y)
+        loss = fit(np.concatenate(X_all), np.concatenate(Y_all), seed=args.seed + r)
+        _, _, f2 = fly(evals, student=True, label=False)
+        print(f"window {args.window} prev-action {args.prev_action}: round {r} loss {loss:.3f} "
+              f"held-out f2 {100 * f2:.1f} ({time.perf_counter() - t0:.0f} s)", flush=True)
+    return 0
+
+
+def agreement() -> int:
+    from csc_baselines import make_policy
+    from csc_baselines.planner import PlannerPolicy
+    from csc_env.config import load_config
+    from csc_env.core.simulation import Simulation
+    from csc_env.envs.observation import ObservationBuilder
+
+    cfg = load_config("small")
+    clone = make_policy("learned", cfg)  # the shipped learned_small (an SB3Policy)
+    seeds = list(range(5000, 5016))
+    sim = Simulation(cfg, batch=len(seeds), record=False)
+    sim.reset(world_seeds=seeds, sensor_seeds=seeds)
+    teacher = PlannerPolicy.from_config(cfg)
+    teacher.reset(sim, seed=0)
+    builder = ObservationBuilder(sim, cfg.env.model_copy(update=clone.observation), speed_max=clone.speed_max)
+    umax = float(cfg.uav.turn_rate_max_rad_s)
+    index = lambda u: np.rint((u / umax + 1) * 2).astype(int)  # noqa: E731  (5 turn rates)
+    a_t, a_c = [], []
+    while not sim.done:
+        obs = builder.build()
+        u = teacher.act(sim)
+        a_t.append(index(u))
+        a_c.append(index(clone.act(sim, obs)))
+        sim.step(u)
+    a_t, a_c = np.array(a_t), np.array(a_c)
+    repeat = a_t[1:] == a_t[:-1]
+    agree = a_t[1:] == a_c[1:]
+    print(f"planner f2 {100 * np.mean([sim.metrics(b).f2 for b in range(sim.batch)]):.1f} on worlds "
+          f"5000..5015; repeats its last action {100 * repeat.mean():.0f} %; the clone agrees "
+          f"{100 * (a_t == a_c).mean():.0f} % ({100 * agree[repeat].mean():.0f} % at repeats, "
+          f"{100 * agree[~repeat].mean():.0f} % at switches)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
