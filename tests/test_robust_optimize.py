@@ -25,9 +25,12 @@ from csc_env.optimize.replication import RaceParams, aggregate, feasibility, rep
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ROOT / "configs" / "tiny_nsga2.yaml"
 NAMES = ("n_cX", "n_cY", "N_S1", "N_S2", "N_S3", "N_S4", "psi0_deg", "v_m_s")
-# the tiny budget with adaptive replication: 2 worlds to start, up to 8, 2 at a time
+# the tiny budget with adaptive replication: 2 worlds to start, up to 8, 2 at a time, with the
+# shipped rule's world and constraint corrections (so the runs below, across executors and
+# through a resume, are those of configs/robust_nsga2.yaml's rule)
 ADAPTIVE = {"optimizer.replication": "adaptive", "optimizer.seeds_per_individual": 8,
-            "optimizer.initial_worlds": 2, "optimizer.worlds_step": 2, "optimizer.reeval_seeds": 3}
+            "optimizer.initial_worlds": 2, "optimizer.worlds_step": 2, "optimizer.reeval_seeds": 3,
+            "optimizer.world_correction": True, "optimizer.constraint_correction": True}
 QUIET = dict(progress=False, log=lambda s: None)
 
 
@@ -306,7 +309,7 @@ def test_world_correction_off_gives_the_plain_mean(cfg):
     from csc_env.optimize.executors import SerialExecutor
     from csc_env.optimize.problem import SegregationProblem
 
-    c = cfg.replace(**{"optimizer.world_correction": False})
+    c = cfg.replace(**{"optimizer.world_correction": False, "optimizer.constraint_correction": False})
     prob = SegregationProblem(c, executor=SerialExecutor(c, "gradient"))
     X = np.array([[20, 14, 1, 3, 2, 4, 33.3, 22.2], [16, 24, 2, 2, 2, 2, 10.0, 28.0]])
     out = {}
@@ -336,7 +339,7 @@ def test_constraint_correction_judges_g_net_of_the_world_effects_by_hand(cfg):
     its plain mean (0.05) is not; A's is 0 on every world."""
     from csc_env.optimize.problem import SegregationProblem
 
-    prob = SegregationProblem(cfg.replace(**{"optimizer.constraint_correction": True}))
+    prob = SegregationProblem(cfg)  # constraint_correction: on in ADAPTIVE
     a, b = _hand_made_designs(prob)
     np.testing.assert_allclose(prob.world_effect_g[:, 0], [0.1, 0.1, -0.1, -0.1, 0, 0, 0, 0], atol=1e-15)
     np.testing.assert_allclose(prob.world_effect_g[:, 1], 0.0, atol=1e-15)
@@ -344,7 +347,7 @@ def test_constraint_correction_judges_g_net_of_the_world_effects_by_hand(cfg):
     assert sb["g1"] == pytest.approx(-0.05) and sb["g2"] == pytest.approx(-0.3) and sb["feasible"]
     assert prob.summary_of_design(a)["g1"] == pytest.approx(0.0, abs=1e-15)
     # off (the default): the plain means, B infeasible
-    plain = SegregationProblem(cfg)
+    plain = SegregationProblem(cfg.replace(**{"optimizer.constraint_correction": False}))
     _, b0 = _hand_made_designs(plain)
     s0 = plain.summary_of_design(b0)
     assert s0["g1"] == pytest.approx(0.05) and not s0["feasible"]
@@ -373,7 +376,7 @@ def test_the_race_judges_feasibility_on_the_corrected_constraints(cfg, monkeypat
         monkeypatch.setattr(problem_mod, "design_key", lambda x: (float(x[0]),))
         seen.clear()
         prob.race(np.array([[1.0], [2.0]]))
-        n, g, add = seen[0]
+        _, g, add = seen[0]
         np.testing.assert_allclose(g[1, :2, 0], [g_b, g_b], atol=1e-15)
         assert (add[1] > 0) == flown_on
 
@@ -387,7 +390,7 @@ def test_constraint_corrected_run_reports_its_effects_and_judges_the_front_on_th
 
     # a small race budget leaves designs below the cap of 8 on the front, where the correction
     # is not 0 (the effects are centred on the worlds flown, so a design on all 8 has none)
-    c = cfg.replace(**{"optimizer.constraint_correction": True, "optimizer.race_budget": 4})
+    c = cfg.replace(**{"optimizer.race_budget": 4})  # constraint_correction: on in ADAPTIVE
     summary = optimize(c, tmp_path / "cc", executor="serial", **QUIET)
     problem = load_checkpoint(tmp_path / "cc")["algorithm"].problem
     rep = summary["replication"]
