@@ -90,6 +90,7 @@ def main(argv=None) -> int:
     if args.from_json:
         return _combine(args)
 
+    from csc_env.cli.args import parse_overrides
     from csc_env.config import load_config
     from csc_env.optimize.run import optimize
     from csc_env.runs.files import write_json
@@ -104,6 +105,7 @@ def main(argv=None) -> int:
               "executor": args.executor, "workers": args.workers,
               "reeval_worlds": f"{args.reeval} worlds from world_seed + {args.reeval_offset}",
               "runs": {}}
+    extra_overrides = parse_overrides(args.set)  # --set, for every run
     seeds = [int(v) for v in args.seeds.split(",")] if args.seeds else [None]
     if args.world_stride and (seeds == [None] or args.world_stride < 0):
         ap.error("--world-stride: needs --seeds and a stride > 0")
@@ -113,9 +115,7 @@ def main(argv=None) -> int:
     for label, config, extra, seed in todo:
         overrides = {"optimizer.reeval_seeds": args.reeval, "optimizer.reeval_offset": args.reeval_offset,
                      **extra}
-        if args.set:
-            from csc_env.cli.args import parse_overrides
-            overrides.update(parse_overrides(args.set))
+        overrides.update(extra_overrides)
         if args.world_stride:
             base_world = int(load_config(ROOT / "configs" / config).world_seed)
             first = args.world_stride * seed  # this seed's search worlds, and the re-evaluation

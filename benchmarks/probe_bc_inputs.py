@@ -48,11 +48,14 @@ def main(argv=None) -> int:
         return agreement()
 
     import torch
+    from gymnasium import spaces
 
     from csc_baselines.planner import PlannerPolicy
     from csc_env.config import load_config
     from csc_env.core.simulation import Simulation
     from csc_env.envs.observation import N_STATE, N_WINDOW_CHANNELS, ObservationBuilder
+    from csc_train.bc.imitation import action_targets
+    from csc_train.sb3.vec_env import action_to_unit
 
     torch.set_num_threads(1)
     torch.manual_seed(args.seed)
@@ -60,6 +63,7 @@ def main(argv=None) -> int:
     env = cfg.env.model_copy(update={"obs_window": args.window, "obs_coarse": 8})
     umax = float(cfg.uav.turn_rate_max_rad_s)
     n_act = 5
+    space = spaces.Discrete(n_act)  # the 5 turn rates of the shipped clone's head
     dim = N_WINDOW_CHANNELS * args.window ** 2 + 64 + N_STATE + (n_act if args.prev_action else 0)
     net = torch.nn.Sequential(torch.nn.Linear(dim, 128), torch.nn.Tanh(), torch.nn.Linear(128, 128),
                               torch.nn.Tanh(), torch.nn.Linear(128, n_act))
@@ -77,8 +81,7 @@ def main(argv=None) -> int:
             x = builder.build()
             if args.prev_action:
                 x = np.concatenate([x, np.eye(n_act, dtype=np.float32)[prev]], axis=-1)
-            a_t = (np.rint((teacher.act(sim) / umax + 1) * (n_act - 1) / 2).astype(np.int64)
-                   if label else None)
+            a_t = action_targets(teacher.act(sim) / umax, space) if label else None
             if student:
                 with torch.no_grad():
                     a = net(torch.as_tensor(x.reshape(-1, dim))).argmax(-1).numpy().reshape(B, -1)
@@ -87,7 +90,7 @@ def main(argv=None) -> int:
             if label:
                 xs.append(x.reshape(-1, dim))
                 ys.append(a_t.ravel())
-            sim.step((-1 + 2 * a / (n_act - 1)) * umax)
+            sim.step(action_to_unit(a, space).reshape(a.shape) * umax)
             prev = a
         f2 = float(np.mean([sim.metrics(b).f2 for b in range(B)]))
         return (np.concatenate(xs) if xs else None), (np.concatenate(ys) if ys else None), f2
@@ -126,11 +129,14 @@ def main(argv=None) -> int:
 
 
 def agreement() -> int:
+    from gymnasium import spaces
+
     from csc_baselines import make_policy
     from csc_baselines.planner import PlannerPolicy
     from csc_env.config import load_config
     from csc_env.core.simulation import Simulation
     from csc_env.envs.observation import ObservationBuilder
+    from csc_train.bc.imitation import action_targets
 
     cfg = load_config("small")
     clone = make_policy("learned", cfg)  # the shipped learned_small (an SB3Policy)
@@ -141,7 +147,8 @@ def agreement() -> int:
     teacher.reset(sim, seed=0)
     builder = ObservationBuilder(sim, cfg.env.model_copy(update=clone.observation), speed_max=clone.speed_max)
     umax = float(cfg.uav.turn_rate_max_rad_s)
-    index = lambda u: np.rint((u / umax + 1) * 2).astype(int)  # noqa: E731  (5 turn rates)
+    space = spaces.Discrete(5)
+    index = lambda u: action_targets(u / umax, space)  # noqa: E731  (the index of each turn rate)
     a_t, a_c = [], []
     while not sim.done:
         obs = builder.build()
