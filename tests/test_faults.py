@@ -180,6 +180,25 @@ def test_pdeathsig_kills_a_pool_worker_of_a_killed_parent():
     assert [q for q in before if _alive(q)] == []
 
 
+def test_a_worker_arms_its_death_signal_without_starting_a_process():
+    # a pool worker is the only process it adds: arming PR_SET_PDEATHSIG through
+    # ctypes.util.find_library("c") ran `ldconfig -p` in a child of every worker (CI counted it)
+    script = textwrap.dedent("""
+        import signal, subprocess
+        started = []
+        def refuse(self, args, *a, **k):
+            started.append(args)
+            raise OSError("no process may start here")
+        subprocess.Popen.__init__ = refuse
+        from csc_env.runs import procs
+        print(procs._set_pdeathsig(signal.SIGKILL), started)
+    """)
+    out = subprocess.run([sys.executable, "-c", script], env=ENV, capture_output=True, text=True,
+                         timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["True", "[]"], out.stdout
+
+
 def _nap_then_mark(task) -> int:
     """A task of a test pool: sleep, then leave a marker file (so a finished task shows)."""
     seconds, marker = task
