@@ -146,6 +146,18 @@ class PlannerPolicy(Policy):
         self._plans[b, idx, k:k + horizon] = plans
         return score
 
+    def planned_turn_rates(self, sim: SimView, steps: int) -> np.ndarray:
+        """The plans after :meth:`act` at step ``k``: turn rates ``(B, N, steps)`` (rad/s) for
+        steps ``k .. k + steps - 1`` (the first is the action just returned), NaN past ``t_f``
+        (the labels of an action-chunking clone, ``csc_train.bc.imitation``)."""
+        if self._plans is None:
+            raise RuntimeError("planner: planned_turn_rates before act")
+        k = sim.k
+        out = np.full((sim.batch, sim.n_agents, int(steps)), np.nan)
+        ahead = self._plans[:, :, k:k + int(steps)]
+        out[:, :, :ahead.shape[2]] = ahead
+        return out
+
     def plan_steps(self, sim: SimView) -> int:
         """Steps planned at this step: to ``t_f``, or ``horizon`` of them if that is sooner."""
         left = sim.n_steps - sim.k

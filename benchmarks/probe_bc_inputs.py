@@ -43,14 +43,26 @@ def main(argv=None) -> int:
     ap.add_argument("--eval-worlds", type=int, default=16)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--agreement", action="store_true")
+    ap.add_argument("--chunk", type=int, default=1,
+                    help="predict the planner's next CHUNK planned turn rates (action chunking)")
+    ap.add_argument("--exec", dest="execute", choices=("ensemble", "commit"), default="ensemble",
+                    help="with --chunk: average every prediction made for a step (temporal "
+                         "ensembling, weights exp(-decay * age)) or fly each chunk to its end")
+    ap.add_argument("--decay", type=float, default=0.0,
+                    help="with --exec ensemble: weight exp(-decay * age) of a prediction of age steps")
+    ap.add_argument("--teacher", choices=("planner", "replan"), default="planner",
+                    help="replan: the planner planning each step afresh (a memoryless teacher)")
+    ap.add_argument("--fly-teachers", type=int, default=0, metavar="N",
+                    help="train nothing: fly both teachers on worlds 1000..1000+N-1 and print f2")
     args = ap.parse_args(argv)
     if args.agreement:
         return agreement()
+    if args.fly_teachers:
+        return fly_teachers(args.fly_teachers)
 
     import torch
     from gymnasium import spaces
 
-    from csc_baselines.planner import PlannerPolicy
     from csc_env.config import load_config
     from csc_env.core.simulation import Simulation
     from csc_env.envs.observation import N_STATE, N_WINDOW_CHANNELS, ObservationBuilder
@@ -65,31 +77,55 @@ def main(argv=None) -> int:
     n_act = 5
     space = spaces.Discrete(n_act)  # the 5 turn rates of the shipped clone's head
     dim = N_WINDOW_CHANNELS * args.window ** 2 + 64 + N_STATE + (n_act if args.prev_action else 0)
+    H = max(1, args.chunk)
     net = torch.nn.Sequential(torch.nn.Linear(dim, 128), torch.nn.Tanh(), torch.nn.Linear(128, 128),
-                              torch.nn.Tanh(), torch.nn.Linear(128, n_act))
+                              torch.nn.Tanh(), torch.nn.Linear(128, n_act * H))
+    n_steps = cfg.mission.n_steps
 
     def fly(seeds, student=False, label=True):
         B = len(seeds)
         sim = Simulation(cfg, batch=B, record=False)
         sim.reset(world_seeds=seeds, sensor_seeds=seeds)
-        teacher = PlannerPolicy.from_config(cfg)
+        teacher = make_teacher(args.teacher, cfg)
         teacher.reset(sim, seed=0)
         builder = ObservationBuilder(sim, env, speed_max=float(cfg.bounds.speed_m_s[1]))
         prev = np.full((B, cfg.n_agents), n_act // 2)
         xs, ys = [], []
+        # votes[k] (B, N, n_act): the probabilities predicted for step k so far, weighted
+        votes = np.zeros((n_steps + H, B, cfg.n_agents, n_act))
+        chunk = None
         while not sim.done:
+            k = sim.k
             x = builder.build()
             if args.prev_action:
                 x = np.concatenate([x, np.eye(n_act, dtype=np.float32)[prev]], axis=-1)
             a_t = action_targets(teacher.act(sim) / umax, space) if label else None
+            if label and H > 1:  # the planner's own plan for steps k..k+H-1 (-100: past t_f)
+                plan = teacher._plans[:, :, k:k + H]
+                y = np.full((B, cfg.n_agents, H), -100, dtype=np.int64)
+                y[:, :, :plan.shape[2]] = action_targets(plan / umax, space).reshape(plan.shape)
             if student:
-                with torch.no_grad():
-                    a = net(torch.as_tensor(x.reshape(-1, dim))).argmax(-1).numpy().reshape(B, -1)
+                if H == 1:
+                    with torch.no_grad():
+                        a = net(torch.as_tensor(x.reshape(-1, dim))).argmax(-1).numpy().reshape(B, -1)
+                elif args.execute == "commit":
+                    if k % H == 0:
+                        with torch.no_grad():
+                            chunk = net(torch.as_tensor(x.reshape(-1, dim))).reshape(
+                                B, -1, H, n_act).argmax(-1).numpy()
+                    a = chunk[:, :, k % H]
+                else:
+                    with torch.no_grad():
+                        prob = torch.softmax(net(torch.as_tensor(x.reshape(-1, dim))).reshape(
+                            B, -1, H, n_act), -1).numpy()
+                    for j in range(H):  # a prediction made now for step k + j has age j then
+                        votes[k + j] += np.exp(-args.decay * j) * prob[:, :, j]
+                    a = votes[k].argmax(-1)
             else:
                 a = a_t
             if label:
                 xs.append(x.reshape(-1, dim))
-                ys.append(a_t.ravel())
+                ys.append(a_t.ravel() if H == 1 else y.reshape(-1, H))
             sim.step(action_to_unit(a, space).reshape(a.shape) * umax)
             prev = a
         f2 = float(np.mean([sim.metrics(b).f2 for b in range(B)]))
@@ -103,7 +139,8 @@ def main(argv=None) -> int:
         for _ in range(epochs):
             total = 0.0
             for idx in torch.randperm(len(Xt), generator=gen).split(batch):
-                loss = torch.nn.functional.cross_entropy(net(Xt[idx]), Yt[idx])
+                loss = torch.nn.functional.cross_entropy(net(Xt[idx]).reshape(-1, n_act),
+                                                         Yt[idx].reshape(-1), ignore_index=-100)
                 opt.zero_grad()
                 loss.backward()
                 opt.step()
@@ -123,8 +160,59 @@ def main(argv=None) -> int:
             Y_all.append(Y)
         loss = fit(np.concatenate(X_all), np.concatenate(Y_all), seed=args.seed + r)
         _, _, f2 = fly(evals, student=True, label=False)
-        print(f"window {args.window} prev-action {args.prev_action}: round {r} loss {loss:.3f} "
+        print(f"teacher {args.teacher} window {args.window} prev-action {args.prev_action} chunk {H} {args.execute} "
+              f"decay {args.decay}: round {r} loss {loss:.3f} "
               f"held-out f2 {100 * f2:.1f} ({time.perf_counter() - t0:.0f} s)", flush=True)
+    return 0
+
+
+def make_teacher(kind: str, cfg):
+    """The team planner of ``cfg``, or (``replan``) the same planner planning every step afresh:
+    the plan is dropped, greedy flown forward on the expected map gives a new one and
+    ``first_sweeps`` passes of the local search improve it, so its action is a function of the
+    present state alone (the planner's own action also depends on the plan it kept)."""
+    from csc_baselines import _planner_kernels as kern
+    from csc_baselines.planner import PlannerPolicy
+
+    class ReplanningPlanner(PlannerPolicy):
+        name = "planner-replan"
+
+        def _plan_team(self, sim, b, idx, rect, world, sensor, levels, cands):
+            k, horizon = sim.k, self.plan_steps(sim)
+            plans = np.zeros((len(idx), horizon))
+            pos = np.ascontiguousarray(sim.pos[b, idx])
+            heading = np.ascontiguousarray(sim.heading[b, idx])
+            qmap = np.ascontiguousarray(sim.log_odds[b, sim.map_of_agent[idx[0]]])
+            kern.greedy_rollout(pos, heading, plans, horizon, qmap, rect, *world, cands,
+                                self.init_look, *sensor)
+            key = (b, int(idx[0]))
+            if key not in self._tables:
+                self._tables[key] = kern.value_table(rect)
+            score = kern.improve_team_plans(pos, heading, plans, horizon, qmap, rect, *world,
+                                            levels, self.blocks, self.first_sweeps, *sensor,
+                                            *self._tables[key])
+            self._plans[b, idx, k:k + horizon] = plans
+            return score
+
+    p = PlannerPolicy.from_config(cfg)
+    if kind == "planner":
+        return p
+    return ReplanningPlanner(p.n_turns, tuple(int(b) for b in p.blocks), p.sweeps, p.first_sweeps,
+                             p.init_look, p.horizon, p.sweep_every)
+
+
+def fly_teachers(n: int) -> int:
+    from csc_env.config import load_config
+    from csc_env.experiment.missions import run_missions
+
+    cfg = load_config("small")
+    seeds = list(range(1000, 1000 + n))
+    for kind in ("planner", "replan"):
+        t = time.perf_counter()
+        res = run_missions(cfg, make_teacher(kind, cfg), segregated=True, world_seeds=seeds,
+                           record_paths=False)
+        print(f"{kind}: f2 {100 * np.mean([m.f2 for m in res.metrics]):.2f} on worlds "
+              f"1000..{999 + n} ({time.perf_counter() - t:.1f} s)", flush=True)
     return 0
 
 

@@ -46,6 +46,10 @@ class BCConfig(FrozenModel):
     learning_rate: float = Field(1e-3, gt=0, le=1)
     seed: int = Field(1, ge=0)
     torch_threads: int = Field(1, ge=1, le=64)
+    chunk: int = Field(1, ge=1, le=64, description="action chunking: the student predicts the "
+                       "teacher's next `chunk` planned turn rates and flies the temporal ensemble "
+                       "of its predictions (1: its next action only); > 1 needs discrete actions "
+                       "and a teacher that keeps a plan (planner)")
     eval: BCEval = Field(default_factory=BCEval)
     source_dir: str = Field(".", description="directory the paths are relative to (set by the "
                                              "loader)")
@@ -84,18 +88,24 @@ def load_bc_config(source: "str | Path | Mapping[str, Any]",
     except ValidationError as err:
         raise ConfigError(format_validation_error(err, BCConfig, "bc config")) from None
     tc = load_train_config(bc.path(bc.train_config))
-    tc.model_copy(update={"env_overrides": {**tc.env_overrides, **bc.env_overrides}}) \
+    env_cfg = tc.model_copy(update={"env_overrides": {**tc.env_overrides, **bc.env_overrides}}) \
         .load_env_config()  # a bad override fails here, naming the field
+    if bc.chunk > 1 and env_cfg.env.action_mode != "discrete":
+        raise ConfigError(f"bc config: chunk: {bc.chunk} needs env.action_mode: discrete "
+                          f"(the training config gives {env_cfg.env.action_mode!r})")
     for i, c in enumerate(bc.data_configs):
         try:
             load_config(bc.path(c))
         except ConfigError as exc:
             raise ConfigError(f"bc config: data_configs[{i}]: {exc}") from None
     try:
-        make_policy(bc.teacher, load_config(bc.path(bc.data_configs[0])) if bc.data_configs
-                    else tc.load_env_config())
+        teacher = make_policy(bc.teacher, load_config(bc.path(bc.data_configs[0]))
+                              if bc.data_configs else tc.load_env_config())
     except ConfigError as exc:
         raise ConfigError(f"bc config: teacher: {exc}") from None
+    if bc.chunk > 1 and not hasattr(teacher, "planned_turn_rates"):
+        raise ConfigError(f"bc config: chunk: {bc.chunk} needs a teacher that keeps a plan "
+                          f"(planner); {bc.teacher!r} gives its next action only")
     if bc.eval.config is not None:
         load_config(bc.path(bc.eval.config))
     return bc

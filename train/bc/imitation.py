@@ -11,6 +11,13 @@ from the training config (same network as ``csc train`` builds: ``net_arch``, ``
 discrete action space (``env.action_mode: discrete``), cross-entropy against the nearest of the
 evenly spaced turn rates (greedy's 5 turn rates are exactly the 5 discrete actions).
 
+Action chunking (``chunk: H > 1``, Zhao et al. 2023, "Learning Fine-Grained Bimanual
+Manipulation with Low-Cost Hardware"): the teacher must keep a plan (the team ``planner``); each
+agent-step's target is then the teacher's next ``H`` planned turn rates, the actor gets ``H``
+categorical heads (a ``MultiDiscrete`` action space) and the student flies the temporal ensemble
+of its predictions (:class:`csc_train.sb3.policy.SB3Policy`): the planner commits to a plan and
+revises it, which the chunk's heads see and a next-action target does not.
+
 DAgger (Ross et al. 2011): after the first round, each further round flies the current student and
 labels the states it visits with the teacher's action, so the student learns to recover from its
 own mistakes rather than only from the teacher's states.
@@ -50,7 +57,8 @@ from csc_train.bc.config import BCConfig
 from csc_train.config import TrainConfig, load_train_config
 from csc_train.sb3.policy import SB3Policy, observation_record
 
-__all__ = ["BCArgs", "train_bc", "collect", "fit_actor", "new_model", "bc_args", "train_bc_run"]
+__all__ = ["BCArgs", "train_bc", "collect", "fit_actor", "new_model", "bc_args", "train_bc_run",
+           "action_targets", "IGNORED"]
 
 
 @dataclass
@@ -83,6 +91,8 @@ class BCArgs:
     seed: int = 1
     """stream seed of the training worlds, the subsampling and torch"""
     torch_threads: int = 1
+    chunk: int = 1
+    """planned turn rates predicted per agent-step (action chunking; 1: the next action only)"""
     out: str = "runs/bc/bc.zip"
     """checkpoint path (a PATH.json with the run's record is written beside it)"""
     progress: bool = True
@@ -96,8 +106,13 @@ class BCArgs:
     """filled by train_bc: one dict per round"""
 
 
-def new_model(tc: TrainConfig, seed: int):
-    """An untrained PPO model exactly as ``csc train`` builds it for ``tc`` (and its VecEnv)."""
+def new_model(tc: TrainConfig, seed: int, chunk: int = 1):
+    """An untrained PPO model exactly as ``csc train`` builds it for ``tc`` (and its VecEnv).
+
+    ``chunk > 1`` (discrete actions): the policy's action space is ``MultiDiscrete([n] * chunk)``,
+    one head per planned step (``model.csc_chunk = chunk``); such a model flies, it is not
+    fine-tuned (its action space is not the env's).
+    """
     from stable_baselines3 import PPO
 
     from csc_train.sb3.networks import policy_kwargs
@@ -115,12 +130,20 @@ def new_model(tc: TrainConfig, seed: int):
         policy_kwargs=policy_kwargs(p.net_arch, p.activation, p.log_std_init, p.shared_trunk))
     # window sizes and normalisation constants, recorded as csc train records them
     model.csc_observation, model.csc_normalisation = observation_record(tc.load_env_config())
+    if chunk > 1:
+        if not isinstance(model.action_space, spaces.Discrete):
+            raise ConfigError(f"bc.chunk: {chunk} needs env.action_mode: discrete")
+        model.action_space = spaces.MultiDiscrete([int(model.action_space.n)] * int(chunk))
+        model.policy = model.policy_class(model.observation_space, model.action_space,
+                                          model.lr_schedule, **model.policy_kwargs).to(model.device)
+        model.csc_chunk = int(chunk)
     return model, venv
 
 
 def collect(cfg: CSCConfig, observation: dict, teacher, world_seeds: Sequence[int],
             sensor_seeds: Sequence[int], student=None, keep: float = 1.0,
-            rng: Optional[np.random.Generator] = None, speed_max: Optional[float] = None):
+            rng: Optional[np.random.Generator] = None, speed_max: Optional[float] = None,
+            chunk: int = 1):
     """Fly one batch of missions and record ``(observations, teacher actions)``.
 
     Args:
@@ -132,14 +155,19 @@ def collect(cfg: CSCConfig, observation: dict, teacher, world_seeds: Sequence[in
         keep: fraction of agent-steps recorded (drawn with ``rng``).
         speed_max: the speed normalising ``v`` (the student's ``csc_normalisation``; default the
             flown config's bound).
+        chunk: ``> 1``: record the teacher's next ``chunk`` planned turn rates
+            (``teacher.planned_turn_rates``) instead of its action.
 
     Returns:
-        ``(X (n, D) float32, y (n,) float32 in [-1, 1], f2 list of the flown missions)``.
+        ``(X (n, D) float32, y float32 in [-1, 1], f2 list of the flown missions)``, ``y`` of
+        shape ``(n,)``, or ``(n, chunk)`` with NaN past ``t_f``.
     """
 
     sim = Simulation(cfg, batch=len(world_seeds), record=False)
     sim.reset(world_seeds=list(world_seeds), sensor_seeds=list(sensor_seeds))
     teacher.reset(sim, seed=0)
+    if student is not None:
+        student.reset(sim, seed=0)
     # the builder the mission runner makes for the student on this config
     # (SB3Policy.observation_settings: its windows and its normalisation constants)
     speed_max = float(cfg.bounds.speed_m_s[1] if speed_max is None else speed_max)
@@ -150,28 +178,42 @@ def collect(cfg: CSCConfig, observation: dict, teacher, world_seeds: Sequence[in
         obs = builder.build()
         u_teacher = teacher.act(sim)
         u = u_teacher if student is None else student.act(sim, obs)
+        target = u_teacher if chunk == 1 else teacher.planned_turn_rates(sim, chunk)
         mask = np.ones(u.shape, dtype=bool) if keep >= 1.0 else rng.random(u.shape) < keep
         xs.append(np.asarray(obs[mask], dtype=np.float32))
-        ys.append(np.asarray(u_teacher[mask] / umax, dtype=np.float32))
+        ys.append(np.asarray(target[mask] / umax, dtype=np.float32))
         sim.step(u)
     f2 = [sim.metrics(b).f2 for b in range(sim.batch)]
     return np.concatenate(xs), np.concatenate(ys), f2
 
 
 def _actor_out(policy, x: torch.Tensor) -> torch.Tensor:
-    """The mean action ``(n,)`` (continuous) or the logits ``(n, n_actions)`` (discrete)."""
+    """The mean action ``(n,)`` (continuous), the logits ``(n, n_actions)`` (discrete) or
+    ``(n, chunk, n_actions)`` (action chunks, ``MultiDiscrete``)."""
     features = policy.extract_features(x, policy.pi_features_extractor)
     out = policy.action_net(policy.mlp_extractor.forward_actor(features))
+    if isinstance(policy.action_space, spaces.MultiDiscrete):
+        return out.reshape(len(out), len(policy.action_space.nvec), -1)
     return out if isinstance(policy.action_space, spaces.Discrete) else out.squeeze(-1)
 
 
 def action_targets(y: np.ndarray, action_space) -> np.ndarray:
     """Normalised turn rates ``y`` as training targets: themselves (continuous) or the index of
-    the nearest of the ``n`` evenly spaced discrete rates ``-1 + 2 j / (n - 1)``."""
-    if isinstance(action_space, spaces.Discrete):
-        n = int(action_space.n)
-        return np.rint((np.clip(y, -1, 1) + 1.0) * (n - 1) / 2.0).astype(np.int64)
+    the nearest of the ``n`` evenly spaced discrete rates ``-1 + 2 j / (n - 1)`` (discrete, or
+    ``MultiDiscrete`` action chunks, where a NaN, a step past ``t_f``, becomes
+    :data:`IGNORED`)."""
+    if isinstance(action_space, (spaces.Discrete, spaces.MultiDiscrete)):
+        n = int(action_space.n if isinstance(action_space, spaces.Discrete)
+                else action_space.nvec[0])
+        y = np.asarray(y)
+        missing = np.isnan(y)
+        idx = np.rint((np.clip(np.where(missing, 0.0, y), -1, 1) + 1.0) * (n - 1) / 2.0)
+        return np.where(missing, IGNORED, idx).astype(np.int64)
     return y
+
+
+#: the target of a planned step past ``t_f`` (no loss): ``cross_entropy``'s ``ignore_index``
+IGNORED = -100
 
 
 def fit_actor(policy, X: np.ndarray, y: np.ndarray, epochs: int, batch_size: int,
@@ -189,7 +231,12 @@ def fit_actor(policy, X: np.ndarray, y: np.ndarray, epochs: int, batch_size: int
     opt = torch.optim.Adam(params, lr=learning_rate)
     gen = torch.Generator().manual_seed(int(seed))
     discrete = isinstance(policy.action_space, spaces.Discrete)
-    loss_fn = torch.nn.functional.cross_entropy if discrete else torch.nn.functional.mse_loss
+    if isinstance(policy.action_space, spaces.MultiDiscrete):  # every planned step's head
+        def loss_fn(logits, target):
+            return torch.nn.functional.cross_entropy(
+                logits.reshape(-1, logits.shape[-1]), target.reshape(-1), ignore_index=IGNORED)
+    else:
+        loss_fn = torch.nn.functional.cross_entropy if discrete else torch.nn.functional.mse_loss
     Xt, yt = torch.as_tensor(X), torch.as_tensor(action_targets(y, policy.action_space))
     n = len(Xt)
     policy.set_training_mode(True)
@@ -229,6 +276,8 @@ def train_bc(args: BCArgs):
         raise ConfigError(f"bc.dagger_rounds must be >= 0, got {args.dagger_rounds}")
     if not args.learning_rate > 0:
         raise ConfigError(f"bc.learning_rate must be > 0, got {args.learning_rate}")
+    if int(args.chunk) < 1:
+        raise ConfigError(f"bc.chunk must be >= 1, got {args.chunk}")
     tc = load_train_config(args.config)
     if args.env_overrides:
         tc = tc.model_copy(update={"env_overrides": {**tc.env_overrides, **args.env_overrides}})
@@ -241,7 +290,7 @@ def train_bc(args: BCArgs):
                           f"({len(data_cfgs)}), got {list(args.keep_fraction)}")
     set_torch_determinism(args.torch_threads, True)
     torch.manual_seed(int(args.seed))
-    model, venv = new_model(tc, args.seed)
+    model, venv = new_model(tc, args.seed, int(args.chunk))
     venv.close()
     observation = dict(model.csc_observation)
     rng = np.random.default_rng(int(args.seed))
@@ -264,6 +313,9 @@ def train_bc(args: BCArgs):
         f2_flown = []
         for cfg, kf in zip(data_cfgs, keep):
             teacher = make_policy(args.teacher, cfg)
+            if args.chunk > 1 and not hasattr(teacher, "planned_turn_rates"):
+                raise ConfigError(f"bc.chunk: {args.chunk} needs a teacher that keeps a plan "
+                                  f"(planner); {args.teacher!r} gives its next action only")
             for start in range(0, n_eps, args.copies):
                 seeds = [episode_seeds(args.seed, episode + e) for e in
                          range(min(args.copies, n_eps - start))]
@@ -271,7 +323,8 @@ def train_bc(args: BCArgs):
                 agent_steps += len(seeds) * cfg.n_agents * cfg.mission.n_steps
                 X, y, f2 = collect(cfg, observation, teacher, [w for w, _ in seeds],
                                    [z for _, z in seeds], student=student, keep=kf, rng=rng,
-                                   speed_max=model.csc_normalisation["speed_max"])
+                                   speed_max=model.csc_normalisation["speed_max"],
+                                   chunk=int(args.chunk))
                 X_all.append(X)
                 y_all.append(y)
                 f2_flown += f2
@@ -281,7 +334,7 @@ def train_bc(args: BCArgs):
         rec = {"round": r, "flown_by": "teacher" if r == 0 else "student",
                "missions": len(f2_flown), "f2_flown_mean": float(np.mean(f2_flown)),
                "samples": int(len(y)), "loss_first": losses[0], "loss_last": losses[-1],
-               "target_var": float(y.var()), "agent_steps": agent_steps,
+               "target_var": float(np.nanvar(y)), "agent_steps": agent_steps,
                "wall_time_s": round(time.perf_counter() - t0 - eval_time, 1)}
         if eval_worlds:
             t_eval = time.perf_counter()
@@ -315,7 +368,7 @@ def bc_args(bc: BCConfig, out: "str | Path", progress: bool = False) -> BCArgs:
         episodes=bc.episodes, dagger_rounds=bc.dagger_rounds, dagger_episodes=bc.dagger_episodes,
         copies=bc.copies, keep_fraction=tuple(bc.keep_fraction), epochs=bc.epochs,
         batch_size=bc.batch_size, learning_rate=bc.learning_rate, seed=bc.seed,
-        torch_threads=bc.torch_threads, out=str(out), progress=progress,
+        torch_threads=bc.torch_threads, chunk=bc.chunk, out=str(out), progress=progress,
         eval_config=bc.path(bc.eval.config) if bc.eval.config else None,
         eval_worlds=tuple(range(bc.eval.first_world_seed,
                                 bc.eval.first_world_seed + bc.eval.worlds)))

@@ -16,6 +16,7 @@ from typing import Optional
 import numpy as np
 import torch
 import yaml
+from gymnasium import spaces
 
 from csc_env.config import ConfigError
 from csc_env.envs.observation import N_STATE, N_WINDOW_CHANNELS
@@ -110,6 +111,13 @@ class SB3Policy(Policy):
     The turn rate is ``u = a * psi_dot_max`` with ``a`` the network's mean action clipped to
     ``[-1, 1]`` (eq. 10), or the evenly spaced rate of a discrete action.
 
+    An action-chunking network (``MultiDiscrete([n] * H)``, ``csc train`` with ``bc.chunk: H``)
+    predicts at step ``k`` the probabilities of the ``n`` rates at steps ``k .. k + H - 1``; the
+    UAV flies the rate of highest summed probability over the predictions made for step ``k`` at
+    steps ``k - H + 1 .. k`` (temporal ensembling, equal weights; fewer at the first steps). The
+    sums are kept between calls: :meth:`reset` (or a call at step 0, or out of sequence) starts
+    them afresh, and each copy's sums are its own, so a mission is the same alone or in a batch.
+
     A checkpoint written by ``csc train`` records every observation setting it was trained with
     (``model.csc_observation = {"obs_window": K, "obs_coarse": G}`` and
     ``model.csc_normalisation = {"speed_max": v}``); the policy
@@ -137,6 +145,17 @@ class SB3Policy(Policy):
         norm = getattr(model, "csc_normalisation", None) or {}
         self.speed_max = float(norm.get("speed_max", speed_max if speed_max is not None
                                         else LEGACY_SPEED_MAX))
+        space = self.policy.action_space
+        self.chunk = len(space.nvec) if isinstance(space, spaces.MultiDiscrete) else 0
+        if self.chunk and len(set(int(n) for n in space.nvec)) != 1:
+            raise ConfigError(f"policy {name}: an action chunk must have one number of turn rates "
+                              f"per step, got {list(space.nvec)}")
+        self._votes: Optional[np.ndarray] = None  # (B, H, N, n): summed chunk probabilities
+        self._next_k = -1
+
+    def reset(self, sim: SimView, seed: Optional[int] = None) -> None:
+        self._votes = None
+        self._next_k = -1
 
     def env_settings(self, env_cfg):
         """``env_cfg`` with this policy's observation settings (if its checkpoint has them)."""
@@ -195,7 +214,28 @@ class SB3Policy(Policy):
         """Turn rates ``(B, N)`` (rad/s) from observations ``(B, N, D)``."""
         B, N = check_observations(self.name, sim, obs, self.obs_size)
         x = torch.as_tensor(obs.reshape(B * N, -1), dtype=torch.float32)
+        if self.chunk:
+            return self._ensemble(sim, x, B, N)
         with torch.no_grad():
             a = self.policy._predict(x, deterministic=True).cpu().numpy()
         unit = action_to_unit(a, self.policy.action_space)
+        return (unit * sim.cfg.uav.turn_rate_max_rad_s).reshape(B, N)
+
+    def _ensemble(self, sim: SimView, x: torch.Tensor, B: int, N: int) -> np.ndarray:
+        """Turn rates ``(B, N)`` of the temporal ensemble of the action chunks (class docstring)."""
+        H, n = self.chunk, int(self.policy.action_space.nvec[0])
+        with torch.no_grad():
+            dist = self.policy.get_distribution(x).distribution  # H categoricals
+            probs = torch.stack([d.probs for d in dist], dim=1).cpu().numpy()  # (B*N, H, n)
+        probs = probs.reshape(B, N, H, n).astype(np.float64)
+        k = int(sim.k)
+        if (self._votes is None or self._votes.shape != (B, H, N, n) or k == 0
+                or k != self._next_k):
+            self._votes = np.zeros((B, H, N, n))
+        for j in range(H):  # the prediction for step k + j, kept in slot (k + j) mod H
+            self._votes[:, (k + j) % H] += probs[:, :, j]
+        a = self._votes[:, k % H].argmax(-1)  # (B, N)
+        self._votes[:, k % H] = 0.0  # the slot is step k + H's from the next call on
+        self._next_k = k + 1
+        unit = action_to_unit(a, spaces.Discrete(n))
         return (unit * sim.cfg.uav.turn_rate_max_rad_s).reshape(B, N)
