@@ -8,7 +8,13 @@ inputs the env does not offer can be tried without changing it:
   whole 20 x 20-cell sub-area from anywhere in it);
 * ``--prev-action``: the UAV's own last turn rate, one-hot, appended to the observation (the
   planner flies blocks of equal turn rates, so its next action repeats its last one 69 % of the
-  time, which the observation does not show).
+  time, which the observation does not show);
+* ``--teammate-obs``: the teammate's whole observation appended to the UAV's own (teams of 2:
+  the planner plans both members together);
+* ``--chunk H`` (``--exec ensemble|commit``): targets the planner's next ``H`` planned turn rates,
+  flown as a temporal ensemble or chunk by chunk (what ``bc.chunk`` builds for ``csc train``);
+* ``--teacher replan``: the planner planning every step afresh, a teacher without memory
+  (``--fly-teachers N`` flies both teachers on worlds 1000.. and trains nothing).
 
 Round 0: the planner flies ``--episodes`` training missions; then ``--rounds`` DAgger rounds of
 ``--dagger-episodes`` missions flown by the student and labelled by the planner; after each round
@@ -50,6 +56,8 @@ def main(argv=None) -> int:
                          "ensembling, weights exp(-decay * age)) or fly each chunk to its end")
     ap.add_argument("--decay", type=float, default=0.0,
                     help="with --exec ensemble: weight exp(-decay * age) of a prediction of age steps")
+    ap.add_argument("--teammate-obs", action="store_true",
+                    help="append the teammate's observation (teams of 2) to each UAV's own")
     ap.add_argument("--teacher", choices=("planner", "replan"), default="planner",
                     help="replan: the planner planning each step afresh (a memoryless teacher)")
     ap.add_argument("--fly-teachers", type=int, default=0, metavar="N",
@@ -76,7 +84,8 @@ def main(argv=None) -> int:
     umax = float(cfg.uav.turn_rate_max_rad_s)
     n_act = 5
     space = spaces.Discrete(n_act)  # the 5 turn rates of the shipped clone's head
-    dim = N_WINDOW_CHANNELS * args.window ** 2 + 64 + N_STATE + (n_act if args.prev_action else 0)
+    dim = ((N_WINDOW_CHANNELS * args.window ** 2 + 64 + N_STATE) * (2 if args.teammate_obs else 1)
+           + (n_act if args.prev_action else 0))
     H = max(1, args.chunk)
     net = torch.nn.Sequential(torch.nn.Linear(dim, 128), torch.nn.Tanh(), torch.nn.Linear(128, 128),
                               torch.nn.Tanh(), torch.nn.Linear(128, n_act * H))
@@ -97,6 +106,13 @@ def main(argv=None) -> int:
         while not sim.done:
             k = sim.k
             x = builder.build()
+            if args.teammate_obs:  # each UAV also sees its teammate's observation (teams of 2)
+                mate = np.empty(cfg.n_agents, dtype=np.int64)
+                for members in sim.team_members:
+                    m = members[members >= 0]
+                    assert len(m) == 2, "--teammate-obs needs teams of 2"
+                    mate[m[0]], mate[m[1]] = m[1], m[0]
+                x = np.concatenate([x, x[:, mate]], axis=-1)
             if args.prev_action:
                 x = np.concatenate([x, np.eye(n_act, dtype=np.float32)[prev]], axis=-1)
             a_t = action_targets(teacher.act(sim) / umax, space) if label else None
@@ -160,7 +176,8 @@ def main(argv=None) -> int:
             Y_all.append(Y)
         loss = fit(np.concatenate(X_all), np.concatenate(Y_all), seed=args.seed + r)
         _, _, f2 = fly(evals, student=True, label=False)
-        print(f"teacher {args.teacher} window {args.window} prev-action {args.prev_action} chunk {H} {args.execute} "
+        print(f"teacher {args.teacher} window {args.window} prev-action {args.prev_action} "
+              f"teammate-obs {args.teammate_obs} chunk {H} {args.execute} "
               f"decay {args.decay}: round {r} loss {loss:.3f} "
               f"held-out f2 {100 * f2:.1f} ({time.perf_counter() - t0:.0f} s)", flush=True)
     return 0
