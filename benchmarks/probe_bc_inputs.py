@@ -60,13 +60,16 @@ def main(argv=None) -> int:
                     help="append the teammate's observation (teams of 2) to each UAV's own")
     ap.add_argument("--teacher", choices=("planner", "replan"), default="planner",
                     help="replan: the planner planning each step afresh (a memoryless teacher)")
+    ap.add_argument("--replan-passes", type=int, default=None, metavar="P",
+                    help="passes of the local search of --teacher replan at every step "
+                         "(default: the config's planner_first_sweeps, 4)")
     ap.add_argument("--fly-teachers", type=int, default=0, metavar="N",
                     help="train nothing: fly both teachers on worlds 1000..1000+N-1 and print f2")
     args = ap.parse_args(argv)
     if args.agreement:
         return agreement()
     if args.fly_teachers:
-        return fly_teachers(args.fly_teachers)
+        return fly_teachers(args.fly_teachers, args.replan_passes)
 
     import torch
     from gymnasium import spaces
@@ -95,7 +98,7 @@ def main(argv=None) -> int:
         B = len(seeds)
         sim = Simulation(cfg, batch=B, record=False)
         sim.reset(world_seeds=seeds, sensor_seeds=seeds)
-        teacher = make_teacher(args.teacher, cfg)
+        teacher = make_teacher(args.teacher, cfg, args.replan_passes)
         teacher.reset(sim, seed=0)
         builder = ObservationBuilder(sim, env, speed_max=float(cfg.bounds.speed_m_s[1]))
         prev = np.full((B, cfg.n_agents), n_act // 2)
@@ -183,7 +186,7 @@ def main(argv=None) -> int:
     return 0
 
 
-def make_teacher(kind: str, cfg):
+def make_teacher(kind: str, cfg, passes=None):
     """The team planner of ``cfg``, or (``replan``) the same planner planning every step afresh:
     the plan is dropped, greedy flown forward on the expected map gives a new one and
     ``first_sweeps`` passes of the local search improve it, so its action is a function of the
@@ -214,11 +217,12 @@ def make_teacher(kind: str, cfg):
     p = PlannerPolicy.from_config(cfg)
     if kind == "planner":
         return p
-    return ReplanningPlanner(p.n_turns, tuple(int(b) for b in p.blocks), p.sweeps, p.first_sweeps,
-                             p.init_look, p.horizon, p.sweep_every)
+    return ReplanningPlanner(p.n_turns, tuple(int(b) for b in p.blocks), p.sweeps,
+                             p.first_sweeps if passes is None else int(passes), p.init_look,
+                             p.horizon, p.sweep_every)
 
 
-def fly_teachers(n: int) -> int:
+def fly_teachers(n: int, passes=None) -> int:
     from csc_env.config import load_config
     from csc_env.experiment.missions import run_missions
 
@@ -226,7 +230,7 @@ def fly_teachers(n: int) -> int:
     seeds = list(range(1000, 1000 + n))
     for kind in ("planner", "replan"):
         t = time.perf_counter()
-        res = run_missions(cfg, make_teacher(kind, cfg), segregated=True, world_seeds=seeds,
+        res = run_missions(cfg, make_teacher(kind, cfg, passes), segregated=True, world_seeds=seeds,
                            record_paths=False)
         print(f"{kind}: f2 {100 * np.mean([m.f2 for m in res.metrics]):.2f} on worlds "
               f"1000..{999 + n} ({time.perf_counter() - t:.1f} s)", flush=True)

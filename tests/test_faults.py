@@ -249,18 +249,25 @@ def test_a_pool_queues_two_tasks_per_worker_ahead_and_keeps_the_order():
 def test_a_signal_inside_signals_held_is_handled_when_the_block_ends(sig, exc):
     from csc_env.runs.procs import Terminated, signals_held, sigterm_raises
 
+    def turns(seconds: float) -> None:
+        # short sleeps in a loop: a signal whose Python handler is pending runs it at the next
+        # turn, however late the kernel delivered it (another thread, a loaded machine)
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            time.sleep(0.005)
+
     done = []
     with sigterm_raises():
         with pytest.raises(Terminated if exc == "Terminated" else KeyboardInterrupt):
             with signals_held():
                 os.kill(os.getpid(), sig)
-                time.sleep(0.05)  # a handler would have run by now
+                turns(0.2)  # a handler would have run by now
                 done.append("the block went on")
         assert done == ["the block went on"]
-        # the handlers are back: outside the block the signal raises at once
+        # the handlers are back: outside the block the signal raises (well before 10 s)
         with pytest.raises(Terminated if exc == "Terminated" else KeyboardInterrupt):
             os.kill(os.getpid(), sig)
-            time.sleep(0.05)
+            turns(10.0)
 
 
 @pytest.mark.parametrize("where", ["zip entry", "torch.save"])
