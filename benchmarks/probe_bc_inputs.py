@@ -166,6 +166,18 @@ def main(argv=None) -> int:
                 total += float(loss.detach()) * len(idx)
         return total / len(Xt)
 
+    dagger(args, fly, fit, f"teacher {args.teacher} window {args.window} prev-action "
+                           f"{args.prev_action} teammate-obs {args.teammate_obs} chunk {H} "
+                           f"{args.execute} decay {args.decay}")
+    return 0
+
+
+def dagger(args, fly, fit, label: str) -> None:
+    """Round 0 flown by the teacher (``args.episodes`` missions), then ``args.rounds`` rounds
+    of ``args.dagger_episodes`` flown by the student, all labelled by the teacher; ``fit`` on all
+    data so far after each round, then the student flies the held-out worlds 10000.. (one line
+    per round). ``fly(seeds, student, label)`` returns ``(X, Y, f2)``; ``fit(X, Y, seed)`` the
+    loss."""
     t0 = time.perf_counter()
     X_all, Y_all, episode = [], [], 0
     evals = list(range(10000, 10000 + args.eval_worlds))
@@ -179,11 +191,8 @@ def main(argv=None) -> int:
             Y_all.append(Y)
         loss = fit(np.concatenate(X_all), np.concatenate(Y_all), seed=args.seed + r)
         _, _, f2 = fly(evals, student=True, label=False)
-        print(f"teacher {args.teacher} window {args.window} prev-action {args.prev_action} "
-              f"teammate-obs {args.teammate_obs} chunk {H} {args.execute} "
-              f"decay {args.decay}: round {r} loss {loss:.3f} "
-              f"held-out f2 {100 * f2:.1f} ({time.perf_counter() - t0:.0f} s)", flush=True)
-    return 0
+        print(f"{label}: round {r} loss {loss:.3f} held-out f2 {100 * f2:.1f} "
+              f"({time.perf_counter() - t0:.0f} s)", flush=True)
 
 
 def make_teacher(kind: str, cfg, passes=None):

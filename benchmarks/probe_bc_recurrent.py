@@ -21,7 +21,6 @@ control.
 from __future__ import annotations
 
 import argparse
-import time
 
 import numpy as np
 
@@ -47,7 +46,7 @@ def main(argv=None) -> int:
     from csc_env.envs.observation import N_STATE, N_WINDOW_CHANNELS, ObservationBuilder
     from csc_train.bc.imitation import action_targets
     from csc_train.sb3.vec_env import action_to_unit
-    from probe_bc_inputs import make_teacher
+    from probe_bc_inputs import dagger, make_teacher
 
     torch.set_num_threads(1)
     torch.manual_seed(args.seed)
@@ -127,22 +126,8 @@ def main(argv=None) -> int:
                 total += float(loss.detach()) * len(idx)
         return total / len(Xt)
 
-    t0 = time.perf_counter()
-    X_all, Y_all, episode = [], [], 0
-    evals = list(range(10000, 10000 + args.eval_worlds))
-    for r in range(args.rounds + 1):
-        n = args.episodes if r == 0 else args.dagger_episodes
-        for start in range(0, n, 32):
-            seeds = [2 ** 31 + 7919 * args.seed + episode + i for i in range(min(32, n - start))]
-            episode += len(seeds)
-            X, Y, _ = fly(seeds, student=r > 0)
-            X_all.append(X)
-            Y_all.append(Y)
-        loss = fit(np.concatenate(X_all), np.concatenate(Y_all), seed=args.seed + r)
-        _, _, f2 = fly(evals, student=True, label=False)
-        print(f"recurrent (memory {not args.no_memory}, hidden {hid}, batch {args.batch}, "
-              f"epochs {args.epochs}): round {r} loss {loss:.3f} "
-              f"held-out f2 {100 * f2:.1f} ({time.perf_counter() - t0:.0f} s)", flush=True)
+    dagger(args, fly, fit, f"recurrent (memory {not args.no_memory}, hidden {hid}, batch "
+                           f"{args.batch}, epochs {args.epochs})")
     return 0
 
 
