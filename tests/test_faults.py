@@ -256,18 +256,31 @@ def test_a_signal_inside_signals_held_is_handled_when_the_block_ends(sig, exc):
         while time.monotonic() < deadline:
             time.sleep(0.005)
 
+    # Ctrl-C as at a terminal: a test runner started in the background by a shell without job
+    # control inherits SIGINT ignored, and Python then installs no KeyboardInterrupt handler
+    old_int = signal.signal(signal.SIGINT, signal.default_int_handler)
     done = []
-    with sigterm_raises():
-        with pytest.raises(Terminated if exc == "Terminated" else KeyboardInterrupt):
+    try:
+        with sigterm_raises():
+            with pytest.raises(Terminated if exc == "Terminated" else KeyboardInterrupt):
+                with signals_held():
+                    os.kill(os.getpid(), sig)
+                    turns(0.2)  # a handler would have run by now
+                    done.append("the block went on")
+            assert done == ["the block went on"]
+            # the handlers are back: outside the block the signal raises (well before 10 s)
+            with pytest.raises(Terminated if exc == "Terminated" else KeyboardInterrupt):
+                os.kill(os.getpid(), sig)
+                turns(10.0)
+        if sig == signal.SIGINT:  # an ignored SIGINT stays ignored when the block ends
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
             with signals_held():
                 os.kill(os.getpid(), sig)
-                turns(0.2)  # a handler would have run by now
-                done.append("the block went on")
-        assert done == ["the block went on"]
-        # the handlers are back: outside the block the signal raises (well before 10 s)
-        with pytest.raises(Terminated if exc == "Terminated" else KeyboardInterrupt):
-            os.kill(os.getpid(), sig)
-            turns(10.0)
+                turns(0.2)
+            turns(0.2)
+            assert signal.getsignal(signal.SIGINT) == signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGINT, old_int)
 
 
 @pytest.mark.parametrize("where", ["zip entry", "torch.save"])
