@@ -50,6 +50,10 @@ class PlannerPolicy(Policy):
             the first plan (0: the first plan is straight).
         horizon: steps planned and scored ahead (0: to ``t_f``).
         sweep_every: the local search runs every this many steps (at the first step always).
+        replan: drop the plan at every step and plan afresh, as at the first step (greedy
+            flown forward, then ``first_sweeps`` passes): a planner without memory, whose action
+            depends on the present state alone (``benchmarks/probe_bc_inputs.py --teacher
+            replan``); not a config field.
 
     Attribute after :meth:`act`: ``last_scores (B, T)`` each team's planned score (NaN on a
     step without a search).
@@ -60,7 +64,7 @@ class PlannerPolicy(Policy):
 
     def __init__(self, n_turns: int = 5, blocks: Sequence[int] = (8, 4, 2), sweeps: int = 1,
                  first_sweeps: int = 4, init_look: int = 6, horizon: int = 0,
-                 sweep_every: int = 1):
+                 sweep_every: int = 1, replan: bool = False):
         if int(n_turns) != n_turns or n_turns < 3 or n_turns % 2 == 0:
             raise ValueError(f"planner: n_turns must be an odd integer >= 3, got {n_turns}")
         blocks = tuple(int(b) for b in blocks)
@@ -81,6 +85,7 @@ class PlannerPolicy(Policy):
         self.init_look = int(init_look)
         self.horizon = int(horizon)
         self.sweep_every = int(sweep_every)
+        self.replan = bool(replan)
         self._plans: Optional[np.ndarray] = None
         self._tables: dict = {}
         self.last_scores: Optional[np.ndarray] = None
@@ -127,21 +132,23 @@ class PlannerPolicy(Policy):
                    sensor: tuple, levels: np.ndarray, cands: np.ndarray) -> float:
         """Improve copy ``b``'s plans of the team of agents ``idx`` (in place); its score."""
         k = sim.k
+        fresh = k == 0 or self.replan  # planned from nothing, as at the first step
         horizon = self.plan_steps(sim)
-        plans = np.ascontiguousarray(self._plans[b, idx, k:k + horizon])
+        plans = (np.zeros((len(idx), horizon)) if self.replan
+                 else np.ascontiguousarray(self._plans[b, idx, k:k + horizon]))
         pos = np.ascontiguousarray(sim.pos[b, idx])
         heading = np.ascontiguousarray(sim.heading[b, idx])
         qmap = np.ascontiguousarray(sim.log_odds[b, sim.map_of_agent[idx[0]]])
-        if k == 0 and self.init_look > 0:
+        if fresh and self.init_look > 0:
             kern.greedy_rollout(pos, heading, plans, horizon, qmap, rect, *world, cands,
                                 self.init_look, *sensor)
-        if k % self.sweep_every != 0:
+        if not fresh and k % self.sweep_every != 0:
             return np.nan  # no search this step: the plan is flown on
         key = (b, int(idx[0]))
         if key not in self._tables:
             self._tables[key] = kern.value_table(rect)
         score = kern.improve_team_plans(pos, heading, plans, horizon, qmap, rect, *world, levels,
-                                        self.blocks, self.first_sweeps if k == 0 else self.sweeps,
+                                        self.blocks, self.first_sweeps if fresh else self.sweeps,
                                         *sensor, *self._tables[key])
         self._plans[b, idx, k:k + horizon] = plans
         return score

@@ -77,7 +77,7 @@ def main(argv=None) -> int:
     from csc_env.config import load_config
     from csc_env.core.simulation import Simulation
     from csc_env.envs.observation import N_STATE, N_WINDOW_CHANNELS, ObservationBuilder
-    from csc_train.bc.imitation import action_targets
+    from csc_train.bc.imitation import IGNORED, action_targets
     from csc_train.sb3.vec_env import action_to_unit
 
     torch.set_num_threads(1)
@@ -119,10 +119,8 @@ def main(argv=None) -> int:
             if args.prev_action:
                 x = np.concatenate([x, np.eye(n_act, dtype=np.float32)[prev]], axis=-1)
             a_t = action_targets(teacher.act(sim) / umax, space) if label else None
-            if label and H > 1:  # the planner's own plan for steps k..k+H-1 (-100: past t_f)
-                plan = teacher._plans[:, :, k:k + H]
-                y = np.full((B, cfg.n_agents, H), -100, dtype=np.int64)
-                y[:, :, :plan.shape[2]] = action_targets(plan / umax, space).reshape(plan.shape)
+            if label and H > 1:  # the planner's own plan for steps k..k+H-1 (IGNORED past t_f)
+                y = action_targets(teacher.planned_turn_rates(sim, H) / umax, space)
             if student:
                 if H == 1:
                     with torch.no_grad():
@@ -159,7 +157,7 @@ def main(argv=None) -> int:
             total = 0.0
             for idx in torch.randperm(len(Xt), generator=gen).split(batch):
                 loss = torch.nn.functional.cross_entropy(net(Xt[idx]).reshape(-1, n_act),
-                                                         Yt[idx].reshape(-1), ignore_index=-100)
+                                                         Yt[idx].reshape(-1), ignore_index=IGNORED)
                 opt.zero_grad()
                 loss.backward()
                 opt.step()
@@ -196,39 +194,18 @@ def dagger(args, fly, fit, label: str) -> None:
 
 
 def make_teacher(kind: str, cfg, passes=None):
-    """The team planner of ``cfg``, or (``replan``) the same planner planning every step afresh:
-    the plan is dropped, greedy flown forward on the expected map gives a new one and
-    ``first_sweeps`` passes of the local search improve it, so its action is a function of the
-    present state alone (the planner's own action also depends on the plan it kept)."""
-    from csc_baselines import _planner_kernels as kern
+    """The team planner of ``cfg``, or (``replan``) the same planner planning every step afresh
+    (``PlannerPolicy(replan=True)``, with ``passes`` passes of its search, default the config's
+    ``planner_first_sweeps``): its action is a function of the present state alone, where the
+    planner's own also depends on the plan it kept."""
     from csc_baselines.planner import PlannerPolicy
-
-    class ReplanningPlanner(PlannerPolicy):
-        name = "planner-replan"
-
-        def _plan_team(self, sim, b, idx, rect, world, sensor, levels, cands):
-            k, horizon = sim.k, self.plan_steps(sim)
-            plans = np.zeros((len(idx), horizon))
-            pos = np.ascontiguousarray(sim.pos[b, idx])
-            heading = np.ascontiguousarray(sim.heading[b, idx])
-            qmap = np.ascontiguousarray(sim.log_odds[b, sim.map_of_agent[idx[0]]])
-            kern.greedy_rollout(pos, heading, plans, horizon, qmap, rect, *world, cands,
-                                self.init_look, *sensor)
-            key = (b, int(idx[0]))
-            if key not in self._tables:
-                self._tables[key] = kern.value_table(rect)
-            score = kern.improve_team_plans(pos, heading, plans, horizon, qmap, rect, *world,
-                                            levels, self.blocks, self.first_sweeps, *sensor,
-                                            *self._tables[key])
-            self._plans[b, idx, k:k + horizon] = plans
-            return score
 
     p = PlannerPolicy.from_config(cfg)
     if kind == "planner":
         return p
-    return ReplanningPlanner(p.n_turns, tuple(int(b) for b in p.blocks), p.sweeps,
-                             p.first_sweeps if passes is None else int(passes), p.init_look,
-                             p.horizon, p.sweep_every)
+    return PlannerPolicy(p.n_turns, tuple(int(b) for b in p.blocks), p.sweeps,
+                         p.first_sweeps if passes is None else int(passes), p.init_look,
+                         p.horizon, p.sweep_every, replan=True)
 
 
 def fly_teachers(n: int, passes=None) -> int:

@@ -55,10 +55,11 @@ def main(argv=None) -> int:
     from csc_env.core.simulation import Simulation, sensor_key
     from csc_env.envs.observation import ObservationBuilder
     from csc_env.experiment.missions import run_missions
-    from csc_train.bc.imitation import fit_actor
+    from csc_train.bc.imitation import action_targets, fit_actor
     from csc_train.registry import learned_checkpoint
     from csc_train.shipped import shipped_checkpoint
     from csc_train.sb3.policy import SB3Policy
+    from csc_train.sb3.vec_env import action_to_unit
 
     torch.set_num_threads(1)
     cfg = load_config("small")
@@ -66,10 +67,14 @@ def main(argv=None) -> int:
     pol = SB3Policy(model, name="clone")
     env = cfg.env.model_copy(update=pol.observation)
     umax = float(cfg.uav.turn_rate_max_rad_s)
-    n_act = int(model.policy.action_space.n)
-    levels = (-1.0 + 2.0 * np.arange(n_act) / (n_act - 1)) * umax
+    space = model.policy.action_space
+    n_act = int(space.n)
+    levels = action_to_unit(np.arange(n_act), space) * umax  # the head's turn rates
     evals = list(range(10000, 10000 + args.eval_worlds))
     T, N = cfg.mission.n_steps, cfg.n_agents
+    probe = Simulation(cfg, batch=1, record=False)  # the layout's teams
+    members = [m[m >= 0] for m in probe.team_members]
+    n_members = max(len(m) for m in members)
 
     def held_out() -> float:
         res = run_missions(cfg, pol, world_seeds=evals, record_paths=False)
@@ -92,13 +97,11 @@ def main(argv=None) -> int:
     def labels(seed, u_rec):
         """Improved labels (K, N) at the branch steps of one mission."""
         ks = list(range(0, T, args.stride))
-        n_members = max(len(m[m >= 0]) for m in _members(cfg))
         R = args.noise_draws
         nb = len(ks) * n_members * n_act * R  # copies: (branch step, member, rate, draw)
         sim = Simulation(cfg, batch=nb, record=False)
         sim.reset(world_seeds=[seed] * nb, sensor_seeds=[seed] * nb)
         builder = ObservationBuilder(sim, env, speed_max=pol.speed_max)
-        members = [m[m >= 0] for m in sim.team_members]
         kb = np.repeat(ks, n_members * n_act * R)
         mb = np.tile(np.repeat(np.arange(n_members), n_act * R), len(ks))
         ab = np.tile(np.repeat(np.arange(n_act), R), len(ks) * n_members)
@@ -120,12 +123,13 @@ def main(argv=None) -> int:
         phi = sim.team_uncertainty()
         sums = sim._team_sums(phi)  # (nb, teams): each team's uncertainty left on its sub-area
         out = np.empty((len(ks), N))
+        own_index = action_targets(u_rec / umax, space)  # (T, N) the clone's own rates
         for i, k in enumerate(ks):
             for t, team in enumerate(members):
                 for m, agent in enumerate(team):
                     rows = (kb == k) & (mb == m)
                     draws = sums[rows, t].reshape(n_act, R)  # per rate and noise draw
-                    own = int(np.argmin(np.abs(levels - u_rec[k, agent])))
+                    own = int(own_index[k, agent])
                     best = int(np.argmin(draws.mean(1)))
                     d = draws[best] - draws[own]  # paired by the draw
                     clear = R > 1 and d.mean() < -args.margin * d.std(ddof=1) / np.sqrt(R)
@@ -153,19 +157,12 @@ def main(argv=None) -> int:
               f"rollouts, loss {losses[0]:.3f} -> {losses[-1]:.3f}; held-out f2 {held_out():.1f} "
               f"({time.perf_counter() - t0:.0f} s)", flush=True)
     if args.save:
-        from csc_train.sb3.ppo import save_model
         from pathlib import Path
+
+        from csc_train.sb3.ppo import save_model
 
         save_model(model, Path(args.save))
     return 0
-
-
-def _members(cfg):
-    from csc_env.core.simulation import Simulation
-
-    sim = Simulation(cfg, batch=1, record=False)
-    sim.reset(world_seeds=[0], sensor_seeds=[0])
-    return sim.team_members
 
 
 if __name__ == "__main__":

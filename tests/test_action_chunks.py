@@ -161,3 +161,33 @@ def test_chunk_errors(tmp_path):
         load_bc_config("configs/bc_small.yaml", overrides={"chunk": 3, "teacher": "greedy"})
     with pytest.raises(ConfigError, match="chunk"):
         load_bc_config("configs/bc_small.yaml", overrides={"chunk": 0})
+
+
+def test_a_replanning_planner_has_no_memory():
+    # replan=True: the action at step k is a function of the state at k alone, so a planner
+    # that flew the mission and one first asked at step k agree there; the planner that keeps
+    # its plan does not (asked first at step k it has no plan and no greedy start)
+    from csc_baselines.planner import PlannerPolicy
+    from csc_env.core import Simulation
+
+    cfg = load_config("configs/small.yaml", overrides={"mission.duration_s": 12.0})
+    base = PlannerPolicy.from_config(cfg)
+    args = (base.n_turns, tuple(int(b) for b in base.blocks), base.sweeps, base.first_sweeps,
+            base.init_look, base.horizon, base.sweep_every)
+    sim = Simulation(cfg, batch=2, record=False)
+    sim.reset(world_seeds=[3, 4], sensor_seeds=[3, 4])
+    flown, keeping = PlannerPolicy(*args, replan=True), PlannerPolicy(*args)
+    flown.reset(sim, seed=0)
+    keeping.reset(sim, seed=0)
+    differs = False
+    while not sim.done:
+        u, kept = flown.act(sim), keeping.act(sim)
+        if sim.k in (4, 9):
+            late = PlannerPolicy(*args, replan=True)
+            late.reset(sim, seed=0)
+            np.testing.assert_array_equal(late.act(sim), u)
+            late_keeping = PlannerPolicy(*args)
+            late_keeping.reset(sim, seed=0)
+            differs |= not np.array_equal(late_keeping.act(sim), kept)
+        sim.step(u)
+    assert differs

@@ -12,7 +12,7 @@ from csc_env.config import ConfigError, FrozenModel, format_validation_error, lo
 from csc_env.policy import make_policy
 from csc_train.config import HeldOutWorlds, config_tree, load_train_config
 
-__all__ = ["BCConfig", "BCEval", "load_bc_config"]
+__all__ = ["BCConfig", "BCEval", "load_bc_config", "check_chunk_teacher"]
 
 
 class BCEval(HeldOutWorlds):
@@ -72,6 +72,14 @@ class BCConfig(FrozenModel):
         return str(here) if here.is_file() else p
 
 
+def check_chunk_teacher(chunk: int, teacher, spec: str, field: str) -> None:
+    """A one-line :class:`ConfigError` (``field: ...``) if ``chunk > 1`` and ``teacher`` (the
+    policy of spec ``spec``) keeps no plan (``planned_turn_rates``) to label action chunks with."""
+    if chunk > 1 and not hasattr(teacher, "planned_turn_rates"):
+        raise ConfigError(f"{field}: {chunk} needs a teacher that keeps a plan (planner); "
+                          f"{spec!r} gives its next action only")
+
+
 def load_bc_config(source: "str | Path | Mapping[str, Any]",
                    overrides: Optional[Mapping[str, Any]] = None) -> BCConfig:
     """Load and validate a behaviour-cloning config (YAML path or mapping), then the configs it
@@ -103,9 +111,7 @@ def load_bc_config(source: "str | Path | Mapping[str, Any]",
                               if bc.data_configs else tc.load_env_config())
     except ConfigError as exc:
         raise ConfigError(f"bc config: teacher: {exc}") from None
-    if bc.chunk > 1 and not hasattr(teacher, "planned_turn_rates"):
-        raise ConfigError(f"bc config: chunk: {bc.chunk} needs a teacher that keeps a plan "
-                          f"(planner); {bc.teacher!r} gives its next action only")
+    check_chunk_teacher(bc.chunk, teacher, bc.teacher, "bc config: chunk")
     if bc.eval.config is not None:
         load_config(bc.path(bc.eval.config))
     return bc

@@ -53,7 +53,7 @@ from csc_env.policy import make_policy
 from csc_env.runs.files import atomic_write, write_json, write_text
 from csc_env.runs.folders import RunFolder
 from csc_env.runs.procs import sigterm_raises
-from csc_train.bc.config import BCConfig
+from csc_train.bc.config import BCConfig, check_chunk_teacher
 from csc_train.config import TrainConfig, load_train_config
 from csc_train.sb3.policy import SB3Policy, observation_record
 
@@ -313,9 +313,7 @@ def train_bc(args: BCArgs):
         f2_flown = []
         for cfg, kf in zip(data_cfgs, keep):
             teacher = make_policy(args.teacher, cfg)
-            if args.chunk > 1 and not hasattr(teacher, "planned_turn_rates"):
-                raise ConfigError(f"bc.chunk: {args.chunk} needs a teacher that keeps a plan "
-                                  f"(planner); {args.teacher!r} gives its next action only")
+            check_chunk_teacher(int(args.chunk), teacher, args.teacher, "bc.chunk")
             for start in range(0, n_eps, args.copies):
                 seeds = [episode_seeds(args.seed, episode + e) for e in
                          range(min(args.copies, n_eps - start))]
