@@ -7,6 +7,9 @@ folder's ``evaluations.csv`` is read as ``csc train`` writes it:
   data flown so far), ``wall_time_s`` (training time without the evaluations), ``eval_f2_mean``;
 * ``--algo ppo`` (train/ppo.py): one row per evaluation, ``timesteps``, ``wall_time_s``,
   ``f2_mean``;
+* ``--algo es`` (train/es/search.py): one row per evaluation of the centre, ``agent_steps``
+  (of every member's missions flown so far), ``wall_time_s`` (without the evaluations),
+  ``eval_f2_mean``;
 * ``--algo mappo|ippo|...`` (BenchMARL, train/benchmarl_eval.py): one row per BenchMARL
   evaluation, ``agent_steps`` (frames x UAVs), ``wall_time_s`` (without the held-out
   evaluations), ``eval_f2_mean``; the csv is in BenchMARL's experiment folder, so FOLDER may be

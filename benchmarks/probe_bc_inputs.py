@@ -26,7 +26,7 @@ the student flies the held-out worlds 10000..10015. Training worlds are ``>= 2**
     python benchmarks/probe_bc_inputs.py --agreement         # the planner's repeats, the clone's agreement
 
 ``--agreement`` trains nothing: the planner flies worlds 5000..5015 and the script prints how
-often its action repeats its last one and how often the shipped ``learned_small`` clone (its
+often its action repeats its last one and how often the shipped clone ``bc_small`` (its
 deterministic action on the same observation) agrees with it, at the planner's repeats and
 switches. The probes take about 8 to 15 minutes on one core (the planner's labels are most of it).
 """
@@ -234,7 +234,7 @@ def agreement() -> int:
     from csc_train.bc.imitation import action_targets
 
     cfg = load_config("small")
-    clone = make_policy("learned", cfg)  # the shipped learned_small (an SB3Policy)
+    clone = make_policy("ppo:bc_small", cfg)  # the shipped clone of the planner (an SB3Policy)
     seeds = list(range(5000, 5016))
     sim = Simulation(cfg, batch=len(seeds), record=False)
     sim.reset(world_seeds=seeds, sensor_seeds=seeds)

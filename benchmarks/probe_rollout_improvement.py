@@ -1,7 +1,7 @@
 """Probe: can rollouts of the clone itself improve it past its teacher on small (policy iteration)?
 
 One round of rollout policy improvement (Bertsekas' rollout; approximate policy iteration,
-Lagoudakis & Parr 2003) of the shipped ``learned`` clone on ``configs/small.yaml``:
+Lagoudakis & Parr 2003) of the shipped clone ``bc_small`` on ``configs/small.yaml``:
 
 1. the clone flies ``--missions`` training missions (worlds ``>= 2**31``), recording its actions;
 2. at every ``--stride``-th step ``k`` of a mission and for each member ``m`` of the teams, 5
@@ -56,14 +56,13 @@ def main(argv=None) -> int:
     from csc_env.envs.observation import ObservationBuilder
     from csc_env.experiment.missions import run_missions
     from csc_train.bc.imitation import action_targets, fit_actor
-    from csc_train.registry import learned_checkpoint
     from csc_train.shipped import shipped_checkpoint
     from csc_train.sb3.policy import SB3Policy
     from csc_train.sb3.vec_env import action_to_unit
 
     torch.set_num_threads(1)
     cfg = load_config("small")
-    model = PPO.load(str(shipped_checkpoint(learned_checkpoint(cfg))), device="cpu")
+    model = PPO.load(str(shipped_checkpoint("bc_small")), device="cpu")
     pol = SB3Policy(model, name="clone")
     env = cfg.env.model_copy(update=pol.observation)
     umax = float(cfg.uav.turn_rate_max_rad_s)

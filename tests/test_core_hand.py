@@ -235,6 +235,8 @@ def test_metrics_by_hand_on_a_4x4_world():
     assert m.false_belief == 1     # cell (2, 1) too, without a target
     np.testing.assert_allclose(m.first_detection_s, [3.0, np.nan, 5.0])
     assert m.f1 == 4 and m.feasible == (m.g1 <= 0)  # g2 < 0; g1 is 0 up to rounding
+    # every copy's q_Si at once (what evolution strategies score a population by)
+    np.testing.assert_allclose(sim.removed(), [[1 / 6, 0, 1 / 9, 2 / 9]], rtol=1e-12, atol=1e-15)
 
 
 # ----------------------------------------------------------------------------- f2 = returns
@@ -277,6 +279,7 @@ def test_f2_equals_sum_of_team_returns(segregated):
     for b in range(2):
         m = sim.metrics(b)
         assert m.f2 > 0.05
+        np.testing.assert_allclose(sim.removed()[b], m.q, rtol=1e-12)
         for t in range(sim.n_teams):
             members = np.flatnonzero(team == t)
             np.testing.assert_allclose(ret[b, members], m.q[t], rtol=1e-9)

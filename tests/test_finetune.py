@@ -1,6 +1,6 @@
 """PPO fine-tuning of a behaviour clone (train/finetune.py), end to end on tiny budgets.
 
-The clone is the shipped ``learned_small`` (discrete 5 turn rates, 21 x 21 window); the runs fly
+The clone is the shipped ``bc_small`` (discrete 5 turn rates, 21 x 21 window); the runs fly
 ``configs/small.yaml`` cut to 10-step missions, one copy, one mission a rollout (80 agent-steps).
 """
 
@@ -20,7 +20,7 @@ from csc_train.config import load_train_config
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = str(ROOT / "configs" / "small.yaml")
-CLONE = str(shipped_checkpoint("learned_small"))
+CLONE = str(shipped_checkpoint("bc_small"))
 ROLLOUT = 80  # 1 copy x 8 UAVs x 10 steps
 
 

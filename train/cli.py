@@ -110,17 +110,87 @@ def _train_bc(args) -> int:
     return 0
 
 
+def _resumed_algo(run: str) -> "str | None":
+    """``es`` if the run folder ``run`` holds an ES run's config.yaml (so ``--resume`` alone
+    picks the trainer), else None."""
+    saved = Path(run) / "config.yaml"
+    try:
+        tree = read_yaml_file(saved, "run config") if saved.is_file() else None
+    except ConfigError:
+        return None
+    return "es" if isinstance(tree, dict) and set(tree) == {"es"} else None
+
+
+def _train_es(args) -> int:
+    """``--algo es``: evolution strategies on f2 from a checkpoint (train/es), one run folder;
+    ``--resume RUN`` continues it from its ``state.pt`` with its own ``config.yaml``."""
+    from csc_train.es.config import load_es_config  # the back end's module when its command runs
+
+    other = [f for f, v in (("--total-steps", args.total_steps), ("--adapter", args.adapter),
+                            ("--max-iters", args.max_iters), ("--address", args.address))
+             if v is not None]
+    if other:
+        raise ConfigError(f"{', '.join(other)} do not apply to --algo es; use --config, --seed, "
+                          "--set, --name, --runs-dir, --out, --resume")
+    require_rl("csc train --algo es")
+    over = parse_overrides(args.set) or {}
+    if args.seed is not None:
+        check_range("--seed", args.seed, 0, 2 ** 32 - 1)
+        over["seed"] = int(args.seed)
+    if args.resume is not None:
+        changed = sorted(set(over) - {"iterations"})
+        if args.config is not None or changed:
+            what = f"--config {args.config}" if args.config is not None else ", ".join(changed)
+            raise ConfigError(f"--resume continues a run with its own saved config.yaml; {what} "
+                              "cannot change it (only --set iterations=N, to run longer; start a "
+                              "new run instead)")
+        run = Path(args.resume)
+        saved = run / "config.yaml"
+        if not saved.is_file():
+            raise ConfigError(f"--resume {run}: no config.yaml there (not an es run folder)")
+        tree = read_yaml_file(saved, "es run config")
+        if not isinstance(tree, dict) or not isinstance(tree.get("es"), dict):
+            raise ConfigError(f"{saved}: not an es run config (no es: section)")
+        es = load_es_config(tree["es"], overrides=over)
+    else:
+        if args.config is None:
+            args.config = DEFAULT_CONFIGS["es"]
+        es = load_es_config(args.config, overrides=over)
+        if args.name is not None:
+            from csc_train.sb3.ppo import check_run_name  # torch: only for an es run
+
+            check_run_name(args.name)
+        if args.out is not None:
+            check_out(args.out)
+            run = Path(args.out)
+        else:
+            check_out(args.runs_dir, "--runs-dir")
+            run = Path(args.runs_dir) / (args.name or f"es_{Path(args.config).stem}_s{es.seed}")
+    from csc_train.es.search import train_es_run  # torch: only for an es run
+
+    model = train_es_run(es, run, progress=not args.quiet, resume=args.resume is not None,
+                         log=lambda s: print(s, file=sys.stderr))
+    print(f"csc train: evolution strategies from {es.init}, {es.iterations} iterations; run "
+          f"folder {run} (final.zip, best.zip, evaluations.csv, state.pt); policy spec "
+          f"ppo:{model.csc_run_dir / 'final.zip'}")
+    return 0
+
+
 def _train(args) -> int:
     named = _config_algo(args.config) if args.config is not None else None
     if named is not None and named not in ALGOS:
         raise ConfigError(f"{args.config}: algo: unknown {named!r}; choose from {', '.join(ALGOS)}")
     if args.algo is not None and named is not None and named != args.algo:
         raise ConfigError(f"--algo {args.algo} contradicts {args.config}, which names algo: {named}")
+    if named is None and args.config is None and args.resume is not None:
+        named = _resumed_algo(args.resume)
     algo = args.algo or named or "ppo"
     if algo == "bc":
         if args.config is None:
             args.config = DEFAULT_CONFIGS[algo]
         return _train_bc(args)
+    if algo == "es":
+        return _train_es(args)
     if algo != "ppo":
         if args.config is None:  # each backend's own default run config
             args.config = DEFAULT_CONFIGS[algo]

@@ -313,13 +313,13 @@ class Args:
 
 
 #: ``csc train --algo`` values: SB3's PPO, BenchMARL's algorithms, RLlib's multi-agent PPO,
-#: behaviour cloning of a scripted teacher (train/imitation.py)
+#: behaviour cloning of a scripted teacher (train/bc), evolution strategies on f2 (train/es)
 BENCHMARL_ALGOS = ("mappo", "ippo", "maddpg", "iddpg", "masac", "isac", "qmix", "vdn", "iql")
-ALGOS = ("ppo",) + BENCHMARL_ALGOS + ("rllib-ppo", "bc")
+ALGOS = ("ppo",) + BENCHMARL_ALGOS + ("rllib-ppo", "bc", "es")
 
 #: each backend's default run config
 DEFAULT_CONFIGS = {"ppo": "configs/ppo_small.yaml", "rllib-ppo": "configs/rllib_small.yaml",
-                   "bc": "configs/bc_small.yaml",
+                   "bc": "configs/bc_small.yaml", "es": "configs/es_small.yaml",
                    **{a: "configs/benchmarl_small.yaml" for a in BENCHMARL_ALGOS}}
 
 
@@ -331,7 +331,8 @@ class BackendArgs:
         "choices": ALGOS,
         "help": "ppo: SB3 parameter sharing; mappo, ippo, ...: BenchMARL (configs/benchmarl_*.yaml); "
                 "rllib-ppo: RLlib on Ray (configs/rllib_*.yaml); bc: behaviour cloning + DAgger "
-                "(configs/bc_*.yaml). Default: the config's top-level algo key, else ppo"})
+                "(configs/bc_*.yaml); es: evolution strategies on f2 from a checkpoint "
+                "(configs/es_*.yaml). Default: the config's top-level algo key, else ppo"})
     max_iters: Optional[int] = field(default=None, metadata={
         "help": "BenchMARL / RLlib training iterations (default: the YAML's)"})
     address: Optional[str] = field(default=None, metadata={

@@ -446,6 +446,14 @@ class Simulation:
         return ((pos >= self._own_lo) & (pos <= self._own_hi)).all(axis=-1)
 
     # ------------------------------------------------------------------ metrics
+    def removed(self) -> np.ndarray:
+        """``(B, T)`` each team's ``q_Si`` at the current step, every copy at once: the fraction
+        of the region's initial uncertainty its team removed from its sub-area. Summed over the
+        teams it is the copy's ``f2`` (:meth:`metrics`)."""
+        sums = self._team_sums(self.team_uncertainty())
+        ratio = sums / self.team_phi_sum0
+        return (1.0 - ratio) * self.team_phi_sum0 / self.region_phi_sum0[:, None]
+
     def metrics(self, b: int = 0) -> MissionMetrics:
         """The paper's metrics of copy ``b`` at the current step (normally ``t_f``)."""
         cfg = self.cfg

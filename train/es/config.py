@@ -1,0 +1,115 @@
+"""The evolution-strategies run config (``configs/es_small.yaml``, ``csc train --config ...``): its
+schema and loader, which need no torch, so an ``es_*.yaml`` validates with the base install."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Dict, Literal, Mapping, Optional
+
+from pydantic import Field, ValidationError, model_validator
+
+from csc_env.config import ConfigError, CSCConfig, Float, FrozenModel, Int, format_validation_error, load_config
+from csc_train.config import HeldOutWorlds, config_tree
+from csc_train.shipped import resolve_checkpoint
+
+__all__ = ["ESConfig", "ESEval", "load_es_config", "MAX_COPIES"]
+
+#: most missions one iteration flies as one batch (``2 * pairs * worlds``)
+MAX_COPIES = 16384
+
+
+class ESEval(HeldOutWorlds):
+    """The centre's evaluation every ``every`` iterations (the learning curve and ``best.zip``), on
+    held-out worlds ``first_world_seed .. first_world_seed + worlds - 1``."""
+
+    worlds: Int = Field(16, ge=0, le=10_000, description="0: no evaluation")
+    every: Int = Field(10, ge=1, le=1_000_000, description="iterations between evaluations")
+
+
+class ESConfig(FrozenModel):
+    """An evolution-strategies run (``configs/es_small.yaml``): OpenAI-ES on the actor of a PPO
+    checkpoint, the fitness of a member its mean f2 over the iteration's worlds.
+
+    Paths (``init``, ``env_config``) are relative to the YAML file or name a shipped checkpoint /
+    config preset.
+    """
+
+    algo: Literal["es"] = Field("es", description="names the trainer: csc train --config alone")
+    init: str = Field(..., description="the starting policy: a PPO zip (a path, or a shipped "
+                                       "checkpoint by name, e.g. bc_small)")
+    env_config: str = Field("small", description="env config flown (path or preset)")
+    env_overrides: Dict[str, Any] = Field(default_factory=dict)
+    iterations: Int = Field(400, ge=1, le=10_000_000)
+    pairs: Int = Field(16, ge=1, le=4096, description="antithetic pairs of members per iteration")
+    worlds: Int = Field(8, ge=1, le=4096, description="training worlds per iteration, flown by "
+                                                      "every member (common random numbers)")
+    sigma: Float = Field(0.01, gt=0, le=10, description="perturbation scale in parameter space")
+    learning_rate: Float = Field(1e-3, gt=0, le=1, description="Adam step size")
+    layers: Literal["all", "head"] = Field("all", description="all: every actor weight; head: the "
+                                                              "last two layers only")
+    seed: Int = Field(0, ge=0, le=2 ** 32 - 1, description="training worlds and perturbations")
+    torch_threads: Int = Field(1, ge=1, le=64)
+    eval: ESEval = Field(default_factory=ESEval)
+    source_dir: str = Field(".", description="directory the paths are relative to (set by the "
+                                             "loader)")
+
+    @model_validator(mode="after")
+    def _copies(self) -> "ESConfig":
+        if 2 * self.pairs * self.worlds > MAX_COPIES:
+            raise ValueError(f"pairs x 2 x worlds = {2 * self.pairs * self.worlds} missions per "
+                             f"iteration exceeds {MAX_COPIES} (one batch of the core)")
+        return self
+
+    def path(self, p: str) -> str:
+        """``p`` relative to the YAML file when that file exists, else as given (a preset)."""
+        q = Path(p)
+        if q.is_absolute():
+            return str(q)
+        here = Path(self.source_dir) / q
+        return str(here) if here.is_file() else p
+
+    def init_path(self) -> Path:
+        """The starting checkpoint's file (``init`` as a path, else a shipped one by name)."""
+        return resolve_checkpoint(self.path(self.init))
+
+    def load_env_config(self) -> CSCConfig:
+        """The env config flown, with ``env_overrides`` (dotted keys, or nested sections as
+        ``--set env_overrides.mission.duration_s=10`` gives them)."""
+        try:
+            return load_config(self.path(self.env_config), overrides=_dotted(self.env_overrides))
+        except ConfigError as exc:
+            raise ConfigError(f"es config: env_config: {exc}") from None
+
+
+def _dotted(tree: Mapping[str, Any], prefix: str = "") -> dict:
+    """``{"mission": {"duration_s": 10}}`` -> ``{"mission.duration_s": 10}`` (a leaf override
+    each, so a nested section does not replace the config's whole section)."""
+    out = {}
+    for key, value in tree.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping) and value:
+            out.update(_dotted(value, name + "."))
+        else:
+            out[name] = value
+    return out
+
+
+def load_es_config(source: "str | Path | Mapping[str, Any]",
+                   overrides: Optional[Mapping[str, Any]] = None) -> ESConfig:
+    """Load and validate an evolution-strategies config (YAML path or mapping) and the env config
+    it names; the starting checkpoint must exist (its contents are checked when the run loads it).
+
+    Raises:
+        ConfigError: unknown key, bad value (naming the field), a missing starting checkpoint or
+            an invalid env config.
+    """
+    tree = config_tree(source, overrides, "es config")
+    try:
+        es = ESConfig.model_validate(tree)
+    except ValidationError as err:
+        raise ConfigError(format_validation_error(err, ESConfig, "es config")) from None
+    es.load_env_config()
+    if not es.init_path().is_file():
+        raise ConfigError(f"es config: init: no checkpoint {es.init!r} (neither a file nor a "
+                          "shipped checkpoint name)")
+    return es
