@@ -68,6 +68,12 @@ def test_es_with_adam_finds_the_maximum_of_a_known_function():
     assert float((theta - c).abs().max()) < 0.05
 
 
+def test_a_linear_schedule_ends_at_one_step_of_its_decay():
+    es = _tiny(iterations=4, learning_rate=0.002, lr_schedule="linear")
+    assert [es.lr_at(i) for i in (1, 2, 3, 4)] == pytest.approx([0.002, 0.0015, 0.001, 0.0005])
+    assert _tiny(iterations=4, learning_rate=0.002).lr_at(4) == 0.002
+
+
 def _clone():
     return PPO.load(str(shipped_checkpoint("bc_small")), device="cpu")
 
@@ -208,6 +214,7 @@ def test_a_resume_may_run_longer_and_nothing_else(tmp_path):
     ({"sigmaa": 0.1}, "sigmaa"),
     ({"pairs": 0}, "pairs"),
     ({"layers": "body"}, "layers"),
+    ({"lr_schedule": "cosine"}, "lr_schedule"),
     ({"pairs": 4096, "worlds": 4}, "16384"),
     ({"init": "no_such_checkpoint"}, "init"),
     ({"env_overrides": {"uav.speed": -1}}, "env_config"),

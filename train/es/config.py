@@ -45,6 +45,9 @@ class ESConfig(FrozenModel):
                                                       "every member (common random numbers)")
     sigma: Float = Field(0.01, gt=0, le=10, description="perturbation scale in parameter space")
     learning_rate: Float = Field(1e-3, gt=0, le=1, description="Adam step size")
+    lr_schedule: Literal["constant", "linear"] = Field(
+        "constant", description="linear: learning_rate * (1 - (i - 1) / iterations) at iteration "
+                                "i, down to learning_rate / iterations at the last")
     layers: Literal["all", "head"] = Field("all", description="all: every actor weight; head: the "
                                                               "last two layers only")
     seed: Int = Field(0, ge=0, le=2 ** 32 - 1, description="training worlds and perturbations")
@@ -67,6 +70,12 @@ class ESConfig(FrozenModel):
             return str(q)
         here = Path(self.source_dir) / q
         return str(here) if here.is_file() else p
+
+    def lr_at(self, iteration: int) -> float:
+        """Adam's step size at ``iteration`` (1-based)."""
+        if self.lr_schedule == "constant":
+            return float(self.learning_rate)
+        return float(self.learning_rate) * max(0.0, 1.0 - (iteration - 1) / self.iterations)
 
     def init_path(self) -> Path:
         """The starting checkpoint's file (``init`` as a path, else a shipped one by name)."""

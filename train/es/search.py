@@ -317,6 +317,7 @@ def _train_es_in(es: ESConfig, run: Path, progress: bool, resume: bool, log):
         members = torch.cat([theta + es.sigma * eps, theta - es.sigma * eps])
         f = fly_population(cfg, observation, actor, members, [w for w, _ in pairs],
                            [s for _, s in pairs]).mean(1)
+        opt.lr = es.lr_at(it)
         step = opt.step(es_gradient(f[:es.pairs], f[es.pairs:], eps, es.sigma))
         theta = theta + step
         f_mean, step_norm = float(f.mean()), float(step.norm())
