@@ -31,10 +31,12 @@ def test_there_are_configs():
 @pytest.mark.parametrize("path", CONFIGS, ids=[Path(p).name for p in CONFIGS])
 def test_every_shipped_config_loads(path):
     # configs/benchmarl_*.yaml and rllib_*.yaml are MARL training runs (train/benchmarl_run.py,
-    # train/rllib_run.py), bc_*.yaml behaviour-cloning runs (train/imitation.py)
+    # train/rllib_run.py), bc_*.yaml behaviour-cloning runs (train/imitation.py), es_*.yaml
+    # evolution-strategies runs (train/es)
     for prefix, module, name in (("benchmarl_", "csc_train.marl.benchmarl_run", "load_benchmarl_config"),
                                  ("rllib_", "csc_train.rllib.rllib_run", "load_rllib_config"),
-                                 ("bc_", "csc_train.bc.config", "load_bc_config")):
+                                 ("bc_", "csc_train.bc.config", "load_bc_config"),
+                                 ("es_", "csc_train.es.config", "load_es_config")):
         if Path(path).name.startswith(prefix):
             getattr(importlib.import_module(module), name)(path)
             return
