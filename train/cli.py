@@ -74,16 +74,34 @@ def _config_algo(source: str) -> "str | None":
     return tree.get("algo") if isinstance(tree, dict) else None
 
 
+def _refuse_flags(args, algo: str, flags, use: str) -> None:
+    """One line naming the given ``flags`` set on the command line, which ``--algo algo`` does
+    not take (``use``: the flags it does)."""
+    given = [f for f in flags if getattr(args, f[2:].replace("-", "_")) is not None]
+    if given:
+        raise ConfigError(f"{', '.join(given)} do not apply to --algo {algo}; use {use}")
+
+
+def _new_run_folder(args, default_name: str) -> Path:
+    """The folder of a new bc / es run: ``--out``, else ``RUNS_DIR/NAME`` (``--name``, else
+    ``default_name``); the name and the folder are checked before any work."""
+    if args.name is not None:
+        from csc_train.sb3.ppo import check_run_name  # torch: only for a training run
+
+        check_run_name(args.name)
+    if args.out is not None:
+        check_out(args.out)
+        return Path(args.out)
+    check_out(args.runs_dir, "--runs-dir")
+    return Path(args.runs_dir) / (args.name or default_name)
+
+
 def _train_bc(args) -> int:
     """``--algo bc``: behaviour cloning + DAgger (train/imitation.py), one run folder."""
     from csc_train.bc.config import load_bc_config  # the back end's module when its command runs
 
-    other = [f for f, v in (("--total-steps", args.total_steps), ("--resume", args.resume),
-                            ("--adapter", args.adapter), ("--max-iters", args.max_iters),
-                            ("--address", args.address)) if v is not None]
-    if other:
-        raise ConfigError(f"{', '.join(other)} do not apply to --algo bc; use --config, --seed, "
-                          "--set, --name, --runs-dir, --out")
+    _refuse_flags(args, "bc", ("--total-steps", "--resume", "--adapter", "--max-iters", "--address"),
+                  "--config, --seed, --set, --name, --runs-dir, --out")
 
     require_rl("csc train --algo bc")
     from csc_train.bc.imitation import train_bc_run  # torch: only for a bc run
@@ -93,16 +111,7 @@ def _train_bc(args) -> int:
         check_range("--seed", args.seed, 0)
         over["seed"] = int(args.seed)
     bc = load_bc_config(args.config, overrides=over)
-    if args.name is not None:
-        from csc_train.sb3.ppo import check_run_name  # torch: only for a bc run
-
-        check_run_name(args.name)
-    if args.out is not None:
-        check_out(args.out)
-        run = Path(args.out)
-    else:
-        check_out(args.runs_dir, "--runs-dir")
-        run = Path(args.runs_dir) / (args.name or f"bc_{Path(args.config).stem}_s{bc.seed}")
+    run = _new_run_folder(args, f"bc_{Path(args.config).stem}_s{bc.seed}")
     model = train_bc_run(bc, run, progress=not args.quiet)
     print(f"csc train: behaviour cloning of {bc.teacher}, {bc.dagger_rounds} DAgger rounds; run "
           f"folder {run} (final.zip, final.json, evaluations.csv); policy spec "
@@ -126,12 +135,8 @@ def _train_es(args) -> int:
     ``--resume RUN`` continues it from its ``state.pt`` with its own ``config.yaml``."""
     from csc_train.es.config import load_es_config  # the back end's module when its command runs
 
-    other = [f for f, v in (("--total-steps", args.total_steps), ("--adapter", args.adapter),
-                            ("--max-iters", args.max_iters), ("--address", args.address))
-             if v is not None]
-    if other:
-        raise ConfigError(f"{', '.join(other)} do not apply to --algo es; use --config, --seed, "
-                          "--set, --name, --runs-dir, --out, --resume")
+    _refuse_flags(args, "es", ("--total-steps", "--adapter", "--max-iters", "--address"),
+                  "--config, --seed, --set, --name, --runs-dir, --out, --resume")
     require_rl("csc train --algo es")
     over = parse_overrides(args.set) or {}
     if args.seed is not None:
@@ -156,16 +161,7 @@ def _train_es(args) -> int:
         if args.config is None:
             args.config = DEFAULT_CONFIGS["es"]
         es = load_es_config(args.config, overrides=over)
-        if args.name is not None:
-            from csc_train.sb3.ppo import check_run_name  # torch: only for an es run
-
-            check_run_name(args.name)
-        if args.out is not None:
-            check_out(args.out)
-            run = Path(args.out)
-        else:
-            check_out(args.runs_dir, "--runs-dir")
-            run = Path(args.runs_dir) / (args.name or f"es_{Path(args.config).stem}_s{es.seed}")
+        run = _new_run_folder(args, f"es_{Path(args.config).stem}_s{es.seed}")
     from csc_train.es.search import train_es_run  # torch: only for an es run
 
     model = train_es_run(es, run, progress=not args.quiet, resume=args.resume is not None,

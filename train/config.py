@@ -31,7 +31,7 @@ from csc_env.config.presets import resolve_config
 from csc_env.core.simulation import STREAM_SEED_FLOOR
 from csc_train.shipped import resolve_checkpoint
 
-__all__ = ["PPOHyper", "EvalSettings", "FinetuneSettings", "CurriculumStage", "TrainConfig",
+__all__ = ["PPOHyper", "EvalSettings", "RunConfigFile", "FinetuneSettings", "CurriculumStage", "TrainConfig",
            "load_train_config", "Args"]
 
 
@@ -87,6 +87,22 @@ class HeldOutWorlds(FrozenModel):
     @property
     def world_seeds(self) -> List[int]:
         return list(range(self.first_world_seed, self.first_world_seed + self.worlds))
+
+
+class RunConfigFile(FrozenModel):
+    """A run config whose paths are relative to its YAML file (``source_dir``, set by the loader)
+    or name a shipped preset / checkpoint: the bc and es configs."""
+
+    source_dir: str = Field(".", description="directory the paths are relative to (set by the "
+                                             "loader)")
+
+    def path(self, p: str) -> str:
+        """``p`` relative to the YAML file when that file exists, else as given (a preset)."""
+        q = Path(p)
+        if q.is_absolute():
+            return str(q)
+        here = Path(self.source_dir) / q
+        return str(here) if here.is_file() else p
 
 
 class EvalSettings(HeldOutWorlds):

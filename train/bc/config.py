@@ -8,9 +8,9 @@ from typing import Any, Dict, List, Literal, Mapping, Optional
 
 from pydantic import Field, ValidationError, model_validator
 
-from csc_env.config import ConfigError, FrozenModel, format_validation_error, load_config
+from csc_env.config import ConfigError, format_validation_error, load_config
 from csc_env.policy import make_policy
-from csc_train.config import HeldOutWorlds, config_tree, load_train_config
+from csc_train.config import HeldOutWorlds, RunConfigFile, config_tree, load_train_config
 
 __all__ = ["BCConfig", "BCEval", "load_bc_config", "check_chunk_teacher"]
 
@@ -23,7 +23,7 @@ class BCEval(HeldOutWorlds):
                                                     "config), relative to the YAML file")
 
 
-class BCConfig(FrozenModel):
+class BCConfig(RunConfigFile):
     """A behaviour-cloning run (``configs/bc_small.yaml``): the fields of :class:`BCArgs`.
 
     Paths (``train_config``, ``data_configs``, ``eval.config``) are relative to the YAML file or
@@ -51,8 +51,6 @@ class BCConfig(FrozenModel):
                        "of its predictions (1: its next action only); > 1 needs discrete actions "
                        "and a teacher that keeps a plan (planner)")
     eval: BCEval = Field(default_factory=BCEval)
-    source_dir: str = Field(".", description="directory the paths are relative to (set by the "
-                                             "loader)")
 
     @model_validator(mode="after")
     def _keep(self) -> "BCConfig":
@@ -63,13 +61,6 @@ class BCConfig(FrozenModel):
                              f"({n}), got {self.keep_fraction}")
         return self
 
-    def path(self, p: str) -> str:
-        """``p`` relative to the YAML file when that file exists, else as given (a preset)."""
-        q = Path(p)
-        if q.is_absolute():
-            return str(q)
-        here = Path(self.source_dir) / q
-        return str(here) if here.is_file() else p
 
 
 def check_chunk_teacher(chunk: int, teacher, spec: str, field: str) -> None:

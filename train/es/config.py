@@ -8,8 +8,8 @@ from typing import Any, Dict, Literal, Mapping, Optional
 
 from pydantic import Field, ValidationError, model_validator
 
-from csc_env.config import ConfigError, CSCConfig, Float, FrozenModel, Int, format_validation_error, load_config
-from csc_train.config import HeldOutWorlds, config_tree
+from csc_env.config import ConfigError, CSCConfig, Float, Int, format_validation_error, load_config
+from csc_train.config import HeldOutWorlds, RunConfigFile, config_tree
 from csc_train.shipped import resolve_checkpoint
 
 __all__ = ["ESConfig", "ESEval", "load_es_config", "MAX_COPIES"]
@@ -26,7 +26,7 @@ class ESEval(HeldOutWorlds):
     every: Int = Field(10, ge=1, le=1_000_000, description="iterations between evaluations")
 
 
-class ESConfig(FrozenModel):
+class ESConfig(RunConfigFile):
     """An evolution-strategies run (``configs/es_small.yaml``): OpenAI-ES on the actor of a PPO
     checkpoint, the fitness of a member its mean f2 over the iteration's worlds.
 
@@ -53,8 +53,6 @@ class ESConfig(FrozenModel):
     seed: Int = Field(0, ge=0, le=2 ** 32 - 1, description="training worlds and perturbations")
     torch_threads: Int = Field(1, ge=1, le=64)
     eval: ESEval = Field(default_factory=ESEval)
-    source_dir: str = Field(".", description="directory the paths are relative to (set by the "
-                                             "loader)")
 
     @model_validator(mode="after")
     def _copies(self) -> "ESConfig":
@@ -62,14 +60,6 @@ class ESConfig(FrozenModel):
             raise ValueError(f"pairs x 2 x worlds = {2 * self.pairs * self.worlds} missions per "
                              f"iteration exceeds {MAX_COPIES} (one batch of the core)")
         return self
-
-    def path(self, p: str) -> str:
-        """``p`` relative to the YAML file when that file exists, else as given (a preset)."""
-        q = Path(p)
-        if q.is_absolute():
-            return str(q)
-        here = Path(self.source_dir) / q
-        return str(here) if here.is_file() else p
 
     def lr_at(self, iteration: int) -> float:
         """Adam's step size at ``iteration`` (1-based)."""
