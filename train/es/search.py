@@ -37,7 +37,7 @@ from gymnasium import spaces
 from tqdm.auto import tqdm
 
 from csc_env.config import ConfigError
-from csc_env.core import Simulation, episode_seeds
+from csc_env.core import Simulation, episode_seeds, make_world
 from csc_env.envs.observation import ObservationBuilder
 from csc_env.experiment.runner import csv_text
 from csc_env.runs.files import atomic_write, write_json, write_text
@@ -185,8 +185,9 @@ def fly_population(cfg, observation, actor: PopulationActor, flat: torch.Tensor,
     missions one batch of the core; ``observation`` is the policy's
     :meth:`SB3Policy.observation_settings` for ``cfg``."""
     P, M = flat.shape[0], len(world_seeds)
+    worlds = [make_world(cfg, w) for w in world_seeds]  # made once, flown by every member
     sim = Simulation(cfg, batch=P * M, record=False)
-    sim.reset(world_seeds=list(world_seeds) * P, sensor_seeds=list(sensor_seeds) * P)
+    sim.reset(worlds=worlds * P, sensor_seeds=list(sensor_seeds) * P)
     builder = ObservationBuilder(sim, observation.env, speed_max=observation.speed_max)
     umax = float(cfg.uav.turn_rate_max_rad_s)
     N = sim.n_agents
