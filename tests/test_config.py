@@ -87,6 +87,29 @@ def test_overrides_change_only_what_they_name():
     assert load_config({}, overrides={"sensor.p_detect": 0.95}).sensor.p_detect == 0.95
 
 
+def test_a_section_override_merges_into_the_section():
+    """``{"mission": {"design": {"speed_m_s": 20}}}`` (what ``--set env_overrides.mission.design.
+    speed_m_s=20`` gives a training config) changes that one field, as the dotted key does: the
+    small config's other mission fields stay (they were reset to the paper's defaults before)."""
+    dotted = load_config(SMALL, overrides={"mission.design.speed_m_s": 20.0})
+    nested = load_config(SMALL, overrides={"mission": {"design": {"speed_m_s": 20.0}}})
+    assert nested == dotted
+    assert nested.mission.duration_s == 60.0 and nested.mission.design.n_cx == 24
+    assert tuple(nested.mission.design.team_sizes) == (2, 2, 2, 2)
+    # a value that is not a mapping still replaces
+    assert load_config(SMALL, overrides={"mission": {"duration_s": 10.0}}).mission.n_steps == 10
+
+
+def test_a_training_configs_nested_env_override_keeps_the_env_files_fields():
+    from csc_train.config import load_train_config
+    tc = load_train_config("configs/ppo_small.yaml",
+                           overrides={"env_overrides": {"mission": {"duration_s": 10.0}}})
+    env = tc.load_env_config()
+    # the file's own override (env.obs_window: 11) is kept beside the new one
+    assert tc.env_overrides == {"env.obs_window": 11, "mission": {"duration_s": 10.0}}
+    assert env == load_config(SMALL, overrides={"mission.duration_s": 10.0, "env.obs_window": 11})
+
+
 def test_base_inheritance_relative_and_chained(tmp_path):
     (tmp_path / "a.yaml").write_text(yaml.safe_dump({"base": SMALL,
                                                      "fusion": {"mode": "none"}}))

@@ -26,6 +26,7 @@ from csc_env.config import (
     format_validation_error,
     load_config,
     read_yaml_file,
+    set_dotted,
 )
 from csc_env.config.presets import resolve_config
 from csc_env.core.simulation import STREAM_SEED_FLOOR
@@ -242,16 +243,7 @@ def config_tree(source: "str | Path | Mapping[str, Any]", overrides: Optional[Ma
         if "source_dir" not in tree:
             tree["source_dir"] = str(path.parent)
     for key, value in (overrides or {}).items():
-        node = tree
-        parts = str(key).split(".")
-        if not all(parts):
-            raise ConfigError(f"--set {key}: empty part in the dotted key")
-        for p in parts[:-1]:
-            child = node.setdefault(p, {})
-            if not isinstance(child, dict):
-                raise ConfigError(f"--set {key}: {p!r} is a value, not a section of the {what}")
-            node = child
-        node[parts[-1]] = value
+        set_dotted(tree, key, value, what)
     return tree
 
 

@@ -33,10 +33,11 @@ from csc_env.config.schema import (
                                    config_to_dict,
                                    load_config,
                                    read_yaml_file,
+                                   set_dotted,
 )
 
 __all__ = ["ConfigError", "format_validation_error", "Bool", "ControllerConfig", "CSCConfig",
            "DesignBounds", "DesignConfig", "EnvConfig", "Float", "FrozenModel", "FusionConfig", "Int",
            "MissionConfig", "OptimizerConfig", "PriorConfig", "RegionConfig", "RewardConfig",
            "SensorConfig", "UAVConfig", "UncertaintyConfig", "config_to_dict", "load_config",
-           "read_yaml_file"]
+           "read_yaml_file", "set_dotted"]

@@ -449,17 +449,33 @@ def read_yaml_file(path: "str | Path", what: str = "config") -> Any:
         raise ConfigError(f"malformed YAML in {path}: {first}") from None
 
 
-def _set_dotted(tree: dict, dotted: str, value: Any) -> None:
-    parts = dotted.split(".")
+def set_dotted(tree: dict, dotted: str, value: Any, what: Optional[str] = None) -> None:
+    """Set ``tree[a][b]... = value`` for ``dotted = "a.b..."``, making missing sections. A mapping
+    value is merged into an existing section (``{"mission": {"duration_s": 10}}`` changes that one
+    field and keeps the section's others, as ``{"mission.duration_s": 10}`` does); anything else
+    replaces.
+
+    Raises:
+        ConfigError: an empty part, or a part that is a value, not a section (``what`` names the
+            config a ``--set`` went to; ``None``: an env config override).
+    """
+    parts = str(dotted).split(".")
+    if not all(parts):
+        raise ConfigError(f"--set {dotted}: empty part in the dotted key")
     node = tree
     for p in parts[:-1]:
         child = node.get(p)
         if child is None:
             child = node[p] = {}
         elif not isinstance(child, dict):
-            raise ConfigError(f"override {dotted!r}: {p!r} is not a section")
+            if what is None:
+                raise ConfigError(f"override {dotted!r}: {p!r} is not a section")
+            raise ConfigError(f"--set {dotted}: {p!r} is a value, not a section of the {what}")
         node = child
-    node[parts[-1]] = value
+    if isinstance(value, Mapping) and isinstance(node.get(parts[-1]), dict):
+        node[parts[-1]] = _deep_merge(node[parts[-1]], value)
+    else:
+        node[parts[-1]] = value
 
 
 def _deep_merge(a: dict, b: Mapping) -> dict:
@@ -525,7 +541,7 @@ def _load_config(source, overrides) -> CSCConfig:
         else:
             tree = loaded
     for key, value in (overrides or {}).items():
-        _set_dotted(tree, key, value)
+        set_dotted(tree, key, value)
     try:
         cfg = CSCConfig.model_validate(tree)
     except ValidationError as err:

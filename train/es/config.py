@@ -75,22 +75,9 @@ class ESConfig(RunConfigFile):
         """The env config flown, with ``env_overrides`` (dotted keys, or nested sections as
         ``--set env_overrides.mission.duration_s=10`` gives them)."""
         try:
-            return load_config(self.path(self.env_config), overrides=_dotted(self.env_overrides))
+            return load_config(self.path(self.env_config), overrides=self.env_overrides)
         except ConfigError as exc:
             raise ConfigError(f"es config: env_config: {exc}") from None
-
-
-def _dotted(tree: Mapping[str, Any], prefix: str = "") -> dict:
-    """``{"mission": {"duration_s": 10}}`` -> ``{"mission.duration_s": 10}`` (a leaf override
-    each, so a nested section does not replace the config's whole section)."""
-    out = {}
-    for key, value in tree.items():
-        name = f"{prefix}{key}"
-        if isinstance(value, Mapping) and value:
-            out.update(_dotted(value, name + "."))
-        else:
-            out[name] = value
-    return out
 
 
 def load_es_config(source: "str | Path | Mapping[str, Any]",
