@@ -450,18 +450,20 @@ class Simulation:
         """``(B, T)`` each team's ``q_Si`` at the current step, every copy at once: the fraction
         of the region's initial uncertainty its team removed from its sub-area. Summed over the
         teams it is the copy's ``f2`` (:meth:`metrics`)."""
-        sums = self._team_sums(self.team_uncertainty())
-        ratio = sums / self.team_phi_sum0
-        return (1.0 - ratio) * self.team_phi_sum0 / self.region_phi_sum0[:, None]
+        return self._ratio_and_removed(self.team_uncertainty(), slice(None))[1]
+
+    def _ratio_and_removed(self, phi_team: np.ndarray, copies: slice) -> "tuple[np.ndarray, np.ndarray]":
+        """``(phibar ratio, q_Si)``, each ``(len(copies), T)``, of the team uncertainty maps
+        ``phi_team`` of those copies (the ratio has the same cell count above and below)."""
+        sums0 = self.team_phi_sum0[copies]
+        ratio = self._team_sums(phi_team) / sums0
+        return ratio, (1.0 - ratio) * sums0 / self.region_phi_sum0[copies, None]
 
     def metrics(self, b: int = 0) -> MissionMetrics:
         """The paper's metrics of copy ``b`` at the current step (normally ``t_f``)."""
         cfg = self.cfg
-        phi_team = self.team_uncertainty()[b:b + 1]
-        sums = self._team_sums(phi_team)[0]
-        sums0 = self.team_phi_sum0[b]
-        ratio = sums / sums0  # phibar ratio: same cell count in numerator and denominator
-        q = (1.0 - ratio) * sums0 / self.region_phi_sum0[b]
+        ratio, q = (a[0] for a in self._ratio_and_removed(self.team_uncertainty()[b:b + 1],
+                                                           slice(b, b + 1)))
         n_t = int(self.n_targets[b])
         fs = self.first_sight[b, :n_t]
         sighted = int((fs >= 0).sum())
