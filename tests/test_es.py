@@ -238,3 +238,18 @@ def test_an_action_chunking_checkpoint_is_refused(tmp_path):
     es = _tiny(init=str(tmp_path / "chunk.zip"))
     with pytest.raises(ConfigError, match="action-chunking"):
         train_es_run(es, tmp_path / "run", log=lambda s: None)
+
+
+def test_the_shipped_es_configs_start_from_the_shipped_policies():
+    small = load_es_config("configs/es_small.yaml")
+    assert small.init_path() == shipped_checkpoint("bc_small")
+    assert small.load_env_config().n_agents == 8 and 2 * small.pairs * small.worlds == 256
+    paper = load_es_config("configs/es_paper.yaml")
+    # from the PPO fine-tune, not from learned_paper (which is what this config made of it)
+    assert paper.init_path() == shipped_checkpoint("ft_paper")
+    assert paper.load_env_config().n_agents == 54 and 2 * paper.pairs * paper.worlds == 64
+    # learned_paper is ft_paper's network with other weights: the same layers, other values
+    a = PPO.load(shipped_checkpoint("ft_paper"), device="cpu").policy.state_dict()
+    b = PPO.load(shipped_checkpoint("learned_paper"), device="cpu").policy.state_dict()
+    assert a.keys() == b.keys() and all(a[k].shape == b[k].shape for k in a)
+    assert any(not torch.equal(a[k], b[k]) for k in a)
