@@ -62,7 +62,6 @@ class BCConfig(RunConfigFile):
         return self
 
 
-
 def check_chunk_teacher(chunk: int, teacher, spec: str, field: str) -> None:
     """A one-line :class:`ConfigError` (``field: ...``) if ``chunk > 1`` and ``teacher`` (the
     policy of spec ``spec``) keeps no plan (``planned_turn_rates``) to label action chunks with."""
