@@ -132,4 +132,8 @@ def test_same_seeds_bit_identical_and_batch_equals_single_runs(cfg, data):
         m1, c1 = s.voronoi_moments()
         np.testing.assert_array_equal(m1[0], ma[c])
         np.testing.assert_array_equal(c1[0], ca[c])
-        assert s.metrics(0).f2 == a.metrics(c).f2
+        one, many = s.metrics(0), a.metrics(c)
+        assert one.f2 == many.f2
+        np.testing.assert_array_equal(one.ratio, many.ratio)
+        assert (one.g1, one.g2, one.detected_sighting, one.detected_belief, one.false_belief) == \
+            (many.g1, many.g2, many.detected_sighting, many.detected_belief, many.false_belief)

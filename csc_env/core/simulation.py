@@ -384,24 +384,25 @@ class Simulation:
         return out
 
     # ------------------------------------------------------------------ views
-    def team_log_odds(self) -> np.ndarray:
-        """``(B, ny, nx)`` each team's map on its own domain: the mean of its agents' ``Q``.
+    def team_log_odds(self, copies: slice = slice(None)) -> np.ndarray:
+        """``(B, ny, nx)`` each team's map on its own domain: the mean of its agents' ``Q`` (of
+        the ``copies`` asked for, all by default).
 
         With shared maps this is the map itself.
         """
         if self.shared:
-            return self.log_odds[:, 0]
-        out = self.log_odds0.copy()
+            return self.log_odds[copies, 0]
+        out = self.log_odds0[copies].copy()
         for t, (ix0, ix1, iy0, iy1) in enumerate(self.layout.rects):
             idx = self.team_members[t][self.team_members[t] >= 0]
-            out[:, iy0:iy1, ix0:ix1] = self.log_odds[:, idx, iy0:iy1, ix0:ix1].mean(axis=1)
+            out[:, iy0:iy1, ix0:ix1] = self.log_odds[copies, idx, iy0:iy1, ix0:ix1].mean(axis=1)
         return out
 
-    def team_uncertainty(self) -> np.ndarray:
-        """``(B, ny, nx)`` uncertainty of each team's map on its own domain."""
+    def team_uncertainty(self, copies: slice = slice(None)) -> np.ndarray:
+        """``(B, ny, nx)`` uncertainty of each team's map on its own domain (of ``copies``)."""
         if self.shared:
-            return self.phi[:, 0]
-        return uncertainty(self.team_log_odds(), self.k_phi)
+            return self.phi[copies, 0]
+        return uncertainty(self.team_log_odds(copies), self.k_phi)
 
     def agent_log_odds(self, b: int, i: int) -> np.ndarray:
         """``(ny, nx)`` agent ``i``'s own map in copy ``b`` (its prior outside its domain)."""
@@ -462,15 +463,16 @@ class Simulation:
     def metrics(self, b: int = 0) -> MissionMetrics:
         """The paper's metrics of copy ``b`` at the current step (normally ``t_f``)."""
         cfg = self.cfg
-        ratio, q = (a[0] for a in self._ratio_and_removed(self.team_uncertainty()[b:b + 1],
-                                                           slice(b, b + 1)))
+        one = slice(b, b + 1)  # this copy only: metrics of every copy cost B maps, not B^2
+        qmap = self.team_log_odds(one)
+        phi_team = self.phi[one, 0] if self.shared else uncertainty(qmap, self.k_phi)
+        ratio, q = (a[0] for a in self._ratio_and_removed(phi_team, one))
         n_t = int(self.n_targets[b])
         fs = self.first_sight[b, :n_t]
         sighted = int((fs >= 0).sum())
         frac = sighted / n_t if n_t else 1.0
         thr = float(np.log(1.0 / cfg.uncertainty.p_detect_belief - 1.0))
-        qmap = self.team_log_odds()[b]
-        believed = qmap <= thr
+        believed = qmap[0] <= thr
         tmask = self.target_id[b] >= 0
         hist = np.array(self.history)[:, b] if self.record else None
         return MissionMetrics(
