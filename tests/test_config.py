@@ -110,6 +110,55 @@ def test_a_training_configs_nested_env_override_keeps_the_env_files_fields():
     assert env == load_config(SMALL, overrides={"mission.duration_s": 10.0, "env.obs_window": 11})
 
 
+def test_merge_overrides_applies_layers_in_order():
+    from csc_env.config import merge_overrides
+    # disjoint layers: a union, later keys last
+    assert merge_overrides({"env.obs_window": 11}, {"mission": {"duration_s": 20.0}}) == \
+        {"env.obs_window": 11, "mission": {"duration_s": 20.0}}
+    # two sections of one name: both kept (a plain {**a, **b} dropped duration_s)
+    a, b = {"mission": {"duration_s": 10.0}}, {"mission": {"segregated": False}}
+    assert {**a, **b} == {"mission": {"segregated": False}}
+    merged = merge_overrides(a, b)
+    assert merged == {"mission": {"duration_s": 10.0}, "mission.segregated": False}
+    # a later layer wins over an earlier dotted key, and over an earlier nested one
+    assert merge_overrides({"mission.duration_s": 15.0}, {"mission": {"duration_s": 20.0}}) == \
+        {"mission.duration_s": 20.0}
+    assert merge_overrides({"mission": {"duration_s": 10.0}, "mission.duration_s": 15.0},
+                           {"mission": {"segregated": False}}) == \
+        {"mission": {"duration_s": 10.0}, "mission.duration_s": 15.0, "mission.segregated": False}
+    # what load_config makes of it equals applying the layers one after the other
+    layers = [{"mission": {"duration_s": 10.0, "design": {"speed_m_s": 20.0}}},
+              {"mission.design.speed_m_s": 22.0, "sensor.p_detect": 0.8},
+              {"mission": {"segregated": False, "design": {"n_cx": 20}}}]
+    one_by_one = load_config(SMALL)
+    for layer in layers:
+        one_by_one = load_config(config_to_dict(one_by_one), overrides=layer)
+    got = load_config(SMALL, overrides=merge_overrides(*layers))
+    assert got == one_by_one
+    assert (got.mission.duration_s, got.mission.design.speed_m_s, got.mission.design.n_cx,
+            got.mission.segregated, got.sensor.p_detect) == (10.0, 22.0, 20, False, 0.8)
+
+
+def test_stacked_run_config_overrides_keep_each_others_sections(tmp_path):
+    """A bc config's ``env_overrides`` on top of its training config's, and a curriculum stage's on
+    top of its run's: a section given by both keeps the fields of each."""
+    from csc_train.config import load_train_config
+    (tmp_path / "ppo.yaml").write_text(yaml.safe_dump(
+        {**yaml.safe_load(open("configs/ppo_small.yaml")),
+         "env_config": str(Path("configs/small.yaml").resolve()),
+         "env_overrides": {"mission": {"duration_s": 10.0}},
+         "curriculum": [{"until": 0.5, "n_copies": 64,
+                         "env_overrides": {"mission": {"design": {"team_sizes": [1, 1, 1, 1]}}}}]}))
+    tc = load_train_config(tmp_path / "ppo.yaml")
+    stage = tc.load_stage_config(0)
+    assert stage.mission.duration_s == 10.0 and tuple(stage.mission.design.team_sizes) == (1, 1, 1, 1)
+    assert tc.load_stage_config(1).mission.duration_s == 10.0
+    # a bc config's env_overrides go on top of its training config's (BCConfig / train_bc)
+    env = tc.with_env_overrides({"mission": {"segregated": False}}).load_env_config()
+    assert env.mission.duration_s == 10.0 and env.mission.segregated is False
+    assert tc.with_env_overrides({}) is tc
+
+
 def test_base_inheritance_relative_and_chained(tmp_path):
     (tmp_path / "a.yaml").write_text(yaml.safe_dump({"base": SMALL,
                                                      "fusion": {"mode": "none"}}))

@@ -25,6 +25,7 @@ from csc_env.config import (
     Int,
     format_validation_error,
     load_config,
+    merge_overrides,
     read_yaml_file,
     set_dotted,
 )
@@ -33,7 +34,7 @@ from csc_env.core.simulation import STREAM_SEED_FLOOR
 from csc_train.shipped import resolve_checkpoint
 
 __all__ = ["PPOHyper", "EvalSettings", "RunConfigFile", "FinetuneSettings", "CurriculumStage", "TrainConfig",
-           "load_train_config", "Args"]
+           "config_tree", "validated_config", "load_train_config", "Args"]
 
 
 class PPOHyper(FrozenModel):
@@ -192,6 +193,13 @@ class TrainConfig(FrozenModel):
             raise ValueError("curriculum needs adapter: batched")
         return self
 
+    def with_env_overrides(self, extra: Optional[Mapping[str, Any]]) -> "TrainConfig":
+        """This config with ``extra`` env overrides applied after its own (a section both give
+        keeps the fields of each: :func:`csc_env.config.merge_overrides`)."""
+        if not extra:
+            return self
+        return self.model_copy(update={"env_overrides": merge_overrides(self.env_overrides, extra)})
+
     def load_env_config(self) -> CSCConfig:
         """The validated env config with ``env_overrides`` applied."""
         return load_config(self.env_config_path(), overrides=self.env_overrides)
@@ -203,7 +211,7 @@ class TrainConfig(FrozenModel):
             return self.load_env_config()
         try:
             return load_config(self.env_config_path(),
-                               overrides={**self.env_overrides, **self.curriculum[k].env_overrides})
+                               overrides=merge_overrides(self.env_overrides, self.curriculum[k].env_overrides))
         except ConfigError as exc:
             raise ConfigError(f"training config: curriculum[{k}]: {exc}") from None
 
@@ -247,6 +255,20 @@ def config_tree(source: "str | Path | Mapping[str, Any]", overrides: Optional[Ma
     return tree
 
 
+def validated_config(model, source: "str | Path | Mapping[str, Any]",
+                     overrides: Optional[Mapping[str, Any]], what: str):
+    """``model`` (a pydantic run-config class) validated from :func:`config_tree`'s tree.
+
+    Raises:
+        ConfigError: as :func:`config_tree`, or a bad field (one line naming it and ``what``).
+    """
+    tree = config_tree(source, overrides, what)
+    try:
+        return model.model_validate(tree)
+    except ValidationError as err:
+        raise ConfigError(format_validation_error(err, model, what)) from None
+
+
 def load_train_config(source: "str | Path | Mapping[str, Any]",
                       overrides: Optional[Mapping[str, Any]] = None) -> TrainConfig:
     """Load and validate a training config (YAML path or mapping), then its env config.
@@ -255,11 +277,7 @@ def load_train_config(source: "str | Path | Mapping[str, Any]",
         ConfigError: unknown key, bad value (naming the field), missing file, or an invalid
             env config / override.
     """
-    tree = config_tree(source, overrides, "training config")
-    try:
-        tc = TrainConfig.model_validate(tree)
-    except ValidationError as err:
-        raise ConfigError(format_validation_error(err, TrainConfig, "training config")) from None
+    tc = validated_config(TrainConfig, source, overrides, "training config")
     env_cfg = tc.load_env_config()  # fail now, not after the first rollout
     if tc.finetune is not None:
         from csc_train.sb3.policy import check_checkpoint_file

@@ -32,6 +32,7 @@ from csc_env.config.schema import (
                                    UncertaintyConfig,
                                    config_to_dict,
                                    load_config,
+                                   merge_overrides,
                                    read_yaml_file,
                                    set_dotted,
 )
@@ -40,4 +41,4 @@ __all__ = ["ConfigError", "format_validation_error", "Bool", "ControllerConfig",
            "DesignBounds", "DesignConfig", "EnvConfig", "Float", "FrozenModel", "FusionConfig", "Int",
            "MissionConfig", "OptimizerConfig", "PriorConfig", "RegionConfig", "RewardConfig",
            "SensorConfig", "UAVConfig", "UncertaintyConfig", "config_to_dict", "load_config",
-           "read_yaml_file", "set_dotted"]
+           "merge_overrides", "read_yaml_file", "set_dotted"]

@@ -478,6 +478,37 @@ def set_dotted(tree: dict, dotted: str, value: Any, what: Optional[str] = None) 
         node[parts[-1]] = value
 
 
+def merge_overrides(*layers: Optional[Mapping[str, Any]]) -> dict:
+    """One override mapping that :func:`load_config` applies as it would apply ``layers`` one
+    after the other (later ones win).
+
+    A plain ``{**a, **b}`` loses a section's fields: with ``a = {"mission": {"duration_s": 10}}``
+    and ``b = {"mission": {"segregated": False}}`` it keeps ``b``'s section only. Here a mapping
+    whose key an earlier layer already touches (the same key, or a dotted key inside it) is
+    spread into dotted leaves (``"mission.segregated"``), and every key a layer sets moves to the
+    end, so it is applied after everything before it.
+    """
+    out: dict = {}
+    for layer in layers:
+        for k, v in (layer or {}).items():
+            touched = any(o == k or o.startswith(k + ".") for o in out)
+            items = _leaves(k, v) if isinstance(v, Mapping) and v and touched else [(k, v)]
+            for kk, vv in items:
+                out.pop(kk, None)
+                out[kk] = vv
+    return out
+
+
+def _leaves(prefix: str, tree: Mapping) -> list:
+    out = []
+    for k, v in tree.items():
+        if isinstance(v, Mapping) and v:
+            out += _leaves(f"{prefix}.{k}", v)
+        else:
+            out.append((f"{prefix}.{k}", v))
+    return out
+
+
 def _deep_merge(a: dict, b: Mapping) -> dict:
     out = dict(a)
     for k, v in b.items():

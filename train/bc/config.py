@@ -6,11 +6,11 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Dict, List, Literal, Mapping, Optional
 
-from pydantic import Field, ValidationError, model_validator
+from pydantic import Field, model_validator
 
-from csc_env.config import ConfigError, format_validation_error, load_config
+from csc_env.config import ConfigError, load_config
 from csc_env.policy import make_policy
-from csc_train.config import HeldOutWorlds, RunConfigFile, config_tree, load_train_config
+from csc_train.config import HeldOutWorlds, RunConfigFile, load_train_config, validated_config
 
 __all__ = ["BCConfig", "BCEval", "load_bc_config", "check_chunk_teacher"]
 
@@ -79,15 +79,9 @@ def load_bc_config(source: "str | Path | Mapping[str, Any]",
         ConfigError: unknown key, bad value (naming the field), missing file, bad teacher, or an
             invalid training / data / evaluation config.
     """
-
-    tree = config_tree(source, overrides, "bc config")
-    try:
-        bc = BCConfig.model_validate(tree)
-    except ValidationError as err:
-        raise ConfigError(format_validation_error(err, BCConfig, "bc config")) from None
+    bc = validated_config(BCConfig, source, overrides, "bc config")
     tc = load_train_config(bc.path(bc.train_config))
-    env_cfg = tc.model_copy(update={"env_overrides": {**tc.env_overrides, **bc.env_overrides}}) \
-        .load_env_config()  # a bad override fails here, naming the field
+    env_cfg = tc.with_env_overrides(bc.env_overrides).load_env_config()  # a bad override fails here
     if bc.chunk > 1 and env_cfg.env.action_mode != "discrete":
         raise ConfigError(f"bc config: chunk: {bc.chunk} needs env.action_mode: discrete "
                           f"(the training config gives {env_cfg.env.action_mode!r})")

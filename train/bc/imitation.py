@@ -280,7 +280,7 @@ def train_bc(args: BCArgs):
         raise ConfigError(f"bc.chunk must be >= 1, got {args.chunk}")
     tc = load_train_config(args.config)
     if args.env_overrides:
-        tc = tc.model_copy(update={"env_overrides": {**tc.env_overrides, **args.env_overrides}})
+        tc = tc.with_env_overrides(args.env_overrides)
         tc.load_env_config()  # a bad override fails here, naming the field
     data_cfgs = [load_config(c) for c in args.data_configs] if args.data_configs \
         else [tc.load_env_config()]

@@ -6,10 +6,10 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Dict, Literal, Mapping, Optional
 
-from pydantic import Field, ValidationError, model_validator
+from pydantic import Field, model_validator
 
-from csc_env.config import ConfigError, CSCConfig, Float, Int, format_validation_error, load_config
-from csc_train.config import HeldOutWorlds, RunConfigFile, config_tree
+from csc_env.config import ConfigError, CSCConfig, Float, Int, load_config
+from csc_train.config import HeldOutWorlds, RunConfigFile, validated_config
 from csc_train.shipped import resolve_checkpoint
 
 __all__ = ["ESConfig", "ESEval", "load_es_config", "MAX_COPIES"]
@@ -89,11 +89,7 @@ def load_es_config(source: "str | Path | Mapping[str, Any]",
         ConfigError: unknown key, bad value (naming the field), a missing starting checkpoint or
             an invalid env config.
     """
-    tree = config_tree(source, overrides, "es config")
-    try:
-        es = ESConfig.model_validate(tree)
-    except ValidationError as err:
-        raise ConfigError(format_validation_error(err, ESConfig, "es config")) from None
+    es = validated_config(ESConfig, source, overrides, "es config")
     es.load_env_config()
     if not es.init_path().is_file():
         raise ConfigError(f"es config: init: no checkpoint {es.init!r} (neither a file nor a "
