@@ -9,7 +9,7 @@ no matching policy shows ``–``.
 
 Usage::
 
-    python benchmarks/rl_table.py --out docs/results/rl/table.md \\
+    python benchmarks/rl_table.py --out table.md \\
         "small, segregated=docs/results/rl/eval_small_seg" "small, not segregated=..." ...
     python benchmarks/rl_table.py --out docs/results/rl/table_marl.md --no-bold \\
         --group "MAPPO (small, 3 seeds)=benchmarl:*mappo_small_s*" \\
