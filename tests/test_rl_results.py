@@ -65,3 +65,38 @@ def test_ppo_paper_config_trains_end_to_end(tmp_path, config):
 
     credit = yaml.safe_load((run / "config.yaml").read_text())
     assert ("difference" in str(credit)) == (config == "ppo_scratch_paper")
+
+
+def test_the_es_plateau_probe_flies_members_averages_and_ensembles(tmp_path):
+    """benchmarks/probe_es_plateau.py: members alone fly as fly_population does; an ensemble or a
+    weight average of one member twice is that member; the folder holds every row."""
+    import numpy as np
+    import torch
+
+    import probe_es_plateau as probe
+    from csc_env.config import load_config
+    from csc_train.es.search import fly_population
+    from csc_train.sb3.policy import SB3Policy
+
+    cfg = load_config("small", overrides={"mission.duration_s": 10.0})
+    base, actor, thetas = probe.load_members(["bc_small", "learned_small"])
+    obs = SB3Policy(base).observation_settings(cfg)
+    seeds = [3, 4]
+    alone = probe.fly(cfg, obs, actor, thetas, seeds, ensemble=False)
+    np.testing.assert_array_equal(alone, fly_population(cfg, obs, actor, thetas, seeds, seeds))
+    assert not np.allclose(alone[0], alone[1])
+    twice = thetas[:1].repeat(2, 1)
+    np.testing.assert_array_equal(probe.fly(cfg, obs, actor, twice, seeds, ensemble=True)[0],
+                                  alone[0])
+    np.testing.assert_array_equal(probe.fly(cfg, obs, actor, twice.mean(0, keepdim=True), seeds,
+                                            ensemble=False)[0], alone[0])
+    out = tmp_path / "probe"
+    assert probe.main(["bc_small", "learned_small", "--worlds", "2", "--first-world", "3",
+                       "--set", "mission.duration_s=10", "--out", str(out)]) == 0
+    rec = json.loads((out / "probe.json").read_text())
+    assert list(rec["rows"]) == ["member 0: bc_small", "member 1: learned_small",
+                                 "weight average", "logit ensemble"]
+    np.testing.assert_allclose(rec["rows"]["member 1: learned_small"]["per_world"], alone[1])
+    assert rec["rows"]["member 0: bc_small"]["diff_mean"] == 0.0
+    with pytest.raises(SystemExit, match="at least two"):
+        probe.main(["bc_small", "--out", str(out)])
