@@ -23,7 +23,12 @@ from csc_env.optimize.checkpoint import CheckpointWarning, load_checkpoint, save
 from csc_env.config import ConfigError, load_config
 from csc_env.runs.folders import open_finished_run, read_status
 
+from csc_env.runs.procs import usable_cpus
+
 ROOT = Path(__file__).resolve().parents[1]
+#: ``--workers 2`` starts a pool only where two CPUs are usable (it is capped at the CPUs)
+TWO_CPUS = pytest.mark.skipif(usable_cpus() < 2, reason="needs 2 usable CPUs: --workers 2 is "
+                                                        "capped at the CPUs this process may use")
 TINY = ROOT / "configs" / "tiny_nsga2.yaml"
 # 24 worlds per individual: a generation of the tiny run lasts about a second
 SLOW = ["--set", "optimizer.seeds_per_individual=24", "--set", "optimizer.reeval_seeds=2"]
@@ -89,6 +94,7 @@ def _temporaries(out: Path) -> list[str]:
 
 
 # ---------------------------------------------------------------------------- workers die with their parent
+@TWO_CPUS
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM], ids=["SIGKILL", "SIGTERM"])
 def test_killing_csc_optimize_leaves_no_process_and_no_temporary(tmp_path, sig):
     out = tmp_path / "run"
@@ -719,6 +725,7 @@ COMPARE = ("compare", "--config", str(ROOT / "configs" / "small.yaml"), "--world
            "gradient", "--fusion", "consensus", "--batch", "1", "--no-figures", "--quiet")
 
 
+@TWO_CPUS
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM, signal.SIGINT], ids=["SIGKILL", "SIGTERM", "SIGINT"])
 def test_killing_csc_compare_with_workers_leaves_no_process_and_a_true_status(tmp_path, sig):
     out = tmp_path / "cmp"
