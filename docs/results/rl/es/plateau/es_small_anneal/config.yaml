@@ -1,0 +1,19 @@
+es:
+  source_dir: /work/main/configs
+  algo: es
+  init: learned_small
+  env_config: small.yaml
+  env_overrides: {}
+  iterations: 400
+  pairs: 16
+  worlds: 8
+  sigma: 0.005
+  learning_rate: 0.0005
+  lr_schedule: linear
+  layers: all
+  seed: 1
+  torch_threads: 1
+  eval:
+    worlds: 16
+    first_world_seed: 10000
+    every: 10
