@@ -229,7 +229,10 @@ CASES = [
 
 
 @pytest.mark.parametrize("case, argv, words", CASES)
-def test_issue_case_is_one_line_exit_2(tmp_path, case, argv, words):
+def test_issue_case_is_one_line_exit_2(tmp_path, monkeypatch, case, argv, words):
+    """Through the entry point in this process (``run_main``; a subprocess a case cost 1.5 to 4 s,
+    the interpreter and torch's import), from ``tmp_path``; the console script itself is covered
+    by ``test_the_console_script_gives_the_same_line``."""
     import numpy as np
 
     subs = {"file": str(A_FILE), "tmp": str(tmp_path)}
@@ -244,12 +247,28 @@ def test_issue_case_is_one_line_exit_2(tmp_path, case, argv, words):
         (run / "config.yaml").write_text(Path(TINY).read_text().replace("base: small.yaml", f"base: {SMALL}"))
         subs["emptyrun"] = str(run)
     argv = [a.format(**subs) for a in argv]
+    monkeypatch.chdir(tmp_path)
+    rc, err = run_main(argv)
+    assert "Traceback" not in err, err
+    assert rc == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and words in lines[0], err
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["simulate", "--config", SMALL, "--set", "mission.g1_limit=.nan", "--out", "s", "--no-figures", "--quiet"],
+     "mission.g1_limit: must be a finite number"),
+    (["train", "--config", str(ROOT / "configs" / "ppo_small.yaml"), "--name", "../escape", "--runs-dir", "runs",
+      "--total-steps", "1"], "--name")])
+def test_the_console_script_gives_the_same_line(tmp_path, argv, words):
+    """Two of the cases above as a user runs them: ``csc`` in a new process, exit 2, one line."""
     r = subprocess.run([sys.executable, "-m", "csc_env.cli.main", *argv], cwd=tmp_path, env=ENV,
                        capture_output=True, text=True, timeout=300)
     assert "Traceback" not in r.stderr, r.stderr
     assert r.returncode == 2, r.stderr
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and words in lines[0], r.stderr
+    assert not (tmp_path / "s").exists() and not (tmp_path / "escape").exists()
 
 
 def test_report_says_why_it_refuses_a_killed_run(tmp_path):

@@ -1,12 +1,17 @@
 """``csc train`` faults: a damaged resume, misused flags, a run folder it does not own.
 
-Each case runs the real ``csc`` in a subprocess and asserts exit status 2, one line on stderr
-naming the culprit, no traceback, and (for the resume cases) that no training happened: the
-run's ``state.json`` and checkpoint are untouched.
+Each case runs the real ``csc`` entry point (``csc_env.cli.main.main``) and asserts exit status 2,
+one line on stderr naming the culprit, no traceback, and (for the resume cases) that no training
+happened: the run's ``state.json`` and checkpoint are untouched. The cases call it in this process
+(``csc``): a subprocess pays for a new interpreter and torch's import, about 3 s a case on one
+core, for an error found before any training. A subprocess (``csc_process``) is used where a
+process is needed: the kill tests, and one case of each kind to cover the console entry point.
 """
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import os
 import shutil
@@ -16,6 +21,7 @@ import sys
 import time
 import zipfile
 from pathlib import Path
+from typing import NamedTuple
 
 import pytest
 import yaml
@@ -39,9 +45,29 @@ def _tiny(folder: Path, **extra) -> str:
     return str(p)
 
 
-def csc(*argv, cwd=None, timeout=300):
-    return subprocess.run([sys.executable, "-m", "csc_env.cli.main", *map(str, argv)], cwd=cwd or ROOT,
+def csc_process(*argv, timeout=300):
+    """``csc ARGV`` in a new process, as a user runs it."""
+    return subprocess.run([sys.executable, "-m", "csc_env.cli.main", *map(str, argv)], cwd=ROOT,
                           env=ENV, capture_output=True, text=True, timeout=timeout)
+
+
+class Result(NamedTuple):
+    returncode: int
+    stdout: str
+    stderr: str
+
+
+def csc(*argv):
+    """``csc ARGV`` through its entry point in this process; an exception escaping it is a failure."""
+    from csc_env.cli.main import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            rc = main([str(a) for a in argv])
+        except SystemExit as exc:  # argparse: a usage error
+            rc = exc.code if isinstance(exc.code, int) else 2
+    return Result(rc, out.getvalue(), err.getvalue())
 
 
 def one_line_exit_2(r, *words):
@@ -121,7 +147,8 @@ def test_damaged_resume_is_one_line_before_any_training(run_copy, case):
     name, damage, words = DAMAGE[case]
     damage(run_copy / name)
     state_before = (run_copy / "state.json").read_bytes() if (run_copy / "state.json").exists() else None
-    r = csc("train", "--resume", run_copy, "--total-steps", 640, "--quiet")
+    run = csc_process if case == "last_zip_truncated" else csc
+    r = run("train", "--resume", run_copy, "--total-steps", 640, "--quiet")
     line = one_line_exit_2(r, words)
     assert line.startswith("csc train: ")
     # nothing trained: the state is as it was, no second leg's progress file
@@ -145,7 +172,7 @@ def test_name_must_stay_inside_runs_dir(tmp_path, name):
 
 
 def test_resume_targets_that_are_not_train_runs(tmp_path):
-    one_line_exit_2(csc("train", "--resume", tmp_path / "missing"), "no run folder")
+    one_line_exit_2(csc_process("train", "--resume", tmp_path / "missing"), "no run folder")
     (tmp_path / "empty").mkdir()
     one_line_exit_2(csc("train", "--resume", tmp_path / "empty"), "no run", "state.json")
     (tmp_path / "afile").write_text("x")
