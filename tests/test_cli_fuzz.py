@@ -10,8 +10,6 @@ The cases that needed the phase-2 wiring into the rewritten CLIs (run folders an
 
 from __future__ import annotations
 
-import contextlib
-import io
 import os
 import subprocess
 import sys
@@ -24,6 +22,8 @@ import pytest
 hypothesis = pytest.importorskip("hypothesis")
 from hypothesis import HealthCheck, example, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
+
+from cli_in_process import run_csc  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = str(ROOT / "configs" / "small.yaml")
@@ -93,24 +93,11 @@ def _argv(cmd: str) -> st.SearchStrategy:
     return _flags(spec).map(lambda extra: [cmd, *base, *extra])
 
 
-def run_main(argv: list[str]) -> tuple[int, str]:
-    """``csc_env.cli.main.main(argv)`` -> (exit status, stderr); an exception escaping is a failure."""
-    from csc_env.cli.main import main
-
-    err = io.StringIO()
-    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
-        try:
-            rc = main(argv)
-        except SystemExit as exc:  # argparse: usage error (2) or --help (0)
-            rc = exc.code if isinstance(exc.code, int) else 2
-    return rc, err.getvalue()
-
-
 def _check(argv: list[str]) -> None:
     cwd = os.getcwd()
     os.chdir(SCRATCH)  # default output folders land in the scratch folder
     try:
-        rc, err = run_main(argv)
+        rc, _, err = run_csc(*argv)
     finally:
         os.chdir(cwd)
     assert "Traceback" not in err, (argv, err)
@@ -230,9 +217,8 @@ CASES = [
 
 @pytest.mark.parametrize("case, argv, words", CASES)
 def test_issue_case_is_one_line_exit_2(tmp_path, monkeypatch, case, argv, words):
-    """Through the entry point in this process (``run_main``; a subprocess a case cost 1.5 to 4 s,
-    the interpreter and torch's import), from ``tmp_path``; the console script itself is covered
-    by ``test_the_console_script_gives_the_same_line``."""
+    """Through the entry point in this process (``run_csc``), from ``tmp_path``; the console script
+    itself is covered by ``test_the_console_script_gives_the_same_line``."""
     import numpy as np
 
     subs = {"file": str(A_FILE), "tmp": str(tmp_path)}
@@ -248,7 +234,7 @@ def test_issue_case_is_one_line_exit_2(tmp_path, monkeypatch, case, argv, words)
         subs["emptyrun"] = str(run)
     argv = [a.format(**subs) for a in argv]
     monkeypatch.chdir(tmp_path)
-    rc, err = run_main(argv)
+    rc, _, err = run_csc(*argv)
     assert "Traceback" not in err, err
     assert rc == 2, err
     lines = err.strip().splitlines()

@@ -3,15 +3,14 @@
 Each case runs the real ``csc`` entry point (``csc_env.cli.main.main``) and asserts exit status 2,
 one line on stderr naming the culprit, no traceback, and (for the resume cases) that no training
 happened: the run's ``state.json`` and checkpoint are untouched. The cases call it in this process
-(``csc``): a subprocess pays for a new interpreter and torch's import, about 3 s a case on one
-core, for an error found before any training. A subprocess (``csc_process``) is used where a
-process is needed: the kill tests, and one case of each kind to cover the console entry point.
+(``csc``, :mod:`cli_in_process`): a subprocess pays for a new interpreter and torch's import,
+about 3 s a case on one core, for an error found before any training. A subprocess
+(``csc_process``) is used where a process is needed: the kill tests, and two of the error cases
+(a damaged checkpoint, a missing run folder) to cover the console entry point.
 """
 
 from __future__ import annotations
 
-import contextlib
-import io
 import json
 import os
 import shutil
@@ -21,10 +20,11 @@ import sys
 import time
 import zipfile
 from pathlib import Path
-from typing import NamedTuple
 
 import pytest
 import yaml
+
+from cli_in_process import run_csc as csc
 
 pytest.importorskip("stable_baselines3")
 
@@ -49,25 +49,6 @@ def csc_process(*argv, timeout=300):
     """``csc ARGV`` in a new process, as a user runs it."""
     return subprocess.run([sys.executable, "-m", "csc_env.cli.main", *map(str, argv)], cwd=ROOT,
                           env=ENV, capture_output=True, text=True, timeout=timeout)
-
-
-class Result(NamedTuple):
-    returncode: int
-    stdout: str
-    stderr: str
-
-
-def csc(*argv):
-    """``csc ARGV`` through its entry point in this process; an exception escaping it is a failure."""
-    from csc_env.cli.main import main
-
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            rc = main([str(a) for a in argv])
-        except SystemExit as exc:  # argparse: a usage error
-            rc = exc.code if isinstance(exc.code, int) else 2
-    return Result(rc, out.getvalue(), err.getvalue())
 
 
 def one_line_exit_2(r, *words):
