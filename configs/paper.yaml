@@ -66,6 +66,8 @@ env:
   obs_window: 21
   obs_coarse: 8
   obs_mode: flat
+  obs_last_turn: false    # append the UAV's own last turn rate (docs/env.md)
+  obs_teammates: 0        # append the n nearest teammates' offset, heading and turn (6 floats each)
   action_mode: continuous
   n_discrete_actions: 5
   reward:

@@ -36,13 +36,13 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass, field
-from typing import Optional
+from typing import Mapping, Optional
 
 from csc_env.config.errors import ConfigError
 
 __all__ = ["MAX_AGENTS", "MAX_CELLS", "MEMORY_FRACTION", "MEMORY_LIMIT_ENV", "SizeEstimate",
            "estimate_memory", "check_size", "memory_limit", "available_memory", "format_bytes",
-           "observation_size"]
+           "observation_size", "env_observation_size", "OBS_TEAMMATE"]
 
 #: UAVs in one mission, at most (the paper: 54; the NSGA-II bounds of configs/paper.yaml: 80).
 MAX_AGENTS = 10_000
@@ -63,6 +63,7 @@ BYTES_PER_AGENT_SPACES = 4096  # each agent's own space objects and names (Pytho
 # the observation layout of csc_env.envs.observation (kept equal by tests/test_disk_faults.py)
 OBS_WINDOW_CHANNELS = 4
 OBS_STATE = 6
+OBS_TEAMMATE = 6  # floats per teammate slot (env.obs_teammates)
 
 _SUFFIX = {"": 1, "B": 1, "K": 1 << 10, "M": 1 << 20, "G": 1 << 30, "T": 1 << 40}
 
@@ -118,9 +119,18 @@ def memory_limit() -> tuple[Optional[int], str]:
 
 
 def observation_size(cfg) -> int:
-    """Floats in one agent's flat observation: ``4 K^2 + G^2 + 6``."""
-    k, g = int(cfg.env.obs_window), int(cfg.env.obs_coarse)
-    return OBS_WINDOW_CHANNELS * k * k + g * g + OBS_STATE
+    """Floats in one agent's flat observation of ``cfg`` (:func:`env_observation_size`)."""
+    return env_observation_size(cfg.env)
+
+
+def env_observation_size(env) -> int:
+    """Floats in one agent's flat observation for an env section (or a mapping of its
+    observation fields): ``4 K^2 + G^2 + 6``, plus 1 with ``obs_last_turn`` and ``6 n`` with
+    ``obs_teammates = n``."""
+    get = env.__getitem__ if isinstance(env, Mapping) else (lambda key: getattr(env, key))
+    k, g = int(get("obs_window")), int(get("obs_coarse"))
+    return (OBS_WINDOW_CHANNELS * k * k + g * g + OBS_STATE + int(bool(get("obs_last_turn")))
+            + OBS_TEAMMATE * int(get("obs_teammates")))
 
 
 @dataclass(frozen=True)

@@ -306,6 +306,11 @@ class EnvConfig(FrozenModel):
     obs_window: Int = Field(21, ge=3, le=201, description="local window K (cells), odd")
     obs_coarse: Int = Field(8, ge=1, le=64, description="coarse summary G x G")
     obs_mode: Literal["flat", "dict"] = Field("flat")
+    obs_last_turn: Bool = Field(False, description=(
+        "append the UAV's own last turn rate (fraction of psi_dot_max; 0 before the first step)"))
+    obs_teammates: Int = Field(0, ge=0, le=64, description=(
+        "append the n nearest teammates, 6 floats each: present, forward and rightward offset "
+        "(in half-window widths), cos and sin of the heading difference, last turn rate"))
     action_mode: Literal["continuous", "discrete"] = Field("continuous")
     n_discrete_actions: Int = Field(5, ge=3, le=101, description="odd number of turn rates")
     reward: RewardConfig = Field(default_factory=RewardConfig)

@@ -131,7 +131,8 @@ class Simulation:
         pos ``(B, N, 2)``, heading ``(B, N)``, log_odds ``(B, M, ny, nx)``,
         phi ``(B, M, ny, nx)``, team_phi_sum ``(B, T)``, first_sight ``(B, N_T)`` (step of the
         first ``Z = 1`` on each target, -1 if none), looks ``(B, N)`` (cells each agent observed
-        in the last step), reflections ``(B, N)``, k (steps done).
+        in the last step), turn_rate ``(B, N)`` (the last step's turn rates as flown, clipped;
+        0 before the first step), reflections ``(B, N)``, k (steps done).
     """
 
     def __init__(self, cfg: CSCConfig, batch: int = 1, design: Optional[DesignConfig] = None,
@@ -244,6 +245,7 @@ class Simulation:
         self.heading = np.repeat(lay.start_heading[None], B, axis=0).copy()
         self.reflections = np.zeros((B, self.n_agents), dtype=np.int64)
         self.looks = np.zeros((B, self.n_agents), dtype=np.int64)
+        self.turn_rate = np.zeros((B, self.n_agents))
         self.k = 0
         self.history = [self.team_phi_sum0 / self.team_cells] if self.record else None
         if not self.shared:
@@ -288,6 +290,7 @@ class Simulation:
         if self.done:
             raise RuntimeError(f"mission is over ({self.n_steps} steps); call reset()")
         self.pos, self.heading = pos, heading
+        self.turn_rate = np.clip(u, -self._umax, self._umax)  # as flown (eq. 10)
         self.reflections += reflected
         self.k += 1
         r2 = self.footprint_radius ** 2

@@ -63,10 +63,16 @@ Observation space (agent ``i``'s own fused map only; see :mod:`csc_env.envs.obse
       ``v t_f`` on each side with ``boundary: none``), ``cos psi, sin psi`` in ``[-1, 1]``,
       ``v / v_max`` (``v_max`` the upper design bound) and the remaining time fraction in
       ``[0, 1]``.
+    * ``last_turn`` ``(1,)`` (only with ``env.obs_last_turn: true``): the UAV's own turn rate of
+      the last step over ``psi_dot_max``, in ``[-1, 1]``.
+    * ``teammates`` ``(n, 6)`` (only with ``env.obs_teammates: n > 0``): the ``n`` nearest
+      teammates' ``present, forward, right, cos dpsi, sin dpsi, turn`` (offsets in half-window
+      widths, bounded by the region's diagonal; zeros for an empty slot).
     Default (``env.obs_mode: flat``) a flat ``Box`` of ``4 K^2 + G^2 + 6`` float32 values (1834
-    by default) in that order; ``env.obs_mode: dict`` gives a ``Dict`` of the three parts for
-    CNN policies. The size depends on ``K`` and ``G`` only, never on the grid, so a policy
-    trained on a small region runs on the paper's.
+    by default; ``+ 1`` with ``last_turn``, ``+ 6 n`` with ``teammates``) in that order;
+    ``env.obs_mode: dict`` gives a ``Dict`` of the parts for CNN policies. The size depends on
+    ``K``, ``G`` and those two options only, never on the grid, so a policy trained on a small
+    region runs on the paper's.
 
 State (``state()``, ``state_space``):
     A fixed-size global state for centralised critics: the mean team uncertainty over the whole
@@ -132,6 +138,7 @@ Version history:
 
 from __future__ import annotations
 
+import math
 import warnings
 from typing import Any, Mapping, Optional
 
@@ -144,7 +151,8 @@ from pettingzoo.utils.conversions import parallel_to_aec
 from csc_env.config import ConfigError, CSCConfig, load_config
 from csc_env.config.limits import check_size
 from csc_env.core.simulation import Simulation, episode_seeds
-from csc_env.envs.observation import N_STATE, N_WINDOW_CHANNELS, observation_builder_for
+from csc_env.envs.observation import (N_STATE, N_TEAMMATE, N_WINDOW_CHANNELS,
+                                      observation_builder_for)
 from csc_env.envs.render import Renderer
 from csc_env.envs.task import REWARD_TERMS, SearchTask
 
@@ -239,16 +247,31 @@ class CSCParallelEnv(ParallelEnv):
         st_high = np.array([1.0 + mx, 1.0 + my, 1.0, 1.0, max(1.0, sim.speed / b.speed_max), 1.0],
                            dtype=np.float32)
         assert st_low.shape == (N_STATE,)
+        # teammates: offsets bounded by the region's diagonal (plus the flight beyond the walls)
+        reach = math.hypot(g.width + 2 * margin, g.height + 2 * margin) / b.offset_unit
+        mate_high = np.array([1.0, reach, reach, 1.0, 1.0, 1.0], dtype=np.float32)
+        mate_low = np.array([0.0, -reach, -reach, -1.0, -1.0, -1.0], dtype=np.float32)
+        assert mate_low.shape == (N_TEAMMATE,)
+        parts = {
+            "window": (np.zeros((N_WINDOW_CHANNELS, b.K, b.K)),
+                       np.ones((N_WINDOW_CHANNELS, b.K, b.K))),
+            "coarse": (np.zeros((1, b.G, b.G)), np.ones((1, b.G, b.G))),
+            "state": (st_low, st_high),
+        }
+        if b.last_turn:
+            parts["last_turn"] = (-np.ones(1), np.ones(1))
+        if b.n_teammates:
+            parts["teammates"] = (np.tile(mate_low, (b.n_teammates, 1)),
+                                  np.tile(mate_high, (b.n_teammates, 1)))
+        self._obs_parts = tuple(parts)
         if self._dict_obs:
-            obs_space = spaces.Dict({
-                "window": spaces.Box(0.0, 1.0, shape=(N_WINDOW_CHANNELS, b.K, b.K), dtype=np.float32),
-                "coarse": spaces.Box(0.0, 1.0, shape=(1, b.G, b.G), dtype=np.float32),
-                "state": spaces.Box(st_low, st_high, dtype=np.float32),
-            })
+            obs_space = spaces.Dict({k: spaces.Box(lo.astype(np.float32), hi.astype(np.float32),
+                                                   dtype=np.float32)
+                                     for k, (lo, hi) in parts.items()})
         else:
-            low = np.zeros(b.size, dtype=np.float32)
-            high = np.ones(b.size, dtype=np.float32)
-            low[-N_STATE:], high[-N_STATE:] = st_low, st_high
+            low = np.concatenate([lo.ravel() for lo, _ in parts.values()]).astype(np.float32)
+            high = np.concatenate([hi.ravel() for _, hi in parts.values()]).astype(np.float32)
+            assert low.shape == (b.size,)
             obs_space = spaces.Box(low, high, dtype=np.float32)
         # each agent gets its own (equal) space objects, so seeding one does not seed another
         self._action_spaces = {a: (spaces.Discrete(len(self._turn_rates)) if self._discrete
@@ -460,8 +483,7 @@ class CSCParallelEnv(ParallelEnv):
         if not self._dict_obs:
             return dict(zip(self.agents, flat))
         parts = self.builder.split(flat)
-        w, c, s = parts["window"], parts["coarse"], parts["state"]
-        return {a: {"window": w[i], "coarse": c[i], "state": s[i]} for i, a in enumerate(self.agents)}
+        return {a: {k: parts[k][i] for k in self._obs_parts} for i, a in enumerate(self.agents)}
 
     def state(self) -> np.ndarray:
         """The global state (see "State" in the module docstring), float32 ``(S^2 + 4 N + 1,)``."""

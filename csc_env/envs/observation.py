@@ -9,10 +9,18 @@ Agent ``i``'s observation is built from agent ``i``'s own fused map only:
   teammates' positions (1 in the window cell nearest each teammate);
 * ``coarse`` ``(G, G)``: mean uncertainty of its map over its team's sub-area in ``G x G``
   blocks (world frame, row 0 at the bottom);
-* ``state`` ``(6,)``: ``x/W, y/H, cos psi, sin psi, v/v_max, remaining time / t_f``.
+* ``state`` ``(6,)``: ``x/W, y/H, cos psi, sin psi, v/v_max, remaining time / t_f``;
+* ``last_turn`` ``(1,)`` (with ``env.obs_last_turn``): the UAV's own turn rate of the last step,
+  as flown, over ``psi_dot_max`` (0 before the first step);
+* ``teammates`` ``(n, 6)`` (with ``env.obs_teammates = n``): the ``n`` nearest teammates (ties
+  to the lower index), each ``present, forward, right, cos dpsi, sin dpsi, turn``: 1, its offset
+  ahead and to the right of the UAV in half-window widths ``(K - 1) / 2`` cells, the cosine and
+  sine of its heading less the UAV's, its last turn rate over ``psi_dot_max``; a slot without a
+  teammate (a team smaller than ``n + 1``) is all zeros.
 
-The flat observation is ``concat(window.ravel(), coarse.ravel(), state)``; its size depends on
-``K`` and ``G`` only, never on the grid, so a policy trained on a small region runs on a large one.
+The flat observation is ``concat(window.ravel(), coarse.ravel(), state, last_turn,
+teammates.ravel())``; its size depends on ``K``, ``G`` and the two options only, never on the
+grid, so a policy trained on a small region runs on a large one.
 """
 
 from __future__ import annotations
@@ -23,15 +31,17 @@ import numpy as np
 from numba import njit
 
 from csc_env.config import EnvConfig
+from csc_env.config.limits import OBS_TEAMMATE, env_observation_size
 from csc_env.core.simulation import Simulation
 from csc_env.envs.settings import ObservationSettings
 
 __all__ = ["ObservationBuilder", "observation_builder_for", "N_WINDOW_CHANNELS",
-           "N_STATE"]
+           "N_STATE", "N_TEAMMATE"]
 
 N_WINDOW_CHANNELS = 4
 _ONE32 = np.float32(1.0)
 N_STATE = 6
+N_TEAMMATE = OBS_TEAMMATE  # floats per teammate slot
 
 
 @njit(cache=True)
@@ -184,8 +194,19 @@ class ObservationBuilder:
         self.speed_max = float(speed_max)
         self.window_size = N_WINDOW_CHANNELS * self.K * self.K
         self.coarse_size = self.G * self.G
-        self.size = self.window_size + self.coarse_size + N_STATE
+        self.last_turn = bool(env_cfg.obs_last_turn)
+        self.n_teammates = int(env_cfg.obs_teammates)
+        self.base_size = self.window_size + self.coarse_size + N_STATE
+        self.size = env_observation_size(env_cfg)
         lay = sim.layout
+        # each agent's teammates (lower index first), padded with -1 to at least n_teammates
+        others = [[int(j) for j in lay.team_members[t, : lay.team_sizes[t]] if j != i]
+                  for i, t in enumerate(lay.team_of_agent)]
+        width = max([self.n_teammates] + [len(o) for o in others])
+        self._mates = np.full((sim.n_agents, width), -1, dtype=np.int64)
+        for i, o in enumerate(others):
+            self._mates[i, : len(o)] = o
+        self.offset_unit = ((self.K - 1) // 2) * sim.grid.dx  # metres in one half-window width
         if sim.shared:
             self._map_idx = np.zeros(sim.n_teams, dtype=np.int64)
             self._rect_idx = np.arange(sim.n_teams, dtype=np.int64)
@@ -246,6 +267,8 @@ class ObservationBuilder:
                     lay.rects, g.dx, g.dy, g.nx, g.ny, K, self._coarse, self._coarse_of_agent,
                     g.width, g.height, sim.speed / self.speed_max,
                     (sim.n_steps - sim.k) / sim.n_steps, self._use_prob, view, dst)
+        if self.size > self.base_size:
+            self._fill_extras(dst[..., self.base_size:])
         if not direct:
             out[...] = dst
         return out
@@ -263,15 +286,54 @@ class ObservationBuilder:
         _refresh_views(sim.log_odds[:, 0], sim.phi[:, 0], self._q_seen, sim.cell_team,
                        self._view)
 
+    def _fill_extras(self, out: np.ndarray) -> None:
+        """Write ``last_turn`` and ``teammates`` (module docstring) into ``out (B, N, extra)``."""
+        sim = self.sim
+        umax = float(sim.cfg.uav.turn_rate_max_rad_s)
+        j = 0
+        if self.last_turn:
+            out[..., 0] = sim.turn_rate / umax
+            j = 1
+        n = self.n_teammates
+        if not n:
+            return
+        mates = self._mates
+        valid = mates >= 0
+        idx = np.where(valid, mates, 0)
+        pos, psi = sim.pos, sim.heading
+        d = pos[:, idx, :] - pos[:, :, None, :]  # (B, N, M, 2): teammate minus the UAV
+        dist = np.where(valid, np.hypot(d[..., 0], d[..., 1]), np.inf)
+        order = np.argsort(dist, axis=2, kind="stable")[:, :, :n]  # nearest first, ties by index
+        B, N = psi.shape
+        bi = np.arange(B)[:, None, None]
+        ai = np.arange(N)[None, :, None]
+        slot_mate = idx[np.arange(N)[:, None], order]  # (B, N, n) teammate index
+        present = valid[np.arange(N)[:, None], order]
+        ex, ey = d[bi, ai, order, 0], d[bi, ai, order, 1]
+        c, s = np.cos(psi)[..., None], np.sin(psi)[..., None]
+        dpsi = psi[bi, slot_mate] - psi[..., None]
+        feats = np.stack([np.ones_like(ex), (ex * c + ey * s) / self.offset_unit,
+                          (ex * s - ey * c) / self.offset_unit, np.cos(dpsi), np.sin(dpsi),
+                          sim.turn_rate[bi, slot_mate] / umax], axis=-1)
+        feats *= present[..., None]
+        out[..., j:] = feats.reshape(B, N, n * N_TEAMMATE)
+
     def split(self, flat: np.ndarray) -> dict:
         """Views of a flat observation ``(..., size)`` as the ``Dict`` parts."""
         lead = flat.shape[:-1]
         w, c = self.window_size, self.coarse_size
-        return {
+        parts = {
             "window": flat[..., :w].reshape(*lead, N_WINDOW_CHANNELS, self.K, self.K),
             "coarse": flat[..., w:w + c].reshape(*lead, 1, self.G, self.G),
-            "state": flat[..., w + c:],
+            "state": flat[..., w + c:self.base_size],
         }
+        j = self.base_size
+        if self.last_turn:
+            parts["last_turn"] = flat[..., j:j + 1]
+            j += 1
+        if self.n_teammates:
+            parts["teammates"] = flat[..., j:].reshape(*lead, self.n_teammates, N_TEAMMATE)
+        return parts
 
 
 def observation_builder_for(sim: Simulation, settings=None):

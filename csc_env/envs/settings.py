@@ -7,7 +7,34 @@ from dataclasses import dataclass
 
 from csc_env.config import CSCConfig
 
-__all__ = ["ObservationSettings"]
+__all__ = ["ObservationSettings", "OBSERVATION_DEFAULTS", "observation_fields",
+           "observation_record"]
+
+#: The env fields that fix a policy's observation (and so its network's input size), with the
+#: values a record that lacks one means: the window sizes have no such default (a record
+#: without them flies the flying config's), the optional parts are off.
+OBSERVATION_DEFAULTS = {"obs_window": None, "obs_coarse": None, "obs_last_turn": False,
+                        "obs_teammates": 0}
+
+
+def observation_fields(record) -> dict:
+    """Every observation field of ``record`` (an env section, or a mapping such as a
+    checkpoint's ``csc_observation``), typed; an optional part a mapping lacks is off."""
+    get = record.get if hasattr(record, "get") else (lambda k, d: getattr(record, k))
+    out = {}
+    for k, default in OBSERVATION_DEFAULTS.items():
+        v = get(k, default)
+        if v is None:
+            raise KeyError(k)
+        out[k] = bool(v) if isinstance(default, bool) else int(v)
+    return out
+
+
+def observation_record(record) -> dict:
+    """What a checkpoint records of ``record``'s observation fields: the window sizes, and the
+    optional parts only when on (so records of policies without them keep their old form)."""
+    return {k: v for k, v in observation_fields(record).items()
+            if OBSERVATION_DEFAULTS[k] is None or v != OBSERVATION_DEFAULTS[k]}
 
 
 @dataclass(frozen=True)

@@ -9,6 +9,7 @@ from typing import Any, Dict, Literal, Mapping, Optional
 from pydantic import Field, model_validator
 
 from csc_env.config import ConfigError, CSCConfig, Float, Int, load_config
+from csc_env.envs.settings import OBSERVATION_DEFAULTS
 from csc_train.config import HeldOutWorlds, RunConfigFile, validated_config
 from csc_train.shipped import resolve_checkpoint
 
@@ -48,11 +49,33 @@ class ESConfig(RunConfigFile):
     lr_schedule: Literal["constant", "linear"] = Field(
         "constant", description="linear: learning_rate * (1 - (i - 1) / iterations) at iteration "
                                 "i, down to learning_rate / iterations at the last")
-    layers: Literal["all", "head"] = Field("all", description="all: every actor weight; head: the "
-                                                              "last two layers only")
+    layers: Literal["all", "head", "added"] = Field(
+        "all", description="all: every actor weight; head: the last two layers only; added: only "
+                           "the first layer's weights of the inputs add_inputs appends")
     seed: Int = Field(0, ge=0, le=2 ** 32 - 1, description="training worlds and perturbations")
     torch_threads: Int = Field(1, ge=1, le=64)
     eval: ESEval = Field(default_factory=ESEval)
+    add_inputs: Dict[str, Any] = Field(default_factory=dict, description=(
+        "observation parts the init checkpoint lacks (obs_last_turn: true, obs_teammates: n), "
+        "appended to its input with zero weights before the search (train/sb3/widen.py)"))
+
+    @model_validator(mode="after")
+    def _inputs(self) -> "ESConfig":
+        parts = [k for k, v in OBSERVATION_DEFAULTS.items() if v is not None]
+        for key in self.add_inputs:
+            if key not in parts:
+                raise ValueError(f"add_inputs: unknown observation part {key!r} (one of "
+                                 f"{', '.join(parts)})")
+        last = self.add_inputs.get("obs_last_turn", False)
+        if not isinstance(last, bool):
+            raise ValueError(f"add_inputs.obs_last_turn must be true or false, got {last!r}")
+        mates = self.add_inputs.get("obs_teammates", 0)
+        if isinstance(mates, bool) or not isinstance(mates, int) or not 0 <= mates <= 64:
+            raise ValueError(f"add_inputs.obs_teammates must be an integer in 0..64, got {mates!r}")
+        if self.layers == "added" and not (last or mates):
+            raise ValueError("layers: added searches the weights of the inputs add_inputs "
+                             "appends, and add_inputs adds none")
+        return self
 
     @model_validator(mode="after")
     def _copies(self) -> "ESConfig":

@@ -46,6 +46,7 @@ from csc_env.runs.procs import sigterm_raises
 from csc_train.es.config import ESConfig
 from csc_train.sb3.policy import SB3Policy
 from csc_train.sb3.vec_env import action_to_unit
+from csc_train.sb3.widen import widen_observation, widened_space
 
 __all__ = ["PopulationActor", "centred_ranks", "es_gradient", "Adam", "fly_population",
            "train_es_run", "ES_RUN_FILES", "ES_CURVE_COLUMNS"]
@@ -60,13 +61,15 @@ class PopulationActor:
     The actor is the chain ``pi_features_extractor`` (its ``Linear`` / activation layers, e.g.
     the shared trunk), ``mlp_extractor.policy_net``, ``action_net``. ``layers="head"`` searches
     only the last two ``Linear`` layers; the others stay those of the checkpoint.
+    ``layers="added"`` searches only the first layer's weights of the last ``added`` inputs (the
+    observation parts an ES config's ``add_inputs`` appended): every other weight stays.
 
     Raises:
         ConfigError: an actor with other layers than ``Linear``, ``Tanh`` and ``ReLU``, or an
             action space other than ``Discrete`` or a one-dimensional ``Box``.
     """
 
-    def __init__(self, policy, layers: str = "all"):
+    def __init__(self, policy, layers: str = "all", added: int = 0):
         self.policy = policy
         space = policy.action_space
         if not (isinstance(space, spaces.Discrete)
@@ -85,6 +88,18 @@ class PopulationActor:
             elif not isinstance(m, torch.nn.Flatten):
                 raise ConfigError(f"es: cannot search an actor with a {type(m).__name__} layer")
         self.chain = [(lin, act) for lin, act in chain]
+        self.added = 0
+        if layers == "added":
+            first = self.chain[0][0]
+            if not 0 < added < first.in_features:
+                raise ConfigError(f"es: layers: added searches the weights of the inputs "
+                                  f"add_inputs appended, and this run adds {added}")
+            self.added = int(added)
+            self.searched = [first.weight]  # its last `added` columns (see theta / write)
+            self.n_fixed = len(self.chain)
+            self.shapes = [(first.out_features, self.added)]
+            self.sizes = [first.out_features * self.added]
+            return
         searched = self.chain if layers == "all" else self.chain[-2:]
         self.searched = [t for lin, _ in searched for t in (lin.weight, lin.bias)]
         self.n_fixed = len(self.chain) - len(searched)
@@ -97,6 +112,8 @@ class PopulationActor:
 
     def theta(self) -> torch.Tensor:
         """The searched parameters now, flat (float64)."""
+        if self.added:
+            return self.searched[0].detach()[:, -self.added:].reshape(-1).double()
         return torch.cat([t.detach().reshape(-1) for t in self.searched]).double()
 
     def _unpack(self, flat: torch.Tensor) -> list:
@@ -109,6 +126,9 @@ class PopulationActor:
     def write(self, theta: torch.Tensor) -> None:
         """Set the policy's searched parameters to ``theta`` (flat)."""
         with torch.no_grad():
+            if self.added:
+                self.searched[0][:, -self.added:] = self._unpack(theta[None])[0][0]
+                return
             for t, new in zip(self.searched, self._unpack(theta[None])):
                 t.copy_(new[0])
 
@@ -119,7 +139,12 @@ class PopulationActor:
         h = x
         with torch.no_grad():
             for j, (lin, act) in enumerate(self.chain):
-                if j < self.n_fixed:
+                if j == 0 and self.added:
+                    # the fixed columns, then each member's own columns of the added inputs
+                    k = self.added
+                    h = torch.nn.functional.linear(h[..., :-k], lin.weight[:, :-k], lin.bias) \
+                        + torch.bmm(h[..., -k:], mine[0].transpose(1, 2))
+                elif j < self.n_fixed:
                     h = torch.nn.functional.linear(h, lin.weight, lin.bias)
                 else:
                     k = 2 * (j - self.n_fixed)
@@ -263,12 +288,16 @@ def _train_es_in(es: ESConfig, run: Path, progress: bool, resume: bool, log):
     check_checkpoint_file(init)
     cfg = es.load_env_config()
     model = PPO.load(str(init), device="cpu")
+    init_size = int(model.observation_space.shape[0])
+    if es.add_inputs:  # new inputs with zero weights: the centre starts as the checkpoint flies
+        widen_observation(model, es.add_inputs, widened_space(cfg, model, es.add_inputs))
     pol = SB3Policy(model, name="es")
     if pol.chunk:
         raise ConfigError(f"es config: init: {es.init} is an action-chunking checkpoint; ES "
                           "searches a next-action actor")
     observation = pol.observation_settings(cfg)
-    actor = PopulationActor(model.policy, es.layers)
+    added = pol.obs_size - init_size
+    actor = PopulationActor(model.policy, es.layers, added=added)
     theta = actor.theta()
     opt = Adam(actor.size, es.learning_rate)
     state = {"iteration": 0, "missions": 0, "wall_time_s": 0.0, "best_f2": None,

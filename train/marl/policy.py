@@ -13,8 +13,8 @@ from typing import Optional
 import numpy as np
 
 from csc_env.config import ConfigError, load_config
-from csc_env.envs.observation import N_STATE, N_WINDOW_CHANNELS
-from csc_env.envs.settings import ObservationSettings
+from csc_env.config.limits import env_observation_size
+from csc_env.envs.settings import ObservationSettings, observation_fields, observation_record
 from csc_env.extras import require
 from csc_env.policy import Policy, SimView, check_observations
 
@@ -51,7 +51,8 @@ class BenchMARLPolicy(Policy):
             decentralised actor with shared parameters (each UAV's action depends on its own
             observation only).
         shared: whether the actor's parameters are shared by the agents.
-        env_settings: the ``obs_window``/``obs_coarse`` the policy was trained with.
+        env_settings: the observation fields the policy was trained with (``obs_window``,
+            ``obs_coarse``; ``obs_last_turn`` and ``obs_teammates`` off when absent).
         discrete: ``n`` turn rates if the actions are discrete, else ``None``.
         name: label in tables.
     """
@@ -64,20 +65,19 @@ class BenchMARLPolicy(Policy):
         self.policy = policy
         self.n_agents = n_agents  # UAVs of the group the actor was built for
         self.shared = shared      # one set of parameters for every agent
-        self.observation = {k: int(env_settings[k]) for k in ("obs_window", "obs_coarse")}
+        self.observation = observation_record(env_settings)
         self.discrete = discrete
         self.name = name
         self.speed_max = speed_max  # v normalisation of the training config (None: the flown one's)
 
-        K, G = self.observation["obs_window"], self.observation["obs_coarse"]
-        self.obs_size = N_WINDOW_CHANNELS * K * K + G * G + N_STATE
+        self.obs_size = env_observation_size(observation_fields(self.observation))
 
     def observation_settings(self, cfg) -> ObservationSettings:
         """The observations the policy was trained on (window sizes and speed normalisation),
         for missions of ``cfg``."""
         speed_max = cfg.bounds.speed_m_s[1] if self.speed_max is None else self.speed_max
-        return ObservationSettings(env=cfg.env.model_copy(update=self.observation),
-                                   speed_max=float(speed_max))
+        env = cfg.env.model_copy(update=observation_fields(self.observation))
+        return ObservationSettings(env=env, speed_max=float(speed_max))
 
     @classmethod
     def load(cls, path: "str | Path", cfg=None, name: Optional[str] = None) -> "BenchMARLPolicy":

@@ -47,8 +47,8 @@ from csc_env.config import (
     read_yaml_file,
 )
 from csc_env.config.presets import resolve_config
-from csc_env.envs.observation import N_STATE, N_WINDOW_CHANNELS
-from csc_env.envs.settings import ObservationSettings
+from csc_env.config.limits import env_observation_size
+from csc_env.envs.settings import ObservationSettings, observation_fields, observation_record
 from csc_env.extras import require
 from csc_env.policy import Policy, SimView, check_observations
 from csc_env.runs.procs import held_stderr, start_local_ray
@@ -316,21 +316,19 @@ class RLlibPolicy(Policy):
 
     def __init__(self, module, env_cfg, name: str = "rllib"):
         self.module = module
-        self.observation = {"obs_window": int(env_cfg.env.obs_window),
-                            "obs_coarse": int(env_cfg.env.obs_coarse)}
+        self.observation = observation_record(env_cfg.env)
         self.discrete = (int(env_cfg.env.n_discrete_actions)
                          if env_cfg.env.action_mode == "discrete" else None)
         self.name = name
         self.speed_max = float(env_cfg.bounds.speed_m_s[1])  # v normalisation it was trained with
 
-        K, G = self.observation["obs_window"], self.observation["obs_coarse"]
-        self.obs_size = N_WINDOW_CHANNELS * K * K + G * G + N_STATE
+        self.obs_size = env_observation_size(observation_fields(self.observation))
 
     def observation_settings(self, cfg) -> ObservationSettings:
         """The observations the policy was trained on (window sizes and speed normalisation),
         for missions of ``cfg``."""
-        return ObservationSettings(env=cfg.env.model_copy(update=self.observation),
-                                   speed_max=self.speed_max)
+        env = cfg.env.model_copy(update=observation_fields(self.observation))
+        return ObservationSettings(env=env, speed_max=self.speed_max)
 
     @classmethod
     def load(cls, path: "str | Path", cfg=None, name: Optional[str] = None) -> "RLlibPolicy":

@@ -19,8 +19,9 @@ import yaml
 from gymnasium import spaces
 
 from csc_env.config import ConfigError
-from csc_env.envs.observation import N_STATE, N_WINDOW_CHANNELS
-from csc_env.envs.settings import ObservationSettings
+from csc_env.config.limits import env_observation_size
+from csc_env.envs.settings import ObservationSettings, observation_fields
+from csc_env.envs.settings import observation_record as observation_fields_record
 from csc_env.policy import Policy, SimView, check_observations
 from csc_env.runs.folders import open_finished_run, read_status
 from csc_train.sb3.vec_env import action_to_unit
@@ -28,7 +29,9 @@ from csc_train.sb3.vec_env import action_to_unit
 __all__ = ["SB3Policy", "OBSERVATION_KEYS", "NORMALISATION_KEYS", "LEGACY_SPEED_MAX",
            "observation_record"]
 
-#: The env settings that fix a policy's observation (and so its network's input size).
+#: The env settings every checkpoint records (the window sizes); the optional parts
+#: (``obs_last_turn``, ``obs_teammates``) are recorded only when on, so a record without them
+#: means off (:func:`csc_env.envs.settings.observation_record`).
 OBSERVATION_KEYS = ("obs_window", "obs_coarse")
 #: The normalisation constants of the observation (besides the grid's own size and horizon).
 NORMALISATION_KEYS = ("speed_max",)
@@ -41,8 +44,7 @@ LEGACY_SPEED_MAX = 30.0
 def observation_record(env_cfg) -> tuple[dict, dict]:
     """What ``csc train`` stores in a checkpoint for ``env_cfg``: ``(model.csc_observation,
     model.csc_normalisation)``, the window sizes and the normalisation constants."""
-    return ({k: int(getattr(env_cfg.env, k)) for k in OBSERVATION_KEYS},
-            {"speed_max": float(env_cfg.bounds.speed_m_s[1])})
+    return observation_fields_record(env_cfg.env), {"speed_max": float(env_cfg.bounds.speed_m_s[1])}
 
 
 def _run_folder_speed_max(path: Path) -> Optional[float]:
@@ -119,7 +121,8 @@ class SB3Policy(Policy):
     them afresh, and each copy's sums are its own, so a mission is the same alone or in a batch.
 
     A checkpoint written by ``csc train`` records every observation setting it was trained with
-    (``model.csc_observation = {"obs_window": K, "obs_coarse": G}`` and
+    (``model.csc_observation = {"obs_window": K, "obs_coarse": G}``, with ``obs_last_turn`` /
+    ``obs_teammates`` when on, and
     ``model.csc_normalisation = {"speed_max": v}``); the policy
     then builds its observations with them (:meth:`observation_settings`), whatever
     ``env.obs_window`` or ``bounds.speed_m_s`` the flying config has. A checkpoint without the
@@ -141,7 +144,7 @@ class SB3Policy(Policy):
         self.name = name
         self.obs_size = int(np.prod(self.policy.observation_space.shape))
         spec = getattr(model, "csc_observation", None)
-        self.observation = None if spec is None else {k: int(spec[k]) for k in OBSERVATION_KEYS}
+        self.observation = None if spec is None else observation_fields_record(spec)
         norm = getattr(model, "csc_normalisation", None) or {}
         self.speed_max = float(norm.get("speed_max", speed_max if speed_max is not None
                                         else LEGACY_SPEED_MAX))
@@ -159,7 +162,10 @@ class SB3Policy(Policy):
 
     def env_settings(self, env_cfg):
         """``env_cfg`` with this policy's observation settings (if its checkpoint has them)."""
-        return env_cfg if self.observation is None else env_cfg.model_copy(update=self.observation)
+        if self.observation is None:
+            return env_cfg
+        # every field: an optional part the record lacks is off, whatever env_cfg says
+        return env_cfg.model_copy(update=observation_fields(self.observation))
 
     def observation_settings(self, cfg) -> ObservationSettings:
         """The observations the policy was trained on, for missions of ``cfg``."""
@@ -202,12 +208,12 @@ class SB3Policy(Policy):
         if cfg is not None:
 
             e = pol.env_settings(cfg.env)
-            size = N_WINDOW_CHANNELS * e.obs_window ** 2 + e.obs_coarse ** 2 + N_STATE
+            size = env_observation_size(e)
             if size != pol.obs_size:
+                given = ", ".join(f"env.{k}={v}" for k, v in observation_fields(e).items())
                 raise ConfigError(
                     f"policy {path}: the network takes observations of size {pol.obs_size}, "
-                    f"but env.obs_window={e.obs_window}, env.obs_coarse={e.obs_coarse} give {size}; "
-                    "use the env settings the policy was trained with")
+                    f"but {given} give {size}; use the env settings the policy was trained with")
         return pol
 
     def act(self, sim: SimView, obs: Optional[np.ndarray] = None) -> np.ndarray:

@@ -1,0 +1,105 @@
+"""Give a trained network observation parts it was not trained on, without changing what it does.
+
+The optional parts of the flat observation (``env.obs_last_turn``, ``env.obs_teammates``,
+:mod:`csc_env.envs.observation`) are appended after the parts every policy sees. A checkpoint
+trained without them can therefore be widened: every ``Linear`` layer that reads the observation
+gets new input columns, all zero, so on the wider observation the network computes exactly what
+it computed on the narrower one, and a search or a fine-tune that starts from it can learn to use
+the new inputs (``add_inputs`` of an ES config, ``docs/rl.md``).
+"""
+
+from __future__ import annotations
+
+from typing import Mapping
+
+import torch
+
+from csc_env.config import ConfigError
+from csc_env.config.limits import env_observation_size
+from csc_env.envs.settings import OBSERVATION_DEFAULTS, observation_fields, observation_record
+
+__all__ = ["widen_observation", "widened_space", "OPTIONAL_OBSERVATION_PARTS"]
+
+#: the observation fields that can be added to a trained network (appended parts)
+OPTIONAL_OBSERVATION_PARTS = tuple(k for k, v in OBSERVATION_DEFAULTS.items() if v is not None)
+
+
+def widen_observation(model, add: Mapping[str, object], observation_space) -> bool:
+    """Widen ``model`` (an SB3 algorithm with a flat ``Box`` observation) to the observation of
+    its record ``model.csc_observation`` with the fields ``add`` set; in place.
+
+    Args:
+        model: the loaded checkpoint (its ``csc_observation`` names what it was trained on).
+        add: optional observation fields to set (``obs_last_turn: true``, ``obs_teammates: n``);
+            a field may only add inputs (turn a part on, or raise the number of teammates).
+        observation_space: the env's observation space for the widened fields (its bounds go
+            into the model, so a later ``PPO.load`` builds the same network).
+
+    Returns:
+        Whether the network changed (``False`` when ``add`` asks for what it already has).
+
+    Raises:
+        ConfigError: an unknown field, a field that would remove inputs, a checkpoint without an
+            observation record or with a ``Dict`` observation, or a space of another size.
+    """
+    record = getattr(model, "csc_observation", None)
+    if record is None:
+        raise ConfigError("add_inputs: the checkpoint records no observation settings "
+                          "(csc_observation), so the inputs it reads are unknown")
+    old = observation_fields(record)
+    for key, value in add.items():
+        if key not in OPTIONAL_OBSERVATION_PARTS:
+            raise ConfigError(f"add_inputs: {key!r} is not an observation part that can be added "
+                              f"(one of {', '.join(OPTIONAL_OBSERVATION_PARTS)})")
+    new = {**old, **observation_fields({**old, **add})}
+    for key in OPTIONAL_OBSERVATION_PARTS:
+        if new[key] < old[key]:
+            raise ConfigError(f"add_inputs: {key}={new[key]} would remove inputs the checkpoint "
+                              f"was trained with ({key}={old[key]})")
+    if new == old:
+        return False
+    n_old, n_new = env_observation_size(old), env_observation_size(new)
+    if tuple(model.observation_space.shape) != (n_old,):
+        raise ConfigError(f"add_inputs: the checkpoint's observation space "
+                          f"{model.observation_space} is not the flat Box of {n_old} floats its "
+                          "record gives (a Dict observation cannot be widened)")
+    if tuple(observation_space.shape) != (n_new,):
+        raise ConfigError(f"add_inputs: the env gives observations of shape "
+                          f"{observation_space.shape}, the widened record {n_new} floats")
+    policy = model.policy
+    readers = [(name, mod) for name, mod in policy.named_modules()
+               if isinstance(mod, torch.nn.Linear) and mod.in_features == n_old]
+    if not readers:
+        raise ConfigError(f"add_inputs: no Linear layer of the network reads the {n_old} "
+                          "observation floats")
+    for name, mod in readers:
+        wide = torch.nn.Linear(n_new, mod.out_features, bias=mod.bias is not None,
+                               dtype=mod.weight.dtype)
+        with torch.no_grad():
+            wide.weight.zero_()
+            wide.weight[:, :n_old] = mod.weight
+            if mod.bias is not None:
+                wide.bias.copy_(mod.bias)
+        parent_name, _, attr = name.rpartition(".")
+        setattr(policy.get_submodule(parent_name) if parent_name else policy, attr, wide)
+    # the optimiser held the old parameters: rebuild it on the new ones
+    lr = policy.optimizer.param_groups[0]["lr"]
+    policy.optimizer = policy.optimizer_class(policy.parameters(), lr=lr, **policy.optimizer_kwargs)
+    model.observation_space = observation_space
+    policy.observation_space = observation_space
+    for ext in ("features_extractor", "pi_features_extractor", "vf_features_extractor"):
+        mod = getattr(policy, ext, None)
+        if mod is not None:
+            mod._observation_space = observation_space
+    model.csc_observation = observation_record(new)
+    return True
+
+
+def widened_space(cfg, model, add: Mapping[str, object]):
+    """The env's observation space for ``model``'s recorded observation with ``add`` set, on the
+    missions of ``cfg`` (the bounds the widened checkpoint keeps)."""
+    from csc_env.envs.csc_v0 import CSCParallelEnv
+
+    fields = {**observation_fields(model.csc_observation), **dict(add)}
+    env = CSCParallelEnv(cfg, overrides={f"env.{k}": v for k, v in fields.items()})
+    return env.observation_space(env.possible_agents[0])
