@@ -16,6 +16,7 @@ import torch
 
 from csc_env.config import ConfigError
 from csc_env.config.limits import env_observation_size
+from csc_env.envs.csc_v0 import CSCParallelEnv
 from csc_env.envs.settings import OBSERVATION_DEFAULTS, observation_fields, observation_record
 
 __all__ = ["widen_observation", "widened_space", "OPTIONAL_OBSERVATION_PARTS"]
@@ -98,8 +99,6 @@ def widen_observation(model, add: Mapping[str, object], observation_space) -> bo
 def widened_space(cfg, model, add: Mapping[str, object]):
     """The env's observation space for ``model``'s recorded observation with ``add`` set, on the
     missions of ``cfg`` (the bounds the widened checkpoint keeps)."""
-    from csc_env.envs.csc_v0 import CSCParallelEnv
-
     fields = {**observation_fields(model.csc_observation), **dict(add)}
     env = CSCParallelEnv(cfg, overrides={f"env.{k}": v for k, v in fields.items()})
     return env.observation_space(env.possible_agents[0])
