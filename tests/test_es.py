@@ -23,6 +23,7 @@ from csc_train.es.search import (
     train_es_run,
 )
 from csc_train.sb3.policy import SB3Policy
+from csc_train.sb3.widen import widen_observation, widened_space
 from csc_train.shipped import shipped_checkpoint
 
 SHORT = {"mission.duration_s": 10.0}  # 10 steps: missions of milliseconds
@@ -78,23 +79,44 @@ def _clone():
     return PPO.load(str(shipped_checkpoint("bc_small")), device="cpu")
 
 
-@pytest.mark.parametrize("layers", ["all", "head"])
+@pytest.mark.parametrize("layers", ["all", "head", "added"])
 def test_population_actor_is_the_policys_own_forward_pass(layers):
     model = _clone()
-    actor = PopulationActor(model.policy, layers)
-    n = 1834 * 128 + 128 + 128 * 128 + 128 + 128 * 5 + 5
-    assert actor.size == (n if layers == "all" else 128 * 128 + 128 + 128 * 5 + 5)
+    n_in = 1834
+    if layers == "added":  # the clone given 7 inputs (last turn, one teammate) with zero weights
+        add = {"obs_last_turn": True, "obs_teammates": 1}
+        widen_observation(model, add, widened_space(load_config("small"), model, add))
+        n_in = 1841
+    first = next(m for m in model.policy.modules() if isinstance(m, torch.nn.Linear))
+    kept = first.weight[:, :1834].detach().clone()
+    actor = PopulationActor(model.policy, layers, added=n_in - 1834)
+    sizes = {"all": 1834 * 128 + 128 + 128 * 128 + 128 + 128 * 5 + 5,
+             "head": 128 * 128 + 128 + 128 * 5 + 5, "added": 128 * 7}
+    assert actor.size == sizes[layers]
     theta = actor.theta()
+    if layers == "added":
+        assert torch.count_nonzero(theta) == 0  # the widened columns start at zero
     gen = torch.Generator().manual_seed(1)
     other = theta + 0.05 * torch.randn(actor.size, generator=gen, dtype=torch.float64)
-    x = torch.randn(2, 7, 1834, generator=gen)
+    x = torch.randn(2, 7, n_in, generator=gen)
     got = actor.forward(torch.stack([theta, other]), x)
+    assert not torch.equal(got[0], got[1])
     for p, flat in enumerate((theta, other)):
         actor.write(flat)
         with torch.no_grad():
             feats = model.policy.extract_features(x[p], model.policy.pi_features_extractor)
             want = model.policy.action_net(model.policy.mlp_extractor.forward_actor(feats))
         torch.testing.assert_close(got[p], want, rtol=1e-5, atol=1e-5)
+    torch.testing.assert_close(actor.theta(), other)
+    if layers != "all":  # the first layer's own columns are not searched
+        assert torch.equal(first.weight[:, :1834], kept)
+
+
+def test_searching_the_added_inputs_needs_some():
+    with pytest.raises(ConfigError, match="adds 0"):
+        PopulationActor(_clone().policy, "added", added=0)
+    with pytest.raises(ConfigError, match="adds none"):
+        load_es_config({"algo": "es", "init": "learned_small", "layers": "added"})
 
 
 def test_a_population_flies_as_the_mission_runner_flies_each_member():

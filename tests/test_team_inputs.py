@@ -196,36 +196,3 @@ def test_es_add_inputs_is_validated_and_starts_from_the_checkpoint(tmp_path):
     assert PPO.load(tmp_path / "wide" / "final.zip", device="cpu").csc_observation \
         == {"obs_window": 21, "obs_coarse": 8, **ADD}
 
-
-def test_searching_the_added_inputs_only_is_the_policys_own_forward_pass():
-    from csc_train.es.search import PopulationActor
-
-    model = _widened(load_config("small"))
-    first = next(m for m in model.policy.modules() if isinstance(m, torch.nn.Linear))
-    frozen = first.weight[:, :-7].detach().clone()
-    actor = PopulationActor(model.policy, "added", added=7)
-    assert actor.size == 128 * 7
-    theta = actor.theta()
-    assert torch.count_nonzero(theta) == 0  # the widened columns start at zero
-    gen = torch.Generator().manual_seed(2)
-    other = theta + 0.5 * torch.randn(actor.size, generator=gen, dtype=torch.float64)
-    x = torch.randn(2, 5, BASE + 7, generator=gen)
-    got = actor.forward(torch.stack([theta, other]), x)
-    for p, flat in enumerate((theta, other)):
-        actor.write(flat)
-        with torch.no_grad():
-            feats = model.policy.extract_features(x[p], model.policy.pi_features_extractor)
-            want = model.policy.action_net(model.policy.mlp_extractor.forward_actor(feats))
-        torch.testing.assert_close(got[p], want, rtol=1e-5, atol=1e-5)
-    torch.testing.assert_close(actor.theta(), other)
-    assert torch.equal(first.weight[:, :-7], frozen)  # nothing else moved
-    assert not torch.equal(got[0], got[1])
-    with pytest.raises(ConfigError, match="adds 0"):
-        PopulationActor(model.policy, "added", added=0)
-
-
-def test_layers_added_needs_inputs_to_add():
-    from csc_train.es.config import load_es_config
-
-    with pytest.raises(ConfigError, match="adds none"):
-        load_es_config({"algo": "es", "init": "learned_small", "layers": "added"})
