@@ -195,4 +195,3 @@ def test_es_add_inputs_is_validated_and_starts_from_the_checkpoint(tmp_path):
     assert rows["wide"][5] == rows["plain"][5]  # iteration 0: the checkpoint's own f2
     assert PPO.load(tmp_path / "wide" / "final.zip", device="cpu").csc_observation \
         == {"obs_window": 21, "obs_coarse": 8, **ADD}
-
