@@ -1,0 +1,28 @@
+bc:
+  source_dir: /work/main/configs
+  algo: bc
+  train_config: ppo_small.yaml
+  env_overrides:
+    env.action_mode: discrete
+    env.n_discrete_actions: 5
+    env.obs_window: 21
+    env:
+      obs_last_turn: true
+      obs_teammates: 1
+  data_configs: []
+  keep_fraction: []
+  teacher: planner
+  episodes: 256
+  dagger_rounds: 3
+  dagger_episodes: 128
+  copies: 32
+  epochs: 8
+  batch_size: 512
+  learning_rate: 0.001
+  seed: 2
+  torch_threads: 1
+  chunk: 1
+  eval:
+    worlds: 8
+    first_world_seed: 10000
+    config: null
