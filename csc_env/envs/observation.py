@@ -199,13 +199,15 @@ class ObservationBuilder:
         self.base_size = self.window_size + self.coarse_size + N_STATE
         self.size = env_observation_size(env_cfg)
         lay = sim.layout
-        # each agent's teammates (lower index first), padded with -1 to at least n_teammates
+        # each agent's teammates (lower index first), padded to at least n_teammates slots
         others = [[int(j) for j in lay.team_members[t, : lay.team_sizes[t]] if j != i]
                   for i, t in enumerate(lay.team_of_agent)]
         width = max([self.n_teammates] + [len(o) for o in others])
-        self._mates = np.full((sim.n_agents, width), -1, dtype=np.int64)
+        self._mate_valid = np.zeros((sim.n_agents, width), dtype=bool)
+        self._mate_idx = np.zeros((sim.n_agents, width), dtype=np.int64)  # 0 where not valid
         for i, o in enumerate(others):
-            self._mates[i, : len(o)] = o
+            self._mate_valid[i, : len(o)] = True
+            self._mate_idx[i, : len(o)] = o
         self.offset_unit = ((self.K - 1) // 2) * sim.grid.dx  # metres in one half-window width
         if sim.shared:
             self._map_idx = np.zeros(sim.n_teams, dtype=np.int64)
@@ -297,9 +299,7 @@ class ObservationBuilder:
         n = self.n_teammates
         if not n:
             return
-        mates = self._mates
-        valid = mates >= 0
-        idx = np.where(valid, mates, 0)
+        valid, idx = self._mate_valid, self._mate_idx
         pos, psi = sim.pos, sim.heading
         d = pos[:, idx, :] - pos[:, :, None, :]  # (B, N, M, 2): teammate minus the UAV
         dist = np.where(valid, np.hypot(d[..., 0], d[..., 1]), np.inf)
@@ -307,8 +307,8 @@ class ObservationBuilder:
         B, N = psi.shape
         bi = np.arange(B)[:, None, None]
         ai = np.arange(N)[None, :, None]
-        slot_mate = idx[np.arange(N)[:, None], order]  # (B, N, n) teammate index
-        present = valid[np.arange(N)[:, None], order]
+        slot_mate = idx[ai[0], order]  # (B, N, n) teammate index
+        present = valid[ai[0], order]
         ex, ey = d[bi, ai, order, 0], d[bi, ai, order, 1]
         c, s = np.cos(psi)[..., None], np.sin(psi)[..., None]
         dpsi = psi[bi, slot_mate] - psi[..., None]

@@ -3,24 +3,27 @@ the policy interface can name it without loading the observation kernels."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 from csc_env.config import CSCConfig
 
-__all__ = ["ObservationSettings", "OBSERVATION_DEFAULTS", "observation_fields",
-           "observation_record"]
+__all__ = ["ObservationSettings", "OBSERVATION_DEFAULTS", "OPTIONAL_OBSERVATION_PARTS",
+           "observation_fields", "observation_record"]
 
 #: The env fields that fix a policy's observation (and so its network's input size), with the
 #: values a record that lacks one means: the window sizes have no such default (a record
 #: without them flies the flying config's), the optional parts are off.
 OBSERVATION_DEFAULTS = {"obs_window": None, "obs_coarse": None, "obs_last_turn": False,
                         "obs_teammates": 0}
+#: the optional parts: appended after the others, so a trained network can be given them
+OPTIONAL_OBSERVATION_PARTS = tuple(k for k, v in OBSERVATION_DEFAULTS.items() if v is not None)
 
 
 def observation_fields(record) -> dict:
     """Every observation field of ``record`` (an env section, or a mapping such as a
     checkpoint's ``csc_observation``), typed; an optional part a mapping lacks is off."""
-    get = record.get if hasattr(record, "get") else (lambda k, d: getattr(record, k))
+    get = record.get if isinstance(record, Mapping) else (lambda k, d: getattr(record, k))
     out = {}
     for k, default in OBSERVATION_DEFAULTS.items():
         v = get(k, default)

@@ -6,10 +6,11 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Dict, Literal, Mapping, Optional
 
-from pydantic import Field, model_validator
+from pydantic import Field, ValidationError, model_validator
 
-from csc_env.config import ConfigError, CSCConfig, Float, Int, load_config
-from csc_env.envs.settings import OBSERVATION_DEFAULTS
+from csc_env.config import (ConfigError, CSCConfig, EnvConfig, Float, Int,
+                            format_validation_error, load_config)
+from csc_env.envs.settings import OPTIONAL_OBSERVATION_PARTS
 from csc_train.config import HeldOutWorlds, RunConfigFile, validated_config
 from csc_train.shipped import resolve_checkpoint
 
@@ -61,18 +62,15 @@ class ESConfig(RunConfigFile):
 
     @model_validator(mode="after")
     def _inputs(self) -> "ESConfig":
-        parts = [k for k, v in OBSERVATION_DEFAULTS.items() if v is not None]
         for key in self.add_inputs:
-            if key not in parts:
+            if key not in OPTIONAL_OBSERVATION_PARTS:
                 raise ValueError(f"add_inputs: unknown observation part {key!r} (one of "
-                                 f"{', '.join(parts)})")
-        last = self.add_inputs.get("obs_last_turn", False)
-        if not isinstance(last, bool):
-            raise ValueError(f"add_inputs.obs_last_turn must be true or false, got {last!r}")
-        mates = self.add_inputs.get("obs_teammates", 0)
-        if isinstance(mates, bool) or not isinstance(mates, int) or not 0 <= mates <= 64:
-            raise ValueError(f"add_inputs.obs_teammates must be an integer in 0..64, got {mates!r}")
-        if self.layers == "added" and not (last or mates):
+                                 f"{', '.join(OPTIONAL_OBSERVATION_PARTS)})")
+        try:  # the values as the env section's own fields take them
+            env = EnvConfig.model_validate(dict(self.add_inputs))
+        except ValidationError as exc:
+            raise ValueError(format_validation_error(exc, EnvConfig, "add_inputs")) from None
+        if self.layers == "added" and not (env.obs_last_turn or env.obs_teammates):
             raise ValueError("layers: added searches the weights of the inputs add_inputs "
                              "appends, and add_inputs adds none")
         return self

@@ -17,12 +17,9 @@ import torch
 from csc_env.config import ConfigError
 from csc_env.config.limits import env_observation_size
 from csc_env.envs.csc_v0 import CSCParallelEnv
-from csc_env.envs.settings import OBSERVATION_DEFAULTS, observation_fields, observation_record
+from csc_env.envs.settings import OPTIONAL_OBSERVATION_PARTS, observation_fields, observation_record
 
-__all__ = ["widen_observation", "widened_space", "OPTIONAL_OBSERVATION_PARTS"]
-
-#: the observation fields that can be added to a trained network (appended parts)
-OPTIONAL_OBSERVATION_PARTS = tuple(k for k, v in OBSERVATION_DEFAULTS.items() if v is not None)
+__all__ = ["widen_observation", "widened_space"]
 
 
 def widen_observation(model, add: Mapping[str, object], observation_space) -> bool:
@@ -52,7 +49,7 @@ def widen_observation(model, add: Mapping[str, object], observation_space) -> bo
         if key not in OPTIONAL_OBSERVATION_PARTS:
             raise ConfigError(f"add_inputs: {key!r} is not an observation part that can be added "
                               f"(one of {', '.join(OPTIONAL_OBSERVATION_PARTS)})")
-    new = {**old, **observation_fields({**old, **add})}
+    new = observation_fields({**old, **add})
     for key in OPTIONAL_OBSERVATION_PARTS:
         if new[key] < old[key]:
             raise ConfigError(f"add_inputs: {key}={new[key]} would remove inputs the checkpoint "
