@@ -263,7 +263,6 @@ class CSCParallelEnv(ParallelEnv):
         if b.n_teammates:
             parts["teammates"] = (np.tile(mate_low, (b.n_teammates, 1)),
                                   np.tile(mate_high, (b.n_teammates, 1)))
-        self._obs_parts = tuple(parts)
         if self._dict_obs:
             obs_space = spaces.Dict({k: spaces.Box(lo.astype(np.float32), hi.astype(np.float32),
                                                    dtype=np.float32)
@@ -483,7 +482,7 @@ class CSCParallelEnv(ParallelEnv):
         if not self._dict_obs:
             return dict(zip(self.agents, flat))
         parts = self.builder.split(flat)
-        return {a: {k: parts[k][i] for k in self._obs_parts} for i, a in enumerate(self.agents)}
+        return {a: {k: v[i] for k, v in parts.items()} for i, a in enumerate(self.agents)}
 
     def state(self) -> np.ndarray:
         """The global state (see "State" in the module docstring), float32 ``(S^2 + 4 N + 1,)``."""
