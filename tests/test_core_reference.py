@@ -254,3 +254,32 @@ def test_voronoi_near_parallel_agents_match_brute_force():
                          yc + (h if k % 2 == 0 else -h) * (1 + 1e-16 * k)]
         sim.pos = pos
         _check_voronoi(sim)
+
+
+def test_voronoi_agents_equidistant_from_a_cell_match_brute_force():
+    """Several agents equidistant from one cell centre: four turned by quarter turns about it
+    (its float distances tie exactly, as in the symmetric start hypothesis found), or on a
+    circle about it (distances a few ulps apart). The hull's drop test works on rounded line
+    constants and once dropped a middle line that is nearest there by an ulp; the envelope
+    must give the cell to the agent the brute force picks, lower index on exact ties."""
+    sim = Simulation(small(**{"mission.segregated": False,
+                              "mission.design.team_sizes": [2, 2, 2, 2]}), batch=1)
+    sim.reset()
+    rng = np.random.default_rng(9)
+    g = sim.grid
+    for trial in range(60):
+        pos = scatter(rng, sim, False)
+        c = (rng.integers(1, [g.nx - 1, g.ny - 1]) + 0.5) * [g.dx, g.dy]
+        k = 4 if trial % 2 else int(rng.integers(3, 7))
+        if trial % 2:  # quarter turns of one point about the cell centre
+            p = rng.uniform(-1.0, 1.0, size=2) * 4 * g.dx
+            ring = [p]
+            for _ in range(3):
+                ring.append(np.array([-ring[-1][1], ring[-1][0]]))
+            ring = np.array(ring)
+        else:  # k points on a circle about it
+            a = rng.uniform(0.0, 2 * np.pi, size=k)
+            ring = rng.uniform(0.5, 4.0) * g.dx * np.stack([np.cos(a), np.sin(a)], axis=-1)
+        pos[0, :k] = c + ring[rng.permutation(k)]
+        sim.pos = pos
+        _check_voronoi(sim)

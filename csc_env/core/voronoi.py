@@ -192,12 +192,13 @@ def _lower_envelope(team, ng, e_row, dmax, xlo, xhi, half_inv_dx, hull):
 
 
 @nrt_free
-def _group_nearest(p, xc, hull, team, e_row):
+def _members_nearest(k0, k1, xc, team, e_row):
     """``(d, agent)``: exact float distance from the cell centre ``(xc, y_c)`` to the nearest
-    member of line ``p``'s group, and that member (lower index on ties)."""
+    of the sorted members ``[k0, k1)``, and that member (lower index on ties), as the brute
+    force computes them."""
     dmin = np.inf
     owner = -1
-    for k in range(hull.start[p], hull.end[p]):
+    for k in range(k0, k1):
         ex = xc - team.x[k]
         d = ex * ex + e_row[k]
         if d < dmin or (d == dmin and team.agent[k] < owner):
@@ -211,16 +212,18 @@ def _distance(p, xc, hull, team, e_row):
     """``(d, agent)`` of line ``p`` at ``x = xc``: ``(xc - X_p)^2 + e_p`` and its owner, as
     the brute force computes them (exact groups member by member)."""
     if hull.exact[p]:
-        return _group_nearest(p, xc, hull, team, e_row)
+        return _members_nearest(hull.start[p], hull.end[p], xc, team, e_row)
     ex = xc - hull.X[p]
     return ex * ex + hull.e[p], hull.best[p]
 
 
 @inline
 def _breakpoint(p, cur, ix1, dx, hull, team, e_row):
-    """``(s, tie)``: the first cell ``s`` in ``[cur, ix1]`` from which line ``p + 1`` is
-    strictly nearer than line ``p``, found from the estimate ``hull.cross[p]`` and settled
-    with the exact distances; ``tie`` when the two are exactly equal at cell ``s - 1``."""
+    """``(s, tie, lo_p, lo_q, hi_p, hi_q)``: the first cell ``s`` in ``[cur, ix1]`` from which
+    line ``p + 1`` is strictly nearer than line ``p``, found from the estimate
+    ``hull.cross[p]`` and settled with the exact distances; ``tie`` when the two are exactly
+    equal at cell ``s - 1``; the two lines' distances at cells ``s - 1`` (``lo``) and ``s``
+    (``hi``) where the search computed them, NaN where it did not."""
     fs = hull.cross[p]
     if fs < cur - 1.0:
         s = cur
@@ -229,14 +232,17 @@ def _breakpoint(p, cur, ix1, dx, hull, team, e_row):
     else:
         s = min(max(int(math.floor(fs)) + 1, cur), ix1)
     tie = False
+    lo_p = lo_q = hi_p = hi_q = np.nan
     while s > cur:
         xc = (s - 0.5) * dx
         dp = _distance(p, xc, hull, team, e_row)[0]
         dq = _distance(p + 1, xc, hull, team, e_row)[0]
         if dq < dp:
             s -= 1
+            hi_p, hi_q = dp, dq
         else:
             tie = dq == dp
+            lo_p, lo_q = dp, dq
             break
     if s == cur or not tie:
         while s < ix1:
@@ -244,10 +250,43 @@ def _breakpoint(p, cur, ix1, dx, hull, team, e_row):
             dp = _distance(p, xc, hull, team, e_row)[0]
             dq = _distance(p + 1, xc, hull, team, e_row)[0]
             if dq < dp:
+                hi_p, hi_q = dp, dq
                 break
             tie = dq == dp
+            lo_p, lo_q = dp, dq
             s += 1
-    return s, tie
+    return s, tie, lo_p, lo_q, hi_p, hi_q
+
+
+@inline
+def _near_tie(p, xc, dp, dq, tau0, tau1, hull, team, e_row):
+    """Whether lines ``p`` and ``p + 1``, at distances ``dp``, ``dq`` from ``(xc, y_c)`` (NaN:
+    computed here), are within ``tau0 + tau1 (dp + dq)`` (:func:`_tie_margin`) of each other
+    there, so that a line the hull dropped may be nearer than both: the cell must then be
+    settled over the whole team. Exact ties are near ties."""
+    if dp != dp:
+        dp = _distance(p, xc, hull, team, e_row)[0]
+        dq = _distance(p + 1, xc, hull, team, e_row)[0]
+    return abs(dp - dq) <= tau0 + tau1 * (dp + dq)
+
+
+@inline
+def _tie_margin(team, xlo, xhi, tol):
+    """``(tau0, tau1)`` of :func:`_near_tie` for one team's domain ``[xlo, xhi]``.
+
+    The hull's drop test (:func:`_lower_envelope`) works on rounded ``C = X^2 + e``: a line
+    it drops may lie below the true envelope by ``delta ~ 8 eps (X^2 + d)``, and only near
+    the crossing of its neighbours ``p``, ``p + 1``. Its slope differs from theirs by more
+    than ``2 tol`` (the grouping), so it can be nearest only within ``delta / (2 tol)`` of
+    that crossing, where ``|d_p - d_{p+1}| <= delta (1 + |X_{p+1} - X_p| / tol)``. The margin
+    is that bound with a factor 2 to spare, the ``X`` and the cell's ``x`` at their largest
+    over the team and domain."""
+    nm = team.x.shape[0]
+    lo = team.x[0]
+    hi = team.x[nm - 1]
+    big = max(lo * lo, hi * hi)
+    f = 16.0 * _EPS * (1.0 + (hi - lo) / tol)
+    return f * (2.0 * big + max(xlo * xlo, xhi * xhi)), f
 
 
 @inline
@@ -277,26 +316,43 @@ def _append_run(runs, n, start, end, owner):
 
 
 @inline
-def _walk_envelope(nh, ix0, ix1, dx, hull, team, e_row, runs):
+def _walk_envelope(nh, ix0, ix1, dx, tau0, tau1, hull, team, e_row, runs):
     """The row ``[ix0, ix1)`` as runs of one owner, line after line of the envelope; cells
-    of an exact group, and a breakpoint tie, are settled cell by cell. Returns the run count."""
+    of an exact group, and a breakpoint tie, are settled cell by cell. The two cells about a
+    breakpoint where the two lines are within rounding (:func:`_near_tie`) are settled over
+    the whole team, because the hull may have dropped a third line that rounding makes nearer
+    there. Returns the run count."""
     n = 0
     cur = ix0
     p = 0
+    nm = team.x.shape[0]
     while True:
+        near_lo = near_hi = False
         if p + 1 < nh:
-            s, tie = _breakpoint(p, cur, ix1, dx, hull, team, e_row)
+            s, tie, lo_p, lo_q, hi_p, hi_q = _breakpoint(p, cur, ix1, dx, hull, team, e_row)
+            near_lo = s > cur and _near_tie(p, (s - 0.5) * dx, lo_p, lo_q, tau0, tau1, hull,
+                                            team, e_row)
+            near_hi = s < ix1 and _near_tie(p, (s + 0.5) * dx, hi_p, hi_q, tau0, tau1, hull,
+                                            team, e_row)
         else:
             s, tie = ix1, False
         if s > cur:
-            c = cur if hull.exact[p] else (s - 1 if tie else s)
+            c = cur if hull.exact[p] else (s - 1 if tie or near_lo else s)
             if c > cur:
                 n = _append_run(runs, n, cur, c, hull.best[p])
             for cell in range(c, s):
-                o = _cell_owner(p, nh, (cell + 0.5) * dx, hull, team, e_row)
+                xc = (cell + 0.5) * dx
+                if near_lo and cell == s - 1:
+                    o = _members_nearest(0, nm, xc, team, e_row)[1]
+                else:
+                    o = _cell_owner(p, nh, xc, hull, team, e_row)
                 n = _append_run(runs, n, cell, cell + 1, o)
             cur = s
-        if s >= ix1 or p + 1 >= nh:
+        if near_hi:  # the first cell of line p + 1's stretch
+            o = _members_nearest(0, nm, (s + 0.5) * dx, team, e_row)[1]
+            n = _append_run(runs, n, s, s + 1, o)
+            cur = s + 1
+        if cur >= ix1 or p + 1 >= nh:
             return n
         p += 1
 
@@ -332,14 +388,15 @@ def _run_sums(phi, b, m, iy, start, end, dx):
 
 
 @nrt_free
-def _team_pass(pos, phi, map_of_agent, b, ix0, ix1, iy0, iy1, dx, dy, team, ng, e_row, hull,
-               runs, mass, sum_x, sum_y, owner):
+def _team_pass(pos, phi, map_of_agent, b, ix0, ix1, iy0, iy1, dx, dy, tol, team, ng, e_row,
+               hull, runs, mass, sum_x, sum_y, owner):
     """One team of copy ``b`` over its domain ``[ix0, ix1) x [iy0, iy1)``: per row, the
     envelope's runs (eq. 7), summed into ``mass``, ``sum_x``, ``sum_y`` (eqs. 8-9) or painted
     into ``owner``."""
     xlo = (ix0 + 0.5) * dx
     xhi = (ix1 - 0.5) * dx
     half_inv_dx = 0.5 / dx
+    tau0, tau1 = _tie_margin(team, xlo, xhi, tol)
     paint = owner.size > 0
     n = 0
     for iy in range(iy0, iy1):
@@ -349,7 +406,7 @@ def _team_pass(pos, phi, map_of_agent, b, ix0, ix1, iy0, iy1, dx, dy, team, ng, 
             ey = yc - team.y[k]
             e_row[k] = ey * ey
         nh = _lower_envelope(team, ng, e_row, dmax, xlo, xhi, half_inv_dx, hull)
-        n = _walk_envelope(nh, ix0, ix1, dx, hull, team, e_row, runs)
+        n = _walk_envelope(nh, ix0, ix1, dx, tau0, tau1, hull, team, e_row, runs)
         for r in range(n):
             j = runs.owner[r]
             if paint:
@@ -391,8 +448,8 @@ def _voronoi_pass(pos, phi, map_of_agent, members, n_members, rects, dx, dy,
         for t in range(rects.shape[0]):
             team, ng = _team_sorted(pos, b, members[t], n_members[t], group_tol)
             _team_pass(pos, phi, map_of_agent, b, rects[t, 0], rects[t, 1], rects[t, 2],
-                       rects[t, 3], dx, dy, team, ng, e_row, hull, runs, mass, sum_x, sum_y,
-                       owner)
+                       rects[t, 3], dx, dy, group_tol, team, ng, e_row, hull, runs, mass,
+                       sum_x, sum_y, owner)
 
 
 # ----------------------------------------------------------------------------- public kernels
