@@ -234,17 +234,23 @@ def test_observations_match_per_sample_reference(mode, comm, segregated):
     np.testing.assert_array_equal(again, obs)
 
 
+def _one_team_trials(team_sizes, seed, trials):
+    """``(trial, sim, rng, pos)`` per trial: one team over the whole small region (not
+    segregated), fresh random positions ``pos`` for the test to arrange and set."""
+    sim = Simulation(small(**{"mission.segregated": False,
+                              "mission.design.team_sizes": team_sizes}), batch=1)
+    sim.reset()
+    rng = np.random.default_rng(seed)
+    for trial in range(trials):
+        yield trial, sim, rng, scatter(rng, sim, False)
+
+
 def test_voronoi_near_parallel_agents_match_brute_force():
     """Agents whose x differ by an ulp or a micrometre and whose y mirror each other about a
     row: distances equal up to rounding, so the owner flips cell by cell in the brute force
     (found by hypothesis); the envelope must reproduce it exactly."""
-    sim = Simulation(small(**{"mission.segregated": False,
-                              "mission.design.team_sizes": [3, 3, 2, 2]}), batch=1)
-    sim.reset()
-    rng = np.random.default_rng(4)
-    g = sim.grid
-    for trial in range(40):
-        pos = scatter(rng, sim, False)
+    for trial, sim, rng, pos in _one_team_trials([3, 3, 2, 2], seed=4, trials=40):
+        g = sim.grid
         x0 = rng.uniform(0, g.width)
         yc = (rng.integers(0, g.ny) + 0.5) * g.dy
         h = rng.uniform(0.1, 60.0)
@@ -262,13 +268,8 @@ def test_voronoi_agents_equidistant_from_a_cell_match_brute_force():
     circle about it (distances a few ulps apart). The hull's drop test works on rounded line
     constants and once dropped a middle line that is nearest there by an ulp; the envelope
     must give the cell to the agent the brute force picks, lower index on exact ties."""
-    sim = Simulation(small(**{"mission.segregated": False,
-                              "mission.design.team_sizes": [2, 2, 2, 2]}), batch=1)
-    sim.reset()
-    rng = np.random.default_rng(9)
-    g = sim.grid
-    for trial in range(60):
-        pos = scatter(rng, sim, False)
+    for trial, sim, rng, pos in _one_team_trials([2, 2, 2, 2], seed=9, trials=60):
+        g = sim.grid
         c = (rng.integers(1, [g.nx - 1, g.ny - 1]) + 0.5) * [g.dx, g.dy]
         k = 4 if trial % 2 else int(rng.integers(3, 7))
         if trial % 2:  # quarter turns of one point about the cell centre
