@@ -1,7 +1,9 @@
 """Probes of the evolution-strategies plateau (docs/rl.md, "What did not move the plateau"):
 several ES solutions of one config flown alone, as their weight average (a "model soup", or an
 iterate average of one run) and as a logit ensemble (log-softmax summed over the members,
-argmax), all on the same worlds and sensor seeds, paired against the first member.
+argmax), and the first member with a commitment rule (``--hysteresis M``: a UAV keeps its last
+action unless another's logit is more than ``M`` above it), all on the same worlds and sensor
+seeds, paired against the first member.
 
 The members are PPO zips (``ppo:`` checkpoints, or a shipped name such as ``learned_small``) or
 an ES run's ``state.pt`` (its centre at the last evaluation), all with the first member's layers;
@@ -53,9 +55,12 @@ def load_members(specs):
     return base, actor, torch.stack(thetas)
 
 
-def fly(cfg, observation, actor, flat: torch.Tensor, seeds, ensemble: bool) -> np.ndarray:
+def fly(cfg, observation, actor, flat: torch.Tensor, seeds, ensemble: bool,
+        hysteresis: float = 0.0) -> np.ndarray:
     """f2 per world: ``flat (K, n)`` flown each alone (``(K, M)``), or as one logit ensemble
-    (``(1, M)``)."""
+    (``(1, M)``). With ``hysteresis > 0`` each UAV keeps its last action unless another's
+    logit (the ensemble's summed log-probability) is more than that above it: a commitment rule
+    at flight time, the way the planner holds its plan."""
     from csc_train.sb3.vec_env import action_to_unit
 
     K, M = flat.shape[0], len(seeds)
@@ -65,14 +70,22 @@ def fly(cfg, observation, actor, flat: torch.Tensor, seeds, ensemble: bool) -> n
     sim.reset(worlds=worlds * P, sensor_seeds=list(seeds) * P)
     builder = ObservationBuilder(sim, observation.env, speed_max=observation.speed_max)
     umax, N = float(cfg.uav.turn_rate_max_rad_s), sim.n_agents
+    prev = None
     while not sim.done:
         x = torch.as_tensor(builder.build(), dtype=torch.float32).reshape(P, M * N, -1)
         if ensemble:
-            out = torch.log_softmax(actor.forward(flat, x.expand(K, -1, -1)), -1).sum(0)[None]
-            a = out.argmax(-1)
-            sim.step(action_to_unit(a.numpy(), actor.space).reshape(M, N) * umax)
+            logits = torch.log_softmax(actor.forward(flat, x.expand(K, -1, -1)), -1).sum(0)[None]
+        elif hysteresis > 0:
+            logits = actor.forward(flat, x)
         else:
             sim.step(actor.turn_rates(flat, x, umax).reshape(P * M, N))
+            continue
+        a = logits.argmax(-1)  # (P, M * N)
+        if prev is not None and hysteresis > 0:
+            held = logits.gather(-1, prev[..., None])[..., 0]
+            a = torch.where(logits.max(-1).values - held <= hysteresis, prev, a)
+        prev = a
+        sim.step(action_to_unit(a.numpy(), actor.space).reshape(P * M, N) * umax)
     return sim.removed().sum(1).reshape(P, M)
 
 
@@ -84,6 +97,9 @@ def main(argv=None) -> int:
     ap.add_argument("--first-world", type=int, default=0)
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="env config override, dotted (YAML value), e.g. mission.duration_s=10")
+    ap.add_argument("--hysteresis", type=float, action="append", default=[], metavar="M",
+                    help="also fly member 0 keeping each UAV's last action unless another's "
+                         "logit is more than M above it (repeatable)")
     ap.add_argument("--out", required=True, help="folder: probe.json and probe.md")
     args = ap.parse_args(argv)
     import yaml
@@ -111,6 +127,11 @@ def main(argv=None) -> int:
     rows["weight average"] = fly(cfg, observation, actor, thetas.mean(0, keepdim=True), seeds,
                                  ensemble=False)[0]
     rows["logit ensemble"] = fly(cfg, observation, actor, thetas, seeds, ensemble=True)[0]
+    for m in args.hysteresis:
+        if not m > 0:
+            raise SystemExit(f"--hysteresis {m}: a margin above 0")
+        rows[f"member 0, hysteresis {m:g}"] = fly(cfg, observation, actor, thetas[:1], seeds,
+                                                  ensemble=False, hysteresis=m)[0]
     ref = alone[0]
     out = {"config": args.config, "overrides": overrides, "world_seeds": seeds, "members": args.members, "rows": {}}
     lines = [f"{args.config}, worlds {seeds[0]}..{seeds[-1]}: f2 mean (%), and paired against "

@@ -100,3 +100,46 @@ def test_the_es_plateau_probe_flies_members_averages_and_ensembles(tmp_path):
     assert rec["rows"]["member 0: bc_small"]["diff_mean"] == 0.0
     with pytest.raises(SystemExit, match="at least two"):
         probe.main(["bc_small", "--out", str(out)])
+
+
+def test_the_plateau_probe_hysteresis_holds_actions_by_its_margin(tmp_path):
+    """A margin below every logit gap flies as the member alone; an unbounded one holds every
+    UAV's first action for the whole mission (checked against a hand flight at constant turn
+    rates); the rows land in the record."""
+    import numpy as np
+    import torch
+
+    import probe_es_plateau as probe
+    from csc_env.config import load_config
+    from csc_env.core import Simulation, make_world
+    from csc_env.envs.observation import ObservationBuilder
+    from csc_train.sb3.policy import SB3Policy
+    from csc_train.sb3.vec_env import action_to_unit
+
+    cfg = load_config("small", overrides={"mission.duration_s": 10.0})
+    base, actor, thetas = probe.load_members(["learned_small", "bc_small"])
+    obs = SB3Policy(base).observation_settings(cfg)
+    seeds = [3, 4]
+    alone = probe.fly(cfg, obs, actor, thetas[:1], seeds, ensemble=False)
+    tiny = probe.fly(cfg, obs, actor, thetas[:1], seeds, ensemble=False, hysteresis=1e-30)
+    np.testing.assert_array_equal(tiny, alone)
+    held = probe.fly(cfg, obs, actor, thetas[:1], seeds, ensemble=False, hysteresis=1e30)
+    sim = Simulation(cfg, batch=2, record=False)
+    sim.reset(worlds=[make_world(cfg, w) for w in seeds], sensor_seeds=seeds)
+    x = ObservationBuilder(sim, obs.env, speed_max=obs.speed_max).build()
+    with torch.no_grad():
+        first = actor.forward(thetas[:1], torch.as_tensor(x, dtype=torch.float32)
+                              .reshape(1, -1, x.shape[-1]))[0].argmax(-1).numpy()
+    u = action_to_unit(first, actor.space).reshape(2, -1) * cfg.uav.turn_rate_max_rad_s
+    while not sim.done:
+        sim.step(u)
+    np.testing.assert_array_equal(held[0], sim.removed().sum(1))
+    assert not np.allclose(held, alone)
+    out = tmp_path / "probe"
+    assert probe.main(["learned_small", "bc_small", "--worlds", "2", "--first-world", "3",
+                       "--set", "mission.duration_s=10", "--hysteresis", "1e30",
+                       "--out", str(out)]) == 0
+    rec = json.loads((out / "probe.json").read_text())
+    np.testing.assert_allclose(rec["rows"]["member 0, hysteresis 1e+30"]["per_world"], held[0])
+    with pytest.raises(SystemExit, match="above 0"):
+        probe.main(["learned_small", "bc_small", "--hysteresis", "0", "--out", str(out)])
