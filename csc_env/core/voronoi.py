@@ -219,11 +219,11 @@ def _distance(p, xc, hull, team, e_row):
 
 @inline
 def _breakpoint(p, cur, ix1, dx, hull, team, e_row):
-    """``(s, tie, lo_p, lo_q, hi_p, hi_q)``: the first cell ``s`` in ``[cur, ix1]`` from which
-    line ``p + 1`` is strictly nearer than line ``p``, found from the estimate
-    ``hull.cross[p]`` and settled with the exact distances; ``tie`` when the two are exactly
-    equal at cell ``s - 1``; the two lines' distances at cells ``s - 1`` (``lo``) and ``s``
-    (``hi``) where the search computed them, NaN where it did not."""
+    """``(s, lo_p, lo_q, hi_p, hi_q)``: the first cell ``s`` in ``[cur, ix1]`` from which line
+    ``p + 1`` is strictly nearer than line ``p``, found from the estimate ``hull.cross[p]`` and
+    settled with the exact distances, and the two lines' distances at cells ``s - 1`` (``lo``)
+    and ``s`` (``hi``) where the search computed them, NaN where it did not. (An exact tie at
+    ``s - 1`` is a near tie there: :func:`_near_tie` settles it.)"""
     fs = hull.cross[p]
     if fs < cur - 1.0:
         s = cur
@@ -255,7 +255,7 @@ def _breakpoint(p, cur, ix1, dx, hull, team, e_row):
             tie = dq == dp
             lo_p, lo_q = dp, dq
             s += 1
-    return s, tie, lo_p, lo_q, hi_p, hi_q
+    return s, lo_p, lo_q, hi_p, hi_q
 
 
 @inline
@@ -318,9 +318,9 @@ def _append_run(runs, n, start, end, owner):
 @inline
 def _walk_envelope(nh, ix0, ix1, dx, tau0, tau1, hull, team, e_row, runs):
     """The row ``[ix0, ix1)`` as runs of one owner, line after line of the envelope; cells
-    of an exact group, and a breakpoint tie, are settled cell by cell. The two cells about a
-    breakpoint where the two lines are within rounding (:func:`_near_tie`) are settled over
-    the whole team, because the hull may have dropped a third line that rounding makes nearer
+    of an exact group are settled cell by cell. The two cells about a breakpoint where the two
+    lines are within rounding (:func:`_near_tie`, exact ties included) are settled over the
+    whole team, because the hull may have dropped a third line that rounding makes nearer
     there. Returns the run count."""
     n = 0
     cur = ix0
@@ -329,24 +329,24 @@ def _walk_envelope(nh, ix0, ix1, dx, tau0, tau1, hull, team, e_row, runs):
     while True:
         near_lo = near_hi = False
         if p + 1 < nh:
-            s, tie, lo_p, lo_q, hi_p, hi_q = _breakpoint(p, cur, ix1, dx, hull, team, e_row)
+            s, lo_p, lo_q, hi_p, hi_q = _breakpoint(p, cur, ix1, dx, hull, team, e_row)
             near_lo = s > cur and _near_tie(p, (s - 0.5) * dx, lo_p, lo_q, tau0, tau1, hull,
                                             team, e_row)
             near_hi = s < ix1 and _near_tie(p, (s + 0.5) * dx, hi_p, hi_q, tau0, tau1, hull,
                                             team, e_row)
         else:
-            s, tie = ix1, False
+            s = ix1
         if s > cur:
-            c = cur if hull.exact[p] else (s - 1 if tie or near_lo else s)
+            last = s - 1 if near_lo else s  # cells [last, s) settled over the whole team
+            c = cur if hull.exact[p] else last
             if c > cur:
                 n = _append_run(runs, n, cur, c, hull.best[p])
-            for cell in range(c, s):
-                xc = (cell + 0.5) * dx
-                if near_lo and cell == s - 1:
-                    o = _members_nearest(0, nm, xc, team, e_row)[1]
-                else:
-                    o = _cell_owner(p, nh, xc, hull, team, e_row)
+            for cell in range(c, last):
+                o = _cell_owner(p, nh, (cell + 0.5) * dx, hull, team, e_row)
                 n = _append_run(runs, n, cell, cell + 1, o)
+            if near_lo:
+                o = _members_nearest(0, nm, (last + 0.5) * dx, team, e_row)[1]
+                n = _append_run(runs, n, last, s, o)
             cur = s
         if near_hi:  # the first cell of line p + 1's stretch
             o = _members_nearest(0, nm, (s + 0.5) * dx, team, e_row)[1]
