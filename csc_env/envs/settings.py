@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from csc_env.config import CSCConfig
 
 __all__ = ["ObservationSettings", "OBSERVATION_DEFAULTS", "OPTIONAL_OBSERVATION_PARTS",
-           "observation_fields", "observation_record"]
+           "observation_fields", "observation_record", "with_observation"]
 
 #: The env fields that fix a policy's observation (and so its network's input size), with the
 #: values a record that lacks one means: the window sizes have no such default (a record
@@ -31,6 +31,13 @@ def observation_fields(record) -> dict:
             raise KeyError(k)
         out[k] = bool(v) if isinstance(default, bool) else int(v)
     return out
+
+
+def with_observation(env_cfg, record):
+    """``env_cfg`` (an env section) with every observation field of ``record``: the env a
+    policy trained with that record flies, whatever ``env_cfg`` says of an optional part the
+    record lacks (off)."""
+    return env_cfg.model_copy(update=observation_fields(record))
 
 
 def observation_record(record) -> dict:

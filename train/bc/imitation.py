@@ -48,7 +48,7 @@ from tqdm.auto import tqdm
 from csc_env.config import ConfigError, CSCConfig, load_config
 from csc_env.core import STREAM_SEED_FLOOR, Simulation, episode_seeds
 from csc_env.envs.observation import ObservationBuilder
-from csc_env.envs.settings import observation_fields
+from csc_env.envs.settings import with_observation
 from csc_env.experiment.runner import csv_text
 from csc_env.policy import make_policy
 from csc_env.runs.files import atomic_write, write_json, write_text
@@ -173,8 +173,7 @@ def collect(cfg: CSCConfig, observation: dict, teacher, world_seeds: Sequence[in
     # the builder the mission runner makes for the student on this config
     # (SB3Policy.observation_settings: its windows and its normalisation constants)
     speed_max = float(cfg.bounds.speed_m_s[1] if speed_max is None else speed_max)
-    builder = ObservationBuilder(sim, cfg.env.model_copy(update=observation_fields(observation)),
-                                 speed_max=speed_max)
+    builder = ObservationBuilder(sim, with_observation(cfg.env, observation), speed_max=speed_max)
     umax = float(cfg.uav.turn_rate_max_rad_s)
     xs, ys = [], []
     while not sim.done:

@@ -14,7 +14,8 @@ import numpy as np
 
 from csc_env.config import ConfigError, load_config
 from csc_env.config.limits import env_observation_size
-from csc_env.envs.settings import ObservationSettings, observation_fields, observation_record
+from csc_env.envs.settings import (ObservationSettings, observation_fields, observation_record,
+                                   with_observation)
 from csc_env.extras import require
 from csc_env.policy import Policy, SimView, check_observations
 
@@ -76,7 +77,7 @@ class BenchMARLPolicy(Policy):
         """The observations the policy was trained on (window sizes and speed normalisation),
         for missions of ``cfg``."""
         speed_max = cfg.bounds.speed_m_s[1] if self.speed_max is None else self.speed_max
-        env = cfg.env.model_copy(update=observation_fields(self.observation))
+        env = with_observation(cfg.env, self.observation)
         return ObservationSettings(env=env, speed_max=float(speed_max))
 
     @classmethod

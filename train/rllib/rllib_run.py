@@ -48,7 +48,8 @@ from csc_env.config import (
 )
 from csc_env.config.presets import resolve_config
 from csc_env.config.limits import env_observation_size
-from csc_env.envs.settings import ObservationSettings, observation_fields, observation_record
+from csc_env.envs.settings import (ObservationSettings, observation_fields, observation_record,
+                                   with_observation)
 from csc_env.extras import require
 from csc_env.policy import Policy, SimView, check_observations
 from csc_env.runs.procs import held_stderr, start_local_ray
@@ -327,7 +328,7 @@ class RLlibPolicy(Policy):
     def observation_settings(self, cfg) -> ObservationSettings:
         """The observations the policy was trained on (window sizes and speed normalisation),
         for missions of ``cfg``."""
-        env = cfg.env.model_copy(update=observation_fields(self.observation))
+        env = with_observation(cfg.env, self.observation)
         return ObservationSettings(env=env, speed_max=self.speed_max)
 
     @classmethod

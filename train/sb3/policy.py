@@ -20,7 +20,7 @@ from gymnasium import spaces
 
 from csc_env.config import ConfigError
 from csc_env.config.limits import env_observation_size
-from csc_env.envs.settings import ObservationSettings, observation_fields
+from csc_env.envs.settings import ObservationSettings, observation_fields, with_observation
 from csc_env.envs.settings import observation_record as observation_fields_record
 from csc_env.policy import Policy, SimView, check_observations
 from csc_env.runs.folders import open_finished_run, read_status
@@ -164,8 +164,7 @@ class SB3Policy(Policy):
         """``env_cfg`` with this policy's observation settings (if its checkpoint has them)."""
         if self.observation is None:
             return env_cfg
-        # every field: an optional part the record lacks is off, whatever env_cfg says
-        return env_cfg.model_copy(update=observation_fields(self.observation))
+        return with_observation(env_cfg, self.observation)
 
     def observation_settings(self, cfg) -> ObservationSettings:
         """The observations the policy was trained on, for missions of ``cfg``."""
