@@ -22,6 +22,16 @@ after.
 It is centralised per team: a team's members plan together on the team's map (the consensus
 map every member holds when all are in range; with per-agent maps, the lowest-index member's).
 It never sees the targets. A scripted reference, and the teacher of the learned small policy.
+
+Seeded by a policy (``seed_policy``, the spec ``planner-seeded:SPEC``): the first plan is that policy
+flown forward to ``t_f`` instead of greedy, on an :func:`imagined_copy` of the mission (what a
+policy may know: positions, headings, fused maps, the prior and the step; no targets, sensor
+noise of its own); every ``reseed`` steps after, the policy is flown forward again from the
+state reached, and each team keeps whichever scores higher: its carried plan after the usual
+passes, or the new rollout after ``first_sweeps`` passes. Search seeded by a learned policy, and
+a learned policy cloned from that search, is expert iteration (Anthony et al. 2017, "Thinking
+Fast and Slow with Deep Learning and Tree Search"): ``csc_train.bc.imitation`` with the teacher
+``planner-seeded:student``.
 """
 
 from __future__ import annotations
@@ -32,9 +42,48 @@ import numpy as np
 
 from csc_baselines import _planner_kernels as kern
 from csc_baselines.greedy import candidate_plans, candidate_turn_rates, look_scale
+from csc_env.core import Simulation, World, sensor_key
+from csc_env.envs.observation import observation_builder_for
 from csc_env.policy import Policy, SimView
 
-__all__ = ["PlannerPolicy"]
+__all__ = ["PlannerPolicy", "imagined_copy", "policy_rollout"]
+
+
+def imagined_copy(sim: SimView) -> Simulation:
+    """A copy of ``sim``'s mission at its step that holds only what a policy may know: the
+    positions, headings, fused maps, prior and step. It has no targets, and senses with keys
+    of its own (from the copies' sensor seeds and the step, never the mission's keys), so a
+    flight on it is a guess of the mission's future, not a look at it."""
+    B, k, lay = sim.batch, sim.k, sim.layout
+    img = Simulation(sim.cfg, batch=B, design=lay.design, segregated=lay.segregated,
+                     record=False)
+    prior = 1.0 / (1.0 + np.exp(np.asarray(sim.log_odds0)))  # eq. 3
+    none = np.zeros((0, 2), dtype=np.int64)
+    img.reset(worlds=[World(grid=img.grid, prior=prior[b], targets=none) for b in range(B)],
+              sensor_seeds=[0] * B)
+    img.log_odds0, img.phi0 = np.array(sim.log_odds0), np.array(sim.phi0)
+    img.log_odds, img.phi = np.array(sim.log_odds), np.array(sim.phi)
+    img.pos, img.heading = np.array(sim.pos), np.array(sim.heading)
+    img.k = k
+    img.keys = np.array([sensor_key(977 * int(s) + 31 * k + 12345) for s in sim.sensor_seeds],
+                        dtype=np.uint64)
+    return img
+
+
+def policy_rollout(policy: Policy, sim: SimView) -> np.ndarray:
+    """``policy``'s turn rates ``(B, N, T - k)`` flown from ``sim``'s state to ``t_f`` on its
+    :func:`imagined_copy` (with the observations ``policy.observation_settings`` asks for)."""
+    img = imagined_copy(sim)
+    view = SimView(img)
+    builder = (observation_builder_for(img, policy.observation_settings(sim.cfg))
+               if policy.uses_observations else None)
+    policy.reset(view)
+    out = np.zeros((sim.batch, sim.n_agents, sim.n_steps - sim.k))
+    while not img.done:
+        u = policy.act(view, None if builder is None else builder.build())
+        out[:, :, img.k - sim.k] = u
+        img.step(u)
+    return out
 
 
 class PlannerPolicy(Policy):
@@ -54,9 +103,14 @@ class PlannerPolicy(Policy):
             flown forward, then ``first_sweeps`` passes): a planner without memory, whose action
             depends on the present state alone (``benchmarks/probe_bc_inputs.py --teacher
             replan``); not a config field.
+        seed_policy: a policy whose forward flight on an :func:`imagined_copy` replaces the
+            forward greedy as the first plan (module docstring; ``None``: greedy).
+        reseed: with ``seed_policy``, fly it forward again every this many steps and keep, per
+            team, the better of the carried and the new plan (0: at the first step only).
 
-    Attribute after :meth:`act`: ``last_scores (B, T)`` each team's planned score (NaN on a
-    step without a search).
+    Attributes after :meth:`act`: ``last_scores (B, T)`` each team's planned score (NaN on a
+    step without a search); ``reseeds_won`` / ``reseeds_lost``: reseeds (per copy and team)
+    where the new rollout's plan was kept / the carried one.
     """
 
     name = "planner"
@@ -64,7 +118,8 @@ class PlannerPolicy(Policy):
 
     def __init__(self, n_turns: int = 5, blocks: Sequence[int] = (8, 4, 2), sweeps: int = 1,
                  first_sweeps: int = 4, init_look: int = 6, horizon: int = 0,
-                 sweep_every: int = 1, replan: bool = False):
+                 sweep_every: int = 1, replan: bool = False,
+                 seed_policy: Optional[Policy] = None, reseed: int = 0):
         if int(n_turns) != n_turns or n_turns < 3 or n_turns % 2 == 0:
             raise ValueError(f"planner: n_turns must be an odd integer >= 3, got {n_turns}")
         blocks = tuple(int(b) for b in blocks)
@@ -78,6 +133,10 @@ class PlannerPolicy(Policy):
             raise ValueError(f"planner: init_look must be an integer >= 0, got {init_look}")
         if int(horizon) != horizon or horizon < 0:
             raise ValueError(f"planner: horizon must be an integer >= 0, got {horizon}")
+        if int(reseed) != reseed or reseed < 0:
+            raise ValueError(f"planner: reseed must be an integer >= 0, got {reseed}")
+        if seed_policy is not None and not isinstance(seed_policy, Policy):
+            raise ValueError(f"planner: seed_policy must be a Policy, got {seed_policy!r}")
         self.n_turns = int(n_turns)
         self.blocks = np.array(blocks, dtype=np.int64)
         self.sweeps = int(sweeps)
@@ -86,18 +145,26 @@ class PlannerPolicy(Policy):
         self.horizon = int(horizon)
         self.sweep_every = int(sweep_every)
         self.replan = bool(replan)
+        self.seed_policy = seed_policy
+        self.reseed = int(reseed)
+        if seed_policy is not None:
+            self.name = f"planner-seeded:{seed_policy.name}"
+        self._rollout: Optional[np.ndarray] = None
+        self.reseeds_won = self.reseeds_lost = 0
         self._plans: Optional[np.ndarray] = None
         self._tables: dict = {}
         self.last_scores: Optional[np.ndarray] = None
 
     @classmethod
-    def from_config(cls, cfg) -> "PlannerPolicy":
+    def from_config(cls, cfg, seed_policy: Optional[Policy] = None) -> "PlannerPolicy":
         """The settings of ``cfg.controller`` (``planner_turns``, ``planner_blocks``,
         ``planner_sweeps``, ``planner_first_sweeps``, ``planner_init_look``,
-        ``planner_horizon``, ``planner_sweep_every``)."""
+        ``planner_horizon``, ``planner_sweep_every``; ``planner_reseed`` with a
+        ``seed_policy``)."""
         c = cfg.controller
         return cls(c.planner_turns, c.planner_blocks, c.planner_sweeps, c.planner_first_sweeps,
-                   c.planner_init_look, c.planner_horizon, c.planner_sweep_every)
+                   c.planner_init_look, c.planner_horizon, c.planner_sweep_every,
+                   seed_policy=seed_policy, reseed=c.planner_reseed if seed_policy else 0)
 
     def reset(self, sim: SimView, seed: Optional[int] = None) -> None:
         self._plans = np.zeros((sim.batch, sim.n_agents, sim.n_steps))
@@ -117,6 +184,10 @@ class PlannerPolicy(Policy):
         cands = np.ascontiguousarray(candidate_plans(self.n_turns, max(1, self.init_look), u_max))
         scale = look_scale(sim)
         members = sim.team_members
+        self._rollout = None
+        if self.seed_policy is not None and (k == 0 or self.replan
+                                             or (self.reseed and k % self.reseed == 0)):
+            self._rollout = policy_rollout(self.seed_policy, sim)
         self.last_scores = np.zeros((sim.batch, len(sim.layout.rects)))
         out = np.zeros((sim.batch, sim.n_agents))
         for b in range(sim.batch):
@@ -139,17 +210,31 @@ class PlannerPolicy(Policy):
         pos = np.ascontiguousarray(sim.pos[b, idx])
         heading = np.ascontiguousarray(sim.heading[b, idx])
         qmap = np.ascontiguousarray(sim.log_odds[b, sim.map_of_agent[idx[0]]])
-        if fresh and self.init_look > 0:
+        seeded = self._rollout is not None
+        if seeded and fresh:
+            plans = np.ascontiguousarray(self._rollout[b][idx][:, :horizon])
+        elif fresh and self.init_look > 0:
             kern.greedy_rollout(pos, heading, plans, horizon, qmap, rect, *world, cands,
                                 self.init_look, *sensor)
-        if not fresh and k % self.sweep_every != 0:
+        if not (fresh or seeded) and k % self.sweep_every != 0:
             return np.nan  # no search this step: the plan is flown on
         key = (b, int(idx[0]))
         if key not in self._tables:
             self._tables[key] = kern.value_table(rect)
+        table = self._tables[key]
         score = kern.improve_team_plans(pos, heading, plans, horizon, qmap, rect, *world, levels,
                                         self.blocks, self.first_sweeps if fresh else self.sweeps,
-                                        *sensor, *self._tables[key])
+                                        *sensor, *table)
+        if seeded and not fresh:  # a reseed: the new rollout, searched as a first plan is
+            new = np.ascontiguousarray(self._rollout[b][idx][:, :horizon])
+            s_new = kern.improve_team_plans(pos, heading, new, horizon, qmap, rect, *world,
+                                            levels, self.blocks, self.first_sweeps, *sensor,
+                                            *table)
+            if s_new > score:
+                plans, score = new, s_new
+                self.reseeds_won += 1
+            else:
+                self.reseeds_lost += 1
         self._plans[b, idx, k:k + horizon] = plans
         return score
 

@@ -6,7 +6,7 @@ policy is built, so listing the specs (``csc --help``, ``policy_names()``) loads
 
 from __future__ import annotations
 
-from csc_env.policy import register_policy
+from csc_env.policy import make_policy, register_policy
 
 
 def _gradient(arg, cfg):
@@ -52,6 +52,12 @@ def _planner(arg, cfg):
     return PlannerPolicy.from_config(cfg)
 
 
+def _planner_seeded(arg, cfg):
+    from csc_baselines.planner import PlannerPolicy
+
+    return PlannerPolicy.from_config(cfg, seed_policy=make_policy(arg, cfg))
+
+
 register_policy("gradient", _gradient,
                 help="the paper's Voronoi gradient controller, solver from cfg.controller")
 register_policy("gradient-exact", _gradient_exact,
@@ -68,3 +74,7 @@ register_policy("greedy", _greedy,
 register_policy("planner", _planner,
                 help="receding-horizon team planner: each team improves its members' whole "
                      "remaining paths by local search on the expected uncertainty removed")
+register_policy("planner-seeded", _planner_seeded, arg="SPEC",
+                help="the team planner whose search starts from the policy SPEC flown forward "
+                     "on an imagined copy of the mission, again every "
+                     "cfg.controller.planner_reseed steps (e.g. planner-seeded:learned)")

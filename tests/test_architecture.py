@@ -263,7 +263,8 @@ assert len(obs) == 8
 cfg = load_config("small")
 built = []
 for name in policy_names(with_args=False):
-    spec = {"ppo": "ppo:ppo_small", "benchmarl": "benchmarl:no_such_run", "rllib": "rllib:no_such_run"}.get(name, name)
+    spec = {"ppo": "ppo:ppo_small", "benchmarl": "benchmarl:no_such_run", "rllib": "rllib:no_such_run",
+            "planner-seeded": "planner-seeded:gradient"}.get(name, name)
     try:
         built.append(type(make_policy(spec, cfg)).__module__)
     except ConfigError as exc:  # a checkpoint that is not there: the loader was reached

@@ -232,7 +232,9 @@ def test_plans_start_from_the_rollout_and_improve_it():
                                            ({"init_look": -1}, "init_look"),
                                            ({"horizon": -1}, "horizon"),
                                            ({"horizon": 2.5}, "horizon"),
-                                           ({"sweep_every": 0}, "sweep_every")])
+                                           ({"sweep_every": 0}, "sweep_every"),
+                                           ({"reseed": -1}, "reseed"),
+                                           ({"seed_policy": "gradient"}, "seed_policy")])
 def test_bad_arguments(kwargs, field):
     with pytest.raises(ValueError, match=f"planner: {field}"):
         PlannerPolicy(**kwargs)
@@ -248,11 +250,22 @@ def test_settings_from_the_config():
     cfg = small(**{"controller.planner_blocks": [6, 3], "controller.planner_turns": 7,
                    "controller.planner_sweeps": 2, "controller.planner_first_sweeps": 3,
                    "controller.planner_init_look": 0, "controller.planner_horizon": 9,
-                   "controller.planner_sweep_every": 3})
+                   "controller.planner_sweep_every": 3, "controller.planner_reseed": 5})
     pol = make_policy("planner", cfg)
     assert (pol.n_turns, list(pol.blocks), pol.sweeps, pol.first_sweeps, pol.init_look,
             pol.horizon, pol.sweep_every) == (7, [6, 3], 2, 3, 0, 9, 3)
+    assert pol.seed_policy is None and pol.reseed == 0  # the plain planner never reseeds
+    seeded = make_policy("planner-seeded:gradient", cfg)
+    assert seeded.reseed == 5 and seeded.seed_policy.name == "gradient"
+    assert seeded.name == "planner-seeded:gradient" and seeded.horizon == 9
     from csc_env.config import ConfigError
+
+    with pytest.raises(ConfigError, match="planner_reseed"):
+        small(**{"controller.planner_reseed": -1})
+    with pytest.raises(ConfigError, match="needs an argument: planner-seeded:SPEC"):
+        make_policy("planner-seeded", cfg)
+    with pytest.raises(ConfigError, match="unknown policy 'zigzag'"):
+        make_policy("planner-seeded:zigzag", cfg)
 
     with pytest.raises(ConfigError, match="planner_horizon"):
         small(**{"controller.planner_horizon": -1})
@@ -263,3 +276,120 @@ def test_settings_from_the_config():
         small(**{"controller.planner_turns": 6})
     with pytest.raises(ConfigError, match="planner_blocks must be >= 1"):
         small(**{"controller.planner_blocks": [4, 0]})
+
+
+# --- seeded by a policy (planner-seeded:SPEC) --------------------------------------------------
+
+def _team_states(sim, t):
+    idx = sim.team_members[t][sim.team_members[t] >= 0]
+    return idx, [(*sim.pos[0, m], sim.heading[0, m]) for m in idx]
+
+
+def test_the_imagined_copy_holds_only_what_a_policy_knows():
+    """The copy builds the mission's observations at its step, has no targets and senses with
+    keys of its own; a policy's rollout from it does not depend on the true targets (which do
+    change the real flight) and starts with the policy's own action."""
+    pytest.importorskip("stable_baselines3")
+    from csc_baselines.planner import imagined_copy, policy_rollout
+    from csc_env.core import World, make_world
+    from csc_env.envs.observation import observation_builder_for
+    from csc_env.policy import SimView
+
+    cfg = small(**{"mission.duration_s": 10.0})
+    learned = make_policy("learned", cfg)
+    settings = learned.observation_settings(cfg)
+    worlds = [make_world(cfg, w) for w in (3, 4)]
+    rng = np.random.default_rng(0)
+    moved = [World(grid=w.grid, prior=w.prior, targets=np.stack(
+        [rng.choice(w.grid.ny, 12, replace=False), rng.choice(w.grid.nx, 12, replace=False)], 1))
+        for w in worlds]
+
+    def mission(ws):
+        sim = Simulation(cfg, batch=2, record=False)
+        sim.reset(worlds=ws, sensor_seeds=[7, 8])
+        return sim, observation_builder_for(sim, settings)
+
+    (sim, builder), (sim2, builder2) = mission(worlds), mission(moved)
+    for s, b in ((sim, builder), (sim2, builder2)):
+        for _ in range(4):
+            s.step(learned.act(SimView(s), b.build()))
+    assert not np.array_equal(sim.log_odds, sim2.log_odds)  # the targets matter in flight
+    img = imagined_copy(SimView(sim))
+    assert img.k == sim.k == 4 and (img.target_id == -1).all()
+    assert not np.isin(img.keys, sim.keys).any()
+    np.testing.assert_array_equal(observation_builder_for(img, settings).build(), builder.build())
+    # at the first step the two missions hold the same knowledge: the same rollout
+    fresh, fresh2 = mission(worlds)[0], mission(moved)[0]
+    plans = policy_rollout(learned, SimView(fresh))
+    assert plans.shape == (2, cfg.n_agents, fresh.n_steps)
+    np.testing.assert_array_equal(plans, policy_rollout(learned, SimView(fresh2)))
+    np.testing.assert_array_equal(plans[:, :, 0], learned.act(
+        SimView(fresh), observation_builder_for(fresh, settings).build()))
+
+
+def test_a_seeded_first_plan_is_the_twins_search_from_the_rollout():
+    from csc_baselines.planner import policy_rollout
+    from csc_env.policy import SimView
+
+    cfg = small(**{"mission.duration_s": 10.0})
+    pol = make_policy("planner-seeded:gradient", cfg)
+    sim = Simulation(cfg, batch=1, record=False)
+    sim.reset(world_seeds=[5], sensor_seeds=[5])
+    start = policy_rollout(make_policy("gradient", cfg), SimView(sim))[0]
+    pol.act(SimView(sim))
+    levels = np.sort(candidate_turn_rates(pol.n_turns, cfg.uav.turn_rate_max_rad_s))
+    changed = 0
+    for t in range(sim.n_teams):
+        idx, states = _team_states(sim, t)
+        ref = start[idx].copy()
+        score = improve_reference(sim, t, states, ref, sim.log_odds[0, 0], levels,
+                                  tuple(pol.blocks), pol.first_sweeps)
+        np.testing.assert_array_equal(pol._plans[0, idx], ref)
+        assert pol.last_scores[0, t] == pytest.approx(score, rel=1e-9)
+        changed += not np.array_equal(ref, start[idx])
+    assert changed  # the search moved some team's plan away from the rollout
+
+
+def test_a_reseed_keeps_the_better_of_the_carried_and_the_new_plan():
+    from csc_baselines.planner import policy_rollout
+    from csc_env.policy import SimView
+
+    cfg = small(**{"mission.duration_s": 12.0, "controller.planner_reseed": 3})
+    pol = make_policy("planner-seeded:gradient", cfg)
+    sim = Simulation(cfg, batch=1, record=False)
+    sim.reset(world_seeds=[6], sensor_seeds=[6])
+    for _ in range(3):
+        sim.step(pol.act(SimView(sim)))
+    assert (pol.reseeds_won, pol.reseeds_lost) == (0, 0)  # steps 1 and 2 fly the plan on
+    carried = pol._plans[0].copy()
+    new = policy_rollout(make_policy("gradient", cfg), SimView(sim))[0]
+    pol.act(SimView(sim))  # step 3: a reseed
+    levels = np.sort(candidate_turn_rates(pol.n_turns, cfg.uav.turn_rate_max_rad_s))
+    won = 0
+    for t in range(sim.n_teams):
+        idx, states = _team_states(sim, t)
+        kept, fresh = carried[idx, 3:].copy(), new[idx].copy()
+        s_kept = improve_reference(sim, t, states, kept, sim.log_odds[0, 0], levels,
+                                   tuple(pol.blocks), pol.sweeps)
+        s_new = improve_reference(sim, t, states, fresh, sim.log_odds[0, 0], levels,
+                                  tuple(pol.blocks), pol.first_sweeps)
+        best = fresh if s_new > s_kept else kept
+        won += s_new > s_kept
+        np.testing.assert_array_equal(pol._plans[0, idx, 3:], best)
+        np.testing.assert_array_equal(pol._plans[0, idx, :3], carried[idx, :3])
+    assert (pol.reseeds_won, pol.reseeds_lost) == (won, sim.n_teams - won)
+
+
+def test_a_seeded_planner_flies_another_design_and_is_batch_invariant():
+    # the optimiser flies designs other than the config's: the imagined copy takes the mission's
+    # own layout, and each copy's flight does not depend on the batch it flies in
+    from csc_env.config import DesignConfig
+
+    cfg = small(**{"mission.duration_s": 8.0})
+    design = DesignConfig(n_cx=16, n_cy=24, team_sizes=(1, 3, 2, 2), psi0_deg=10.0,
+                          speed_m_s=20.0)
+    pol = make_policy("planner-seeded:gradient", cfg)
+    both = run_missions(cfg, pol, design=design, world_seeds=[1, 2], record_paths=False)
+    one = run_missions(cfg, pol, design=design, world_seeds=[2], record_paths=False)
+    assert both.metrics[1].f2 == one.metrics[0].f2
+    assert both.metrics[0].f2 != both.metrics[1].f2

@@ -143,3 +143,37 @@ def test_the_plateau_probe_hysteresis_holds_actions_by_its_margin(tmp_path):
     np.testing.assert_allclose(rec["rows"]["member 0, hysteresis 1e+30"]["per_world"], held[0])
     with pytest.raises(SystemExit, match="above 0"):
         probe.main(["learned_small", "bc_small", "--hysteresis", "0", "--out", str(out)])
+
+
+def test_the_seeded_planner_probe_plans_afresh_when_memoryless_and_distils(tmp_path):
+    """benchmarks/probe_seeded_planner.py: ``--memoryless`` acts on the present state alone (a
+    new instance at step 3 acts as the one that flew steps 0..2); ``--distil`` writes a policy
+    that flies (the planner-seeded policy itself is tested in tests/test_planner.py)."""
+    pytest.importorskip("stable_baselines3")
+    import numpy as np
+
+    import probe_seeded_planner as probe
+    from csc_env.config import load_config
+    from csc_env.core import Simulation
+    from csc_env.policy import SimView, make_policy
+
+    cfg = load_config("small", overrides={"mission.duration_s": 10.0})
+    flown = probe.seeded_planner(cfg, make_policy("gradient", cfg), memoryless=True,
+                                 first_sweeps=1)
+    sim = Simulation(cfg, batch=1, record=False)
+    sim.reset(world_seeds=[2], sensor_seeds=[2])
+    for _ in range(3):
+        sim.step(flown.act(SimView(sim)))
+    late = probe.seeded_planner(cfg, make_policy("gradient", cfg), memoryless=True,
+                                first_sweeps=1)
+    late.reset(SimView(sim))
+    np.testing.assert_array_equal(late.act(SimView(sim)), flown.act(SimView(sim)))
+    out = tmp_path / "exit.zip"
+    assert probe.main(["--distil", "1", "--missions", "2", "--eval-worlds", "1", "--worlds", "1",
+                       "--reseed", "4", "--set", "mission.duration_s=10",
+                       "--save", str(out)]) == 0
+    from csc_env.experiment.missions import run_missions
+
+    f2 = run_missions(cfg, make_policy(f"ppo:{out}", cfg), world_seeds=[0],
+                      record_paths=False).metrics[0].f2
+    assert 0.0 < f2 < 1.0
