@@ -1,5 +1,5 @@
 # Behaviour cloning + DAgger of the team planner (baselines/planner.py, docs/greedy.md) on the
-# small config: the shipped train/checkpoints/learned_small.zip, by
+# small config: the shipped train/checkpoints/bc_small.zip (the start of es_small.yaml), by
 # `csc train --config configs/bc_small.yaml` (the `algo` key picks the trainer); every key is
 # validated (train/imitation.py, BCConfig), unknown keys are rejected. Training worlds come
 # from the seed's stream (all >= 2**31).

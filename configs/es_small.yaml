@@ -1,7 +1,8 @@
 # Evolution strategies on the small config (csc train --config configs/es_small.yaml): OpenAI-ES
 # (Salimans et al. 2017) on the actor of the planner's clone, the fitness of a member its mean f2
 # over the iteration's training worlds (common to all members). Reward only: no teacher. See
-# docs/rl.md, "Evolution strategies from the clone".
+# docs/rl.md, "Evolution strategies from the clone". Its result is train/checkpoints/es_small.zip
+# (learned_small until 24 Dec 2026), the start of configs/bc_exit_small.yaml.
 algo: es
 init: bc_small            # the planner's clone (csc train --config configs/bc_small.yaml)
 env_config: small.yaml

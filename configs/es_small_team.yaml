@@ -1,10 +1,10 @@
-# Evolution strategies from the shipped learned_small with two inputs it was not trained on: the
+# Evolution strategies from es_small (the ES policy, learned_small until 24 Dec 2026) with two inputs it was not trained on: the
 # UAV's own last turn rate and its teammate's offset, relative heading and last turn rate
 # (env.obs_last_turn, env.obs_teammates; appended with zero weights, so the search starts from
-# learned_small exactly). csc train --config configs/es_small_team.yaml; docs/rl.md, "Inputs
+# es_small exactly). csc train --config configs/es_small_team.yaml; docs/rl.md, "Inputs
 # the clone never had".
 algo: es
-init: learned_small
+init: es_small
 env_config: small.yaml
 add_inputs:
   obs_last_turn: true

@@ -178,3 +178,54 @@ def test_planner_teacher_labels_are_its_own_actions():
                        sensor_seeds=[z for _, z in seeds], record_paths=False)
     np.testing.assert_array_equal(y, (np.stack(flown) / 0.3).reshape(-1).astype(np.float32))
     assert f2 == [m.f2 for m in res.metrics]
+
+
+def test_expert_iteration_starts_from_init_and_the_student_flies_every_round(tmp_path):
+    """init + teacher planner-seeded:student: the student (the init checkpoint at first) flies
+    round 0 too, its labels come from the planner seeded by it, and the result keeps the init's
+    network and observation."""
+    from csc_env.experiment.missions import run_missions
+    from csc_train.shipped import shipped_checkpoint
+
+    init = shipped_checkpoint("learned_small")
+    overrides = {"env.action_mode": "discrete", "env.n_discrete_actions": 5,
+                 "env.obs_window": 21, "mission.duration_s": 10.0}
+    out = tmp_path / "exit.zip"
+    args = BCArgs(config="configs/ppo_small.yaml", env_overrides=overrides,
+                  teacher="planner-seeded:student", init=str(init), episodes=2, copies=2,
+                  dagger_rounds=1, dagger_episodes=2, epochs=1, learning_rate=3e-4,
+                  out=str(out), progress=False)
+    model = train_bc(args)
+    assert [r["flown_by"] for r in args.log] == ["student", "student"]
+    # round 0 is the init checkpoint flying the first two training worlds of the stream
+    cfg = load_config("configs/small.yaml", overrides={"mission.duration_s": 10.0})
+    seeds = [episode_seeds(1, e) for e in range(2)]
+    res = run_missions(cfg, make_policy(f"ppo:{init}", cfg), world_seeds=[w for w, _ in seeds],
+                       sensor_seeds=[z for _, z in seeds], record_paths=False)
+    assert args.log[0]["f2_flown_mean"] == pytest.approx(np.mean([m.f2 for m in res.metrics]),
+                                                         rel=1e-12)
+    # the refit moves the student from its start, and keeps its network and observation
+    start = make_policy(f"ppo:{init}", cfg)
+    assert model.csc_observation == {"obs_window": 21, "obs_coarse": 8}
+    assert any(not torch.equal(a, b) for a, b in zip(model.policy.parameters(),
+                                                     start.policy.parameters()))
+    assert 0.0 < run_missions(cfg, make_policy(f"ppo:{out}", cfg), world_seeds=[0],
+                              record_paths=False).metrics[0].f2 < 1.0
+
+
+def test_expert_iteration_config_errors(tmp_path):
+    from csc_train.bc.config import load_bc_config
+
+    with pytest.raises(ConfigError, match="planner-seeded:student needs bc.init"):
+        train_bc(BCArgs(teacher="planner-seeded:student", out=str(tmp_path / "x.zip"),
+                        progress=False))
+    with pytest.raises(ConfigError, match="init: no checkpoint 'nowhere.zip'"):
+        load_bc_config("configs/bc_exit_small.yaml", overrides={"init": "nowhere.zip"})
+    with pytest.raises(ConfigError, match="which needs init"):
+        load_bc_config("configs/bc_small.yaml", overrides={"teacher": "planner-seeded:student"})
+    with pytest.raises(ConfigError, match="bc.chunk is 2"):
+        train_bc(BCArgs(teacher="planner", init="train/checkpoints/learned_small.zip", chunk=2,
+                        env_overrides={"env.action_mode": "discrete"},
+                        out=str(tmp_path / "y.zip"), progress=False))
+    bc = load_bc_config("configs/bc_exit_small.yaml")
+    assert bc.teacher == "planner-seeded:student" and bc.init_path().name == "es_small.zip"

@@ -11,8 +11,12 @@ from pydantic import Field, model_validator
 from csc_env.config import ConfigError, load_config
 from csc_env.policy import make_policy
 from csc_train.config import HeldOutWorlds, RunConfigFile, load_train_config, validated_config
+from csc_train.shipped import resolve_checkpoint
 
-__all__ = ["BCConfig", "BCEval", "load_bc_config", "check_chunk_teacher"]
+__all__ = ["BCConfig", "BCEval", "load_bc_config", "check_chunk_teacher", "STUDENT_SEEDED"]
+
+#: the teacher spec of expert iteration: the team planner seeded by the student being trained
+STUDENT_SEEDED = "planner-seeded:student"
 
 
 class BCEval(HeldOutWorlds):
@@ -36,7 +40,12 @@ class BCConfig(RunConfigFile):
     env_overrides: Dict[str, Any] = Field(default_factory=dict)
     data_configs: List[str] = Field(default_factory=list)
     keep_fraction: List[float] = Field(default_factory=list)
-    teacher: str = "greedy"
+    teacher: str = Field("greedy", description="policy spec of the teacher; "
+                         f"{STUDENT_SEEDED!r}: the team planner seeded by the student itself "
+                         "(expert iteration; needs init)")
+    init: Optional[str] = Field(None, description="a PPO zip the student starts from (a path, "
+                                "or a shipped checkpoint name): its network and observation; "
+                                "every round, the first included, is then flown by the student")
     episodes: int = Field(64, ge=1)
     dagger_rounds: int = Field(2, ge=0, le=1000)
     dagger_episodes: Optional[int] = Field(None, ge=1)
@@ -51,6 +60,10 @@ class BCConfig(RunConfigFile):
                        "of its predictions (1: its next action only); > 1 needs discrete actions "
                        "and a teacher that keeps a plan (planner)")
     eval: BCEval = Field(default_factory=BCEval)
+
+    def init_path(self) -> Optional[Path]:
+        """The starting checkpoint's file (``init`` as a path, else a shipped one by name)."""
+        return None if self.init is None else resolve_checkpoint(self.path(self.init))
 
     @model_validator(mode="after")
     def _keep(self) -> "BCConfig":
@@ -90,12 +103,20 @@ def load_bc_config(source: "str | Path | Mapping[str, Any]",
             load_config(bc.path(c))
         except ConfigError as exc:
             raise ConfigError(f"bc config: data_configs[{i}]: {exc}") from None
-    try:
-        teacher = make_policy(bc.teacher, load_config(bc.path(bc.data_configs[0]))
-                              if bc.data_configs else tc.load_env_config())
-    except ConfigError as exc:
-        raise ConfigError(f"bc config: teacher: {exc}") from None
-    check_chunk_teacher(bc.chunk, teacher, bc.teacher, "bc config: chunk")
+    if bc.init is not None and not bc.init_path().is_file():
+        raise ConfigError(f"bc config: init: no checkpoint {bc.init!r} (neither a file nor a "
+                          "shipped checkpoint name)")
+    if bc.teacher == STUDENT_SEEDED:
+        if bc.init is None:
+            raise ConfigError(f"bc config: teacher: {STUDENT_SEEDED} seeds the planner with the "
+                              "student, which needs init (the checkpoint it starts from)")
+    else:
+        try:
+            teacher = make_policy(bc.teacher, load_config(bc.path(bc.data_configs[0]))
+                                  if bc.data_configs else tc.load_env_config())
+        except ConfigError as exc:
+            raise ConfigError(f"bc config: teacher: {exc}") from None
+        check_chunk_teacher(bc.chunk, teacher, bc.teacher, "bc config: chunk")
     if bc.eval.config is not None:
         load_config(bc.path(bc.eval.config))
     return bc

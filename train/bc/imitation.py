@@ -22,6 +22,13 @@ DAgger (Ross et al. 2011): after the first round, each further round flies the c
 labels the states it visits with the teacher's action, so the student learns to recover from its
 own mistakes rather than only from the teacher's states.
 
+Expert iteration (Anthony et al. 2017, "Thinking Fast and Slow with Deep Learning and Tree
+Search"): with ``init`` (a checkpoint the student starts from; every round is then flown by the
+student) and the teacher ``planner-seeded:student``, the teacher is the team planner whose search
+starts from the *current* student flown forward (:mod:`csc_baselines.planner`, ``seed_policy``),
+so as the student is refitted on its labels the search it is cloned from starts from a better
+plan: search improves the policy, the policy improves the search.
+
 The result is a PPO ``.zip`` with ``model.csc_observation`` recorded like ``csc train`` does, so
 ``ppo:PATH`` flies it anywhere and ``PPO.load(PATH, env=...)`` can fine-tune it. The critic is
 left untrained. Next to it, ``PATH.json`` holds the arguments, data sizes and losses.
@@ -45,6 +52,7 @@ import yaml
 from gymnasium import spaces
 from tqdm.auto import tqdm
 
+from csc_baselines.planner import PlannerPolicy
 from csc_env.config import ConfigError, CSCConfig, load_config
 from csc_env.core import STREAM_SEED_FLOOR, Simulation, episode_seeds
 from csc_env.envs.observation import ObservationBuilder
@@ -54,9 +62,9 @@ from csc_env.policy import make_policy
 from csc_env.runs.files import atomic_write, write_json, write_text
 from csc_env.runs.folders import RunFolder
 from csc_env.runs.procs import sigterm_raises
-from csc_train.bc.config import BCConfig, check_chunk_teacher
+from csc_train.bc.config import STUDENT_SEEDED, BCConfig, check_chunk_teacher
 from csc_train.config import TrainConfig, load_train_config
-from csc_train.sb3.policy import SB3Policy, observation_record
+from csc_train.sb3.policy import SB3Policy, check_checkpoint_file, observation_record
 
 __all__ = ["BCArgs", "train_bc", "collect", "fit_actor", "new_model", "bc_args", "train_bc_run",
            "action_targets", "IGNORED"]
@@ -74,7 +82,11 @@ class BCArgs:
     data_configs: Sequence[str] = ()
     """env configs the teacher flies on (default: the training config's env config)"""
     teacher: str = "greedy"
-    """policy spec of the teacher (csc_baselines.make_policy)"""
+    """policy spec of the teacher (csc_baselines.make_policy), or ``planner-seeded:student``:
+    the team planner seeded by the student being trained (expert iteration; needs ``init``)"""
+    init: Optional[str] = None
+    """a PPO zip the student starts from (its network and observation); every round, the first
+    included, is then flown by the student"""
     episodes: int = 64
     """teacher missions per data config in the first round"""
     dagger_rounds: int = 2
@@ -262,6 +274,30 @@ def fit_actor(policy, X: np.ndarray, y: np.ndarray, epochs: int, batch_size: int
     return losses
 
 
+def start_model(path: str, chunk: int = 1):
+    """The PPO model of checkpoint ``path``, the student's start (``BCArgs.init``).
+
+    Raises:
+        ConfigError: a damaged checkpoint, one without an observation record, or action chunks
+            that disagree with ``chunk``.
+    """
+    from stable_baselines3 import PPO
+
+    check_checkpoint_file(Path(path))
+    model = PPO.load(str(path), device="cpu")
+    if getattr(model, "csc_observation", None) is None:
+        raise ConfigError(f"bc.init: {path} records no observation settings (a checkpoint "
+                          "written by csc train has them)")
+    has = len(model.action_space.nvec) if isinstance(model.action_space,
+                                                     spaces.MultiDiscrete) else 1
+    if has != chunk:
+        raise ConfigError(f"bc.init: {path} predicts {has} turn rate(s) per step, bc.chunk is "
+                          f"{chunk}")
+    if chunk > 1:
+        model.csc_chunk = chunk
+    return model
+
+
 def train_bc(args: BCArgs):
     """Behaviour cloning + DAgger of ``args.teacher``; writes ``args.out``; returns the model.
 
@@ -292,8 +328,13 @@ def train_bc(args: BCArgs):
                           f"({len(data_cfgs)}), got {list(args.keep_fraction)}")
     set_torch_determinism(args.torch_threads, True)
     torch.manual_seed(int(args.seed))
-    model, venv = new_model(tc, args.seed, int(args.chunk))
-    venv.close()
+    if args.teacher == STUDENT_SEEDED and args.init is None:
+        raise ConfigError(f"bc.teacher: {STUDENT_SEEDED} needs bc.init (the student's start)")
+    if args.init is not None:
+        model = start_model(args.init, int(args.chunk))
+    else:
+        model, venv = new_model(tc, args.seed, int(args.chunk))
+        venv.close()
     observation = dict(model.csc_observation)
     rng = np.random.default_rng(int(args.seed))
     X_all, y_all = [], []
@@ -310,11 +351,14 @@ def train_bc(args: BCArgs):
     agent_steps = 0
     eval_time = 0.0
     for r in range(rounds):
-        student = None if r == 0 else SB3Policy(model, name="bc")
+        student = None if r == 0 and args.init is None else SB3Policy(model, name="bc")
         n_eps = args.episodes if r == 0 else dagger_eps
         f2_flown = []
         for cfg, kf in zip(data_cfgs, keep):
-            teacher = make_policy(args.teacher, cfg)
+            if args.teacher == STUDENT_SEEDED:  # its own instance: a rollout resets its policy
+                teacher = PlannerPolicy.from_config(cfg, seed_policy=SB3Policy(model, name="bc"))
+            else:
+                teacher = make_policy(args.teacher, cfg)
             check_chunk_teacher(int(args.chunk), teacher, args.teacher, "bc.chunk")
             for start in range(0, n_eps, args.copies):
                 seeds = [episode_seeds(args.seed, episode + e) for e in
@@ -331,7 +375,7 @@ def train_bc(args: BCArgs):
         X, y = np.concatenate(X_all), np.concatenate(y_all)
         losses = fit_actor(model.policy, X, y, args.epochs, args.batch_size,
                            args.learning_rate, args.seed + r, args.progress)
-        rec = {"round": r, "flown_by": "teacher" if r == 0 else "student",
+        rec = {"round": r, "flown_by": "student" if student is not None else "teacher",
                "missions": len(f2_flown), "f2_flown_mean": float(np.mean(f2_flown)),
                "samples": int(len(y)), "loss_first": losses[0], "loss_last": losses[-1],
                "target_var": float(np.nanvar(y)), "agent_steps": agent_steps,
@@ -365,6 +409,7 @@ def bc_args(bc: BCConfig, out: "str | Path", progress: bool = False) -> BCArgs:
     return BCArgs(
         config=bc.path(bc.train_config), env_overrides=dict(bc.env_overrides),
         data_configs=tuple(bc.path(c) for c in bc.data_configs), teacher=bc.teacher,
+        init=None if bc.init is None else str(bc.init_path()),
         episodes=bc.episodes, dagger_rounds=bc.dagger_rounds, dagger_episodes=bc.dagger_episodes,
         copies=bc.copies, keep_fraction=tuple(bc.keep_fraction), epochs=bc.epochs,
         batch_size=bc.batch_size, learning_rate=bc.learning_rate, seed=bc.seed,
