@@ -27,8 +27,8 @@ Seeded by a policy (``seed_policy``, the spec ``planner-seeded:SPEC``): the firs
 flown forward to ``t_f`` instead of greedy, on an :func:`imagined_copy` of the mission (what a
 policy may know: positions, headings, fused maps, the prior and the step; no targets, sensor
 noise of its own); every ``reseed`` steps after, the policy is flown forward again from the
-state reached, and each team keeps whichever scores higher: its carried plan after the usual
-passes, or the new rollout after ``first_sweeps`` passes. Search seeded by a learned policy, and
+state reached, and each team keeps whichever scores higher: its carried plan after ``sweeps``
+passes (a reseed step always searches), or the new rollout after ``first_sweeps`` passes. Search seeded by a learned policy, and
 a learned policy cloned from that search, is expert iteration (Anthony et al. 2017, "Thinking
 Fast and Slow with Deep Learning and Tree Search"): ``csc_train.bc.imitation`` with the teacher
 ``planner-seeded:student``.
