@@ -53,7 +53,9 @@ def imagined_copy(sim: SimView) -> Simulation:
     """A copy of ``sim``'s mission at its step that holds only what a policy may know: the
     positions, headings, fused maps, prior and step. It has no targets, and senses with keys
     of its own (from the copies' sensor seeds and the step, never the mission's keys), so a
-    flight on it is a guess of the mission's future, not a look at it."""
+    flight on it is a guess of the mission's future, not a look at it. Its ``world_seeds`` and
+    ``sensor_seeds`` are the mission's, so a policy keying its own randomness by them (``random``)
+    keys it per copy as it does in the mission."""
     B, k, lay = sim.batch, sim.k, sim.layout
     img = Simulation(sim.cfg, batch=B, design=lay.design, segregated=lay.segregated,
                      record=False)
@@ -65,19 +67,21 @@ def imagined_copy(sim: SimView) -> Simulation:
     img.log_odds, img.phi = np.array(sim.log_odds), np.array(sim.phi)
     img.pos, img.heading = np.array(sim.pos), np.array(sim.heading)
     img.k = k
+    img.world_seeds, img.sensor_seeds = list(sim.world_seeds), list(sim.sensor_seeds)
     img.keys = np.array([sensor_key(977 * int(s) + 31 * k + 12345) for s in sim.sensor_seeds],
                         dtype=np.uint64)
     return img
 
 
-def policy_rollout(policy: Policy, sim: SimView) -> np.ndarray:
+def policy_rollout(policy: Policy, sim: SimView, seed: Optional[int] = None) -> np.ndarray:
     """``policy``'s turn rates ``(B, N, T - k)`` flown from ``sim``'s state to ``t_f`` on its
-    :func:`imagined_copy` (with the observations ``policy.observation_settings`` asks for)."""
+    :func:`imagined_copy` (with the observations ``policy.observation_settings`` asks for; the
+    policy is reset with ``seed``, the policy seed)."""
     img = imagined_copy(sim)
     view = SimView(img)
     builder = (observation_builder_for(img, policy.observation_settings(sim.cfg))
                if policy.uses_observations else None)
-    policy.reset(view)
+    policy.reset(view, seed)
     out = np.zeros((sim.batch, sim.n_agents, sim.n_steps - sim.k))
     while not img.done:
         u = policy.act(view, None if builder is None else builder.build())
@@ -150,6 +154,7 @@ class PlannerPolicy(Policy):
         if seed_policy is not None:
             self.name = f"planner-seeded:{seed_policy.name}"
         self._rollout: Optional[np.ndarray] = None
+        self._seed: Optional[int] = None
         self.reseeds_won = self.reseeds_lost = 0
         self._plans: Optional[np.ndarray] = None
         self._tables: dict = {}
@@ -167,6 +172,7 @@ class PlannerPolicy(Policy):
                    seed_policy=seed_policy, reseed=c.planner_reseed if seed_policy else 0)
 
     def reset(self, sim: SimView, seed: Optional[int] = None) -> None:
+        self._seed = seed  # the policy seed, handed to the seed policy's rollouts
         self._plans = np.zeros((sim.batch, sim.n_agents, sim.n_steps))
         # per (copy, team's first member): the team's table of E[phi_c | n], kept from step to
         # step (kernel's improve_team_plans)
@@ -187,7 +193,7 @@ class PlannerPolicy(Policy):
         self._rollout = None
         if self.seed_policy is not None and (k == 0 or self.replan
                                              or (self.reseed and k % self.reseed == 0)):
-            self._rollout = policy_rollout(self.seed_policy, sim)
+            self._rollout = policy_rollout(self.seed_policy, sim, self._seed)
         self.last_scores = np.zeros((sim.batch, len(sim.layout.rects)))
         out = np.zeros((sim.batch, sim.n_agents))
         for b in range(sim.batch):

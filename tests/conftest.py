@@ -39,12 +39,15 @@ def _ray_temp_dir(tmp_path_factory):
 def policy_checkpoints(tmp_path_factory):
     """A checkpoint for every policy spec that takes a PATH, at a CI budget, trained once per
     session: ``{"ppo": shipped zip, "benchmarl": tiny MAPPO run, "rllib": tiny PPO run}`` (the
-    MARL ones only where their extra is installed)."""
+    MARL ones only where their extra is installed), and the seed policy of ``planner-seeded``."""
     from pathlib import Path
 
     from tiny_marl import ROOT, tiny_benchmarl_config, tiny_rllib_config
 
-    out = {"ppo": ROOT / "train" / "checkpoints" / "ppo_small.zip"}
+    out = {"ppo": ROOT / "train" / "checkpoints" / "ppo_small.zip",
+           # the planner seeded by a policy takes a spec, not a path: random's rollouts are
+           # keyed per copy by the mission's seeds and the policy seed
+           "planner-seeded": "random"}
     base = tmp_path_factory.mktemp("policy_checkpoints")
     try:
         import benchmarl  # noqa: F401

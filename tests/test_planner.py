@@ -393,3 +393,21 @@ def test_a_seeded_planner_flies_another_design_and_is_batch_invariant():
     one = run_missions(cfg, pol, design=design, world_seeds=[2], record_paths=False)
     assert both.metrics[1].f2 == one.metrics[0].f2
     assert both.metrics[0].f2 != both.metrics[1].f2
+
+
+def test_a_random_seed_policy_is_keyed_by_the_missions_seeds_and_the_policy_seed():
+    # random keys its draws by (policy seed, world seed, sensor seed): the imagined copy carries
+    # the mission's seeds, and the planner hands its policy seed to the rollouts
+    from csc_baselines.planner import imagined_copy
+    from csc_env.policy import SimView
+
+    cfg = small(**{"mission.duration_s": 8.0})
+    sim = Simulation(cfg, batch=2, record=False)
+    sim.reset(world_seeds=[3, 4], sensor_seeds=[5, 6])
+    img = imagined_copy(SimView(sim))
+    assert (img.world_seeds, img.sensor_seeds) == ([3, 4], [5, 6])
+    runs = [run_missions(cfg, make_policy("planner-seeded:random", cfg), world_seeds=[3, 4],
+                         policy_seed=s, record_paths=False) for s in (0, 0, 1)]
+    f2 = [[m.f2 for m in r.metrics] for r in runs]
+    assert f2[0] == f2[1] and f2[0] != f2[2]
+    assert f2[0][0] != f2[0][1]
