@@ -217,8 +217,10 @@ class PlannerPolicy(Policy):
         heading = np.ascontiguousarray(sim.heading[b, idx])
         qmap = np.ascontiguousarray(sim.log_odds[b, sim.map_of_agent[idx[0]]])
         seeded = self._rollout is not None
+        if seeded:  # the seed policy's plan for this team
+            rolled = np.ascontiguousarray(self._rollout[b][idx][:, :horizon])
         if seeded and fresh:
-            plans = np.ascontiguousarray(self._rollout[b][idx][:, :horizon])
+            plans = rolled
         elif fresh and self.init_look > 0:
             kern.greedy_rollout(pos, heading, plans, horizon, qmap, rect, *world, cands,
                                 self.init_look, *sensor)
@@ -232,12 +234,11 @@ class PlannerPolicy(Policy):
                                         self.blocks, self.first_sweeps if fresh else self.sweeps,
                                         *sensor, *table)
         if seeded and not fresh:  # a reseed: the new rollout, searched as a first plan is
-            new = np.ascontiguousarray(self._rollout[b][idx][:, :horizon])
-            s_new = kern.improve_team_plans(pos, heading, new, horizon, qmap, rect, *world,
+            s_new = kern.improve_team_plans(pos, heading, rolled, horizon, qmap, rect, *world,
                                             levels, self.blocks, self.first_sweeps, *sensor,
                                             *table)
             if s_new > score:
-                plans, score = new, s_new
+                plans, score = rolled, s_new
                 self.reseeds_won += 1
             else:
                 self.reseeds_lost += 1
