@@ -106,6 +106,18 @@ class RunConfigFile(FrozenModel):
         here = Path(self.source_dir) / q
         return str(here) if here.is_file() else p
 
+    def checkpoint_path(self, p: str) -> Path:
+        """The checkpoint ``p`` names: a file (relative to the YAML file or as given), else a
+        shipped one by name (:func:`csc_train.shipped.resolve_checkpoint`)."""
+        return resolve_checkpoint(self.path(p))
+
+    def check_checkpoint(self, p: str, field: str) -> None:
+        """A one-line :class:`ConfigError` naming ``field`` unless :meth:`checkpoint_path` of
+        ``p`` is a file (its contents are checked when the run loads it)."""
+        if not self.checkpoint_path(p).is_file():
+            raise ConfigError(f"{field}: no checkpoint {p!r} (neither a file nor a shipped "
+                              "checkpoint name)")
+
 
 class EvalSettings(HeldOutWorlds):
     """Periodic evaluation during training on held-out worlds.

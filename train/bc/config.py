@@ -11,7 +11,6 @@ from pydantic import Field, model_validator
 from csc_env.config import ConfigError, load_config
 from csc_env.policy import make_policy
 from csc_train.config import HeldOutWorlds, RunConfigFile, load_train_config, validated_config
-from csc_train.shipped import resolve_checkpoint
 
 __all__ = ["BCConfig", "BCEval", "load_bc_config", "check_chunk_teacher", "STUDENT_SEEDED"]
 
@@ -63,7 +62,7 @@ class BCConfig(RunConfigFile):
 
     def init_path(self) -> Optional[Path]:
         """The starting checkpoint's file (``init`` as a path, else a shipped one by name)."""
-        return None if self.init is None else resolve_checkpoint(self.path(self.init))
+        return None if self.init is None else self.checkpoint_path(self.init)
 
     @model_validator(mode="after")
     def _keep(self) -> "BCConfig":
@@ -103,9 +102,8 @@ def load_bc_config(source: "str | Path | Mapping[str, Any]",
             load_config(bc.path(c))
         except ConfigError as exc:
             raise ConfigError(f"bc config: data_configs[{i}]: {exc}") from None
-    if bc.init is not None and not bc.init_path().is_file():
-        raise ConfigError(f"bc config: init: no checkpoint {bc.init!r} (neither a file nor a "
-                          "shipped checkpoint name)")
+    if bc.init is not None:
+        bc.check_checkpoint(bc.init, "bc config: init")
     if bc.teacher == STUDENT_SEEDED:
         if bc.init is None:
             raise ConfigError(f"bc config: teacher: {STUDENT_SEEDED} seeds the planner with the "

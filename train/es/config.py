@@ -12,7 +12,6 @@ from csc_env.config import (ConfigError, CSCConfig, EnvConfig, Float, Int,
                             format_validation_error, load_config)
 from csc_env.envs.settings import OPTIONAL_OBSERVATION_PARTS
 from csc_train.config import HeldOutWorlds, RunConfigFile, validated_config
-from csc_train.shipped import resolve_checkpoint
 
 __all__ = ["ESConfig", "ESEval", "load_es_config", "MAX_COPIES"]
 
@@ -90,7 +89,7 @@ class ESConfig(RunConfigFile):
 
     def init_path(self) -> Path:
         """The starting checkpoint's file (``init`` as a path, else a shipped one by name)."""
-        return resolve_checkpoint(self.path(self.init))
+        return self.checkpoint_path(self.init)
 
     def load_env_config(self) -> CSCConfig:
         """The env config flown, with ``env_overrides`` (dotted keys, or nested sections as
@@ -112,7 +111,5 @@ def load_es_config(source: "str | Path | Mapping[str, Any]",
     """
     es = validated_config(ESConfig, source, overrides, "es config")
     es.load_env_config()
-    if not es.init_path().is_file():
-        raise ConfigError(f"es config: init: no checkpoint {es.init!r} (neither a file nor a "
-                          "shipped checkpoint name)")
+    es.check_checkpoint(es.init, "es config: init")
     return es
