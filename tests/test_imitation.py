@@ -229,3 +229,80 @@ def test_expert_iteration_config_errors(tmp_path):
                         out=str(tmp_path / "y.zip"), progress=False))
     bc = load_bc_config("configs/bc_exit_small.yaml")
     assert bc.teacher == "planner-seeded:student" and bc.init_path().name == "es_small.zip"
+
+
+def test_widened_head_keeps_every_action_and_its_rows_by_hand(tmp_path):
+    """widen_actions 5 -> 9: old rate j is new rate 2 j with its own row; the rate between
+    j and j + 1 has the mean of their rows less the margin in its bias, so the largest logit
+    (the action flown) stays the old one on every observation and the missions are identical."""
+    from stable_baselines3 import PPO
+
+    from csc_env.experiment.missions import run_missions
+    from csc_train.sb3.widen import widen_actions
+    from csc_train.shipped import shipped_checkpoint
+
+    path = shipped_checkpoint("learned_small")
+    model = PPO.load(str(path), device="cpu")
+    w0, b0 = model.policy.action_net.weight.detach().clone(), model.policy.action_net.bias.detach().clone()
+    assert widen_actions(model, 9, margin=0.5)
+    w, b = model.policy.action_net.weight.detach(), model.policy.action_net.bias.detach()
+    assert w.shape == (9, w0.shape[1]) and model.action_space.n == 9
+    assert torch.equal(w[4], w0[2]) and torch.equal(b[8], b0[4])
+    torch.testing.assert_close(w[3], 0.5 * (w0[1] + w0[2]))
+    torch.testing.assert_close(b[3], 0.5 * (b0[1] + b0[2]) - 0.5)
+    model.save(tmp_path / "w9.zip")
+    cfg = load_config("configs/small.yaml", overrides={"mission.duration_s": 20.0})
+    old, new = make_policy(f"ppo:{path}", cfg), make_policy(f"ppo:{tmp_path / 'w9.zip'}", cfg)
+    assert new.policy.action_space.n == 9
+    a = run_missions(cfg, old, world_seeds=[3, 4], record_paths=False)
+    c = run_missions(cfg, new, world_seeds=[3, 4], record_paths=False)
+    assert [m.f2 for m in a.metrics] == [m.f2 for m in c.metrics]
+    # the finer rates are real actions: -0.75 (new index 1) is the target of a label -0.75
+    assert action_targets(np.array([-0.75, 0.25, 1.0]), new.policy.action_space).tolist() == [1, 5, 8]
+    assert not widen_actions(model, 9)  # already 9: nothing to do
+
+
+def test_widen_actions_errors(tmp_path):
+    from stable_baselines3 import PPO
+
+    from csc_train.bc.config import load_bc_config
+    from csc_train.sb3.widen import widen_actions
+    from csc_train.shipped import shipped_checkpoint
+
+    model = PPO.load(str(shipped_checkpoint("learned_small")), device="cpu")
+    for n in (7, 4, 10):  # 5 rates are not among 7 or 10, and 4 would remove rates
+        with pytest.raises(ConfigError, match=f"{n} evenly spaced turn rates do not contain"):
+            widen_actions(model, n)
+    with pytest.raises(ConfigError, match="margin must be > 0"):
+        widen_actions(model, 9, margin=0.0)
+    with pytest.raises(ConfigError, match="widen_actions widens the head .* needs init"):
+        load_bc_config("configs/bc_small.yaml", overrides={"widen_actions": 9})
+    with pytest.raises(ConfigError, match="widen_actions"):
+        load_bc_config("configs/bc_exit_small.yaml", overrides={"widen_actions": 2})
+    with pytest.raises(ConfigError, match="needs bc.init"):
+        train_bc(BCArgs(widen_actions=9, out=str(tmp_path / "x.zip"), progress=False))
+
+
+def test_expert_iteration_with_a_widened_head_fits_the_finer_rates(tmp_path):
+    """widen_actions: 9 with a 9-rate teacher: round 0 is flown by the unchanged init (the same
+    missions as the 5-rate checkpoint), and the refit student has a 9-rate head."""
+    from csc_env.experiment.missions import run_missions
+    from csc_train.shipped import shipped_checkpoint
+
+    init = shipped_checkpoint("learned_small")
+    overrides = {"env.action_mode": "discrete", "env.n_discrete_actions": 9, "env.obs_window": 21,
+                 "mission.duration_s": 10.0, "controller.planner_turns": 9}
+    args = BCArgs(config="configs/ppo_small.yaml", env_overrides=overrides,
+                  teacher="planner-seeded:student", init=str(init), widen_actions=9, episodes=2,
+                  copies=2, dagger_rounds=0, epochs=2, learning_rate=3e-4,
+                  out=str(tmp_path / "w.zip"), progress=False)
+    model = train_bc(args)
+    cfg = load_config("configs/small.yaml", overrides={"mission.duration_s": 10.0})
+    seeds = [episode_seeds(1, e) for e in range(2)]
+    res = run_missions(cfg, make_policy(f"ppo:{init}", cfg), world_seeds=[w for w, _ in seeds],
+                       sensor_seeds=[z for _, z in seeds], record_paths=False)
+    assert args.log[0]["f2_flown_mean"] == pytest.approx(np.mean([m.f2 for m in res.metrics]),
+                                                         rel=1e-12)
+    assert model.action_space.n == 9 and args.log[0]["loss_last"] < args.log[0]["loss_first"]
+    flown = make_policy(f"ppo:{tmp_path / 'w.zip'}", cfg)
+    assert flown.policy.action_space.n == 9

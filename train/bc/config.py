@@ -45,6 +45,9 @@ class BCConfig(RunConfigFile):
     init: Optional[str] = Field(None, description="a PPO zip the student starts from (a path, "
                                 "or a shipped checkpoint name): its network and observation; "
                                 "every round, the first included, is then flown by the student")
+    widen_actions: Optional[int] = Field(None, ge=3, le=101, description=(
+        "the init's discrete head widened to this many evenly spaced turn rates before the "
+        "first round (its own among them: 5 -> 9), flying as before until fitted; needs init"))
     episodes: int = Field(64, ge=1)
     dagger_rounds: int = Field(2, ge=0, le=1000)
     dagger_episodes: Optional[int] = Field(None, ge=1)
@@ -104,6 +107,9 @@ def load_bc_config(source: "str | Path | Mapping[str, Any]",
             raise ConfigError(f"bc config: data_configs[{i}]: {exc}") from None
     if bc.init is not None:
         bc.check_checkpoint(bc.init, "bc config: init")
+    elif bc.widen_actions is not None:
+        raise ConfigError("bc config: widen_actions widens the head of the checkpoint the "
+                          "student starts from, which needs init")
     if bc.teacher == STUDENT_SEEDED:
         if bc.init is None:
             raise ConfigError(f"bc config: teacher: {STUDENT_SEEDED} seeds the planner with the "

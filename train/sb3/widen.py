@@ -6,6 +6,10 @@ trained without them can therefore be widened: every ``Linear`` layer that reads
 gets new input columns, all zero, so on the wider observation the network computes exactly what
 it computed on the narrower one, and a search or a fine-tune that starts from it can learn to use
 the new inputs (``add_inputs`` of an ES config, ``docs/rl.md``).
+
+A discrete head can likewise get finer turn rates (:func:`widen_actions`, ``widen_actions`` of a
+bc config): the old rates keep their rows, the new ones in between start below their
+neighbours, so the widened network flies as before until a fit on finer labels moves them.
 """
 
 from __future__ import annotations
@@ -13,13 +17,15 @@ from __future__ import annotations
 from typing import Mapping
 
 import torch
+from gymnasium import spaces
+from stable_baselines3.common.distributions import CategoricalDistribution
 
 from csc_env.config import ConfigError
 from csc_env.config.limits import env_observation_size
 from csc_env.envs.csc_v0 import CSCParallelEnv
 from csc_env.envs.settings import OPTIONAL_OBSERVATION_PARTS, observation_fields, observation_record
 
-__all__ = ["widen_observation", "widened_space"]
+__all__ = ["widen_actions", "widen_observation", "widened_space"]
 
 
 def widen_observation(model, add: Mapping[str, object], observation_space) -> bool:
@@ -99,3 +105,57 @@ def widened_space(cfg, model, add: Mapping[str, object]):
     fields = {**observation_fields(model.csc_observation), **dict(add)}
     env = CSCParallelEnv(cfg, overrides={f"env.{k}": v for k, v in fields.items()})
     return env.observation_space(env.possible_agents[0])
+
+
+def widen_actions(model, n: int, margin: float = 1.0) -> bool:
+    """Give ``model`` (an SB3 algorithm with a ``Discrete(m)`` head) ``n`` evenly spaced turn
+    rates instead of ``m``, without changing what it flies; in place.
+
+    The ``m`` rates must be among the ``n`` (``(n - 1)`` a multiple of ``(m - 1)``: 5 -> 9 adds
+    the rates half-way between greedy's five). Old rate ``j`` is new rate ``j (n - 1) / (m - 1)``
+    and keeps its row of the action layer; a rate between two old ones gets their rows
+    interpolated linearly, less ``margin`` in its bias. Its logit is then below the larger of
+    its two neighbours' on every observation, so the deterministic action (the largest logit)
+    and every mission stay exactly as they were, and a fit on finer labels can raise it.
+
+    Returns:
+        Whether the network changed (``False`` when it already has ``n`` rates).
+
+    Raises:
+        ConfigError: a head that is not ``Discrete`` (continuous or chunked), ``n`` rates that do
+            not contain the ``m`` old ones, or ``margin <= 0``.
+    """
+    space = model.action_space
+    if not isinstance(space, spaces.Discrete):
+        raise ConfigError(f"widen_actions: the checkpoint's action space {space} is not Discrete "
+                          "(a continuous or chunked head has no turn rates to add)")
+    m, n = int(space.n), int(n)
+    if n == m:
+        return False
+    if m < 2 or n < m or (n - 1) % (m - 1):
+        raise ConfigError(f"widen_actions: {n} evenly spaced turn rates do not contain the "
+                          f"checkpoint's {m} (n - 1 must be a multiple of {m - 1}, n > {m})")
+    if not margin > 0:
+        raise ConfigError(f"widen_actions: margin must be > 0, got {margin}")
+    policy = model.policy
+    old = policy.action_net
+    r = (n - 1) // (m - 1)
+    wide = torch.nn.Linear(old.in_features, n, dtype=old.weight.dtype)
+    with torch.no_grad():
+        for i in range(n):
+            j, t = divmod(i, r)
+            if t == 0:
+                wide.weight[i] = old.weight[j]
+                wide.bias[i] = old.bias[j]
+            else:
+                w = t / r
+                wide.weight[i] = (1 - w) * old.weight[j] + w * old.weight[j + 1]
+                wide.bias[i] = (1 - w) * old.bias[j] + w * old.bias[j + 1] - margin
+    policy.action_net = wide
+    new_space = spaces.Discrete(n)
+    policy.action_dist = CategoricalDistribution(n)
+    policy.action_space = new_space
+    model.action_space = new_space
+    lr = policy.optimizer.param_groups[0]["lr"]
+    policy.optimizer = policy.optimizer_class(policy.parameters(), lr=lr, **policy.optimizer_kwargs)
+    return True
