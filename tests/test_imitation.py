@@ -275,7 +275,7 @@ def test_widen_actions_errors(tmp_path):
             widen_actions(model, n)
     with pytest.raises(ConfigError, match="margin must be > 0"):
         widen_actions(model, 9, margin=0.0)
-    with pytest.raises(ConfigError, match="widen_actions widens the head .* needs init"):
+    with pytest.raises(ConfigError, match="widen_actions widens the checkpoint .* needs init"):
         load_bc_config("configs/bc_small.yaml", overrides={"widen_actions": 9})
     with pytest.raises(ConfigError, match="widen_actions"):
         load_bc_config("configs/bc_exit_small.yaml", overrides={"widen_actions": 2})
@@ -306,3 +306,48 @@ def test_expert_iteration_with_a_widened_head_fits_the_finer_rates(tmp_path):
     assert model.action_space.n == 9 and args.log[0]["loss_last"] < args.log[0]["loss_first"]
     flown = make_policy(f"ppo:{tmp_path / 'w.zip'}", cfg)
     assert flown.policy.action_space.n == 9
+
+
+def test_widened_layers_compute_the_same_and_the_new_units_learn(tmp_path):
+    """widen_hidden [128, 128] -> [192, 160]: the old weights keep their place, the layers above
+    read the new units with weight 0 (actor and critic outputs equal on any input, missions
+    identical), the saved zip rebuilds the wider network, and a fit moves the new units'
+    outgoing weights off zero."""
+    from stable_baselines3 import PPO
+
+    from csc_env.experiment.missions import run_missions
+    from csc_train.sb3.widen import widen_hidden
+    from csc_train.shipped import shipped_checkpoint
+
+    path = shipped_checkpoint("learned_small")
+    model, ref = (PPO.load(str(path), device="cpu") for _ in range(2))
+    assert widen_hidden(model, [192, 160], seed=3)
+    p, q = model.policy, ref.policy
+    first, first0 = p.features_extractor.net[0], q.features_extractor.net[0]
+    assert first.weight.shape == (192, 1834) and torch.equal(first.weight[:128], first0.weight)
+    assert p.mlp_extractor.policy_net[0].weight.shape == (160, 192)
+    assert torch.count_nonzero(p.mlp_extractor.policy_net[0].weight[:, 128:]) == 0
+    assert torch.count_nonzero(p.action_net.weight[:, 128:]) == 0
+    assert torch.count_nonzero(first.weight[128:]) > 0  # the new units do compute something
+    x = torch.randn(64, 1834)
+    with torch.no_grad():
+        torch.testing.assert_close(p.predict_values(x), q.predict_values(x), rtol=0, atol=1e-6)
+        torch.testing.assert_close(p.get_distribution(x).distribution.logits,
+                                   q.get_distribution(x).distribution.logits, rtol=0, atol=1e-6)
+    model.save(tmp_path / "wide.zip")
+    cfg = load_config("configs/small.yaml", overrides={"mission.duration_s": 20.0})
+    new = make_policy(f"ppo:{tmp_path / 'wide.zip'}", cfg)
+    assert new.policy.mlp_extractor.policy_net[0].weight.shape == (160, 192)
+    a = run_missions(cfg, make_policy(f"ppo:{path}", cfg), world_seeds=[5, 6], record_paths=False)
+    b = run_missions(cfg, new, world_seeds=[5, 6], record_paths=False)
+    assert [m.f2 for m in a.metrics] == [m.f2 for m in b.metrics]
+    X = np.random.default_rng(0).normal(size=(256, 1834)).astype(np.float32)
+    fit_actor(model.policy, X, np.zeros(256), 2, 64, 1e-3, 0)
+    assert torch.count_nonzero(model.policy.action_net.weight[:, 128:]) > 0
+    assert not widen_hidden(model, [192, 160])
+    for bad, word in [([256], "1 widths"), ([64, 128], "would narrow")]:
+        with pytest.raises(ConfigError, match=word):
+            widen_hidden(model, bad)
+    with pytest.raises(ConfigError, match="widen_layers widens the checkpoint .* needs init"):
+        from csc_train.bc.config import load_bc_config
+        load_bc_config("configs/bc_small.yaml", overrides={"widen_layers": [256, 256]})

@@ -48,6 +48,10 @@ class BCConfig(RunConfigFile):
     widen_actions: Optional[int] = Field(None, ge=3, le=101, description=(
         "the init's discrete head widened to this many evenly spaced turn rates before the "
         "first round (its own among them: 5 -> 9), flying as before until fitted; needs init"))
+    widen_layers: Optional[List[int]] = Field(None, min_length=1, description=(
+        "the init's hidden layers widened to these widths before the first round (trunk, then "
+        "actor and critic: [256, 256] for [128, 128]), the new units read with weight 0 so it "
+        "flies as before until fitted; needs init"))
     episodes: int = Field(64, ge=1)
     dagger_rounds: int = Field(2, ge=0, le=1000)
     dagger_episodes: Optional[int] = Field(None, ge=1)
@@ -107,9 +111,11 @@ def load_bc_config(source: "str | Path | Mapping[str, Any]",
             raise ConfigError(f"bc config: data_configs[{i}]: {exc}") from None
     if bc.init is not None:
         bc.check_checkpoint(bc.init, "bc config: init")
-    elif bc.widen_actions is not None:
-        raise ConfigError("bc config: widen_actions widens the head of the checkpoint the "
-                          "student starts from, which needs init")
+    else:
+        for key in ("widen_actions", "widen_layers"):
+            if getattr(bc, key) is not None:
+                raise ConfigError(f"bc config: {key} widens the checkpoint the student starts "
+                                  "from, which needs init")
     if bc.teacher == STUDENT_SEEDED:
         if bc.init is None:
             raise ConfigError(f"bc config: teacher: {STUDENT_SEEDED} seeds the planner with the "

@@ -9,7 +9,9 @@ the new inputs (``add_inputs`` of an ES config, ``docs/rl.md``).
 
 A discrete head can likewise get finer turn rates (:func:`widen_actions`, ``widen_actions`` of a
 bc config): the old rates keep their rows, the new ones in between start below their
-neighbours, so the widened network flies as before until a fit on finer labels moves them.
+neighbours, so the widened network flies as before until a fit on finer labels moves them; and
+its hidden layers can get more units (:func:`widen_hidden`, ``widen_layers``), read with weight
+zero by the layers above.
 """
 
 from __future__ import annotations
@@ -24,8 +26,9 @@ from csc_env.config import ConfigError
 from csc_env.config.limits import env_observation_size
 from csc_env.envs.csc_v0 import CSCParallelEnv
 from csc_env.envs.settings import OPTIONAL_OBSERVATION_PARTS, observation_fields, observation_record
+from csc_train.sb3.networks import SharedTrunk
 
-__all__ = ["widen_actions", "widen_observation", "widened_space"]
+__all__ = ["widen_actions", "widen_hidden", "widen_observation", "widened_space"]
 
 
 def widen_observation(model, add: Mapping[str, object], observation_space) -> bool:
@@ -158,4 +161,64 @@ def widen_actions(model, n: int, margin: float = 1.0) -> bool:
     model.action_space = new_space
     lr = policy.optimizer.param_groups[0]["lr"]
     policy.optimizer = policy.optimizer_class(policy.parameters(), lr=lr, **policy.optimizer_kwargs)
+    return True
+
+
+def widen_hidden(model, layers, seed: int = 0) -> bool:
+    """Give ``model`` (an SB3 PPO with a :class:`~csc_train.sb3.networks.SharedTrunk` and
+    ``net_arch = {"pi": rest, "vf": rest}``, as ``csc train`` builds it) hidden layers of widths
+    ``layers`` (the trunk's, then the actor's and critic's), none narrower than today's, without
+    changing what it computes; in place.
+
+    Every old weight and bias keeps its place. A new unit reads the layer below with weights of
+    the policy's own initialisation (orthogonal, seeded by ``seed``), and every layer above reads
+    it with weight zero, so the widened actor and critic give exactly the old outputs and a fit
+    can put the new units to use from its first step (their outgoing weights get a gradient).
+
+    Returns:
+        Whether the network changed (``False`` when it already has these widths).
+
+    Raises:
+        ConfigError: a network of another build, a different number of layers, or a layer
+            that would get narrower.
+    """
+    kw = dict(getattr(model, "policy_kwargs", {}) or {})
+    trunk = list((kw.get("features_extractor_kwargs") or {}).get("layers") or [])
+    arch = kw.get("net_arch")
+    if (kw.get("features_extractor_class") is not SharedTrunk or not trunk
+            or not isinstance(arch, dict) or list(arch.get("pi", [])) != list(arch.get("vf", []))):
+        raise ConfigError("widen_hidden: the checkpoint is not the network csc train builds with "
+                          "ppo.shared_trunk >= 1 (a shared trunk, then equal actor and critic layers)")
+    old = trunk + list(arch["pi"])
+    new = [int(n) for n in layers]
+    if len(new) != len(old):
+        raise ConfigError(f"widen_hidden: {len(new)} widths {new} for a network of {len(old)} "
+                          f"hidden layers {old}")
+    if any(n < o for n, o in zip(new, old)):
+        raise ConfigError(f"widen_hidden: widths {new} would narrow the layers {old}")
+    if new == old:
+        return False
+    kw["features_extractor_kwargs"] = {**kw["features_extractor_kwargs"], "layers": new[:len(trunk)]}
+    kw["net_arch"] = {"pi": new[len(trunk):], "vf": new[len(trunk):]}
+    policy = model.policy
+    with torch.random.fork_rng():  # the new units' weights, without touching the caller's stream
+        torch.manual_seed(int(seed))
+        wide = policy.__class__(policy.observation_space, policy.action_space, model.lr_schedule,
+                                **kw)
+    state = wide.state_dict()
+    with torch.no_grad():
+        for key, value in policy.state_dict().items():
+            target = state[key]
+            if target.shape == value.shape:
+                target.copy_(value)
+                continue
+            if value.dim() == 2:  # a Linear weight (out, in): the new inputs are read with 0
+                target[:, value.shape[1]:] = 0.0
+                target[:value.shape[0], :value.shape[1]] = value
+            else:  # a bias: the new units keep theirs
+                target[:value.shape[0]] = value
+    wide.load_state_dict(state)
+    wide.set_training_mode(policy.training)
+    model.policy = wide
+    model.policy_kwargs = kw
     return True
