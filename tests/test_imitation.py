@@ -319,7 +319,7 @@ def test_widened_layers_compute_the_same_and_the_new_units_learn(tmp_path):
     from csc_train.sb3.widen import widen_hidden
     from csc_train.shipped import shipped_checkpoint
 
-    path = shipped_checkpoint("learned_small")
+    path = shipped_checkpoint("es_small")  # [128, 128]
     model, ref = (PPO.load(str(path), device="cpu") for _ in range(2))
     assert widen_hidden(model, [192, 160], seed=3)
     p, q = model.policy, ref.policy

@@ -79,7 +79,7 @@ def test_the_es_plateau_probe_flies_members_averages_and_ensembles(tmp_path):
     from csc_train.sb3.policy import SB3Policy
 
     cfg = load_config("small", overrides={"mission.duration_s": 10.0})
-    base, actor, thetas = probe.load_members(["bc_small", "learned_small"])
+    base, actor, thetas = probe.load_members(["bc_small", "exit_small"])
     obs = SB3Policy(base).observation_settings(cfg)
     seeds = [3, 4]
     alone = probe.fly(cfg, obs, actor, thetas, seeds, ensemble=False)
@@ -91,12 +91,12 @@ def test_the_es_plateau_probe_flies_members_averages_and_ensembles(tmp_path):
     np.testing.assert_array_equal(probe.fly(cfg, obs, actor, twice.mean(0, keepdim=True), seeds,
                                             ensemble=False)[0], alone[0])
     out = tmp_path / "probe"
-    assert probe.main(["bc_small", "learned_small", "--worlds", "2", "--first-world", "3",
+    assert probe.main(["bc_small", "exit_small", "--worlds", "2", "--first-world", "3",
                        "--set", "mission.duration_s=10", "--out", str(out)]) == 0
     rec = json.loads((out / "probe.json").read_text())
-    assert list(rec["rows"]) == ["member 0: bc_small", "member 1: learned_small",
+    assert list(rec["rows"]) == ["member 0: bc_small", "member 1: exit_small",
                                  "weight average", "logit ensemble"]
-    np.testing.assert_allclose(rec["rows"]["member 1: learned_small"]["per_world"], alone[1])
+    np.testing.assert_allclose(rec["rows"]["member 1: exit_small"]["per_world"], alone[1])
     assert rec["rows"]["member 0: bc_small"]["diff_mean"] == 0.0
     with pytest.raises(SystemExit, match="at least two"):
         probe.main(["bc_small", "--out", str(out)])
@@ -117,7 +117,7 @@ def test_the_plateau_probe_hysteresis_holds_actions_by_its_margin(tmp_path):
     from csc_train.sb3.vec_env import action_to_unit
 
     cfg = load_config("small", overrides={"mission.duration_s": 10.0})
-    base, actor, thetas = probe.load_members(["learned_small", "bc_small"])
+    base, actor, thetas = probe.load_members(["exit_small", "bc_small"])
     obs = SB3Policy(base).observation_settings(cfg)
     seeds = [3, 4]
     alone = probe.fly(cfg, obs, actor, thetas[:1], seeds, ensemble=False)
@@ -136,13 +136,13 @@ def test_the_plateau_probe_hysteresis_holds_actions_by_its_margin(tmp_path):
     np.testing.assert_array_equal(held[0], sim.removed().sum(1))
     assert not np.allclose(held, alone)
     out = tmp_path / "probe"
-    assert probe.main(["learned_small", "bc_small", "--worlds", "2", "--first-world", "3",
+    assert probe.main(["exit_small", "bc_small", "--worlds", "2", "--first-world", "3",
                        "--set", "mission.duration_s=10", "--hysteresis", "1e30",
                        "--out", str(out)]) == 0
     rec = json.loads((out / "probe.json").read_text())
     np.testing.assert_allclose(rec["rows"]["member 0, hysteresis 1e+30"]["per_world"], held[0])
     with pytest.raises(SystemExit, match="above 0"):
-        probe.main(["learned_small", "bc_small", "--hysteresis", "0", "--out", str(out)])
+        probe.main(["exit_small", "bc_small", "--hysteresis", "0", "--out", str(out)])
 
 
 def test_the_seeded_planner_probe_plans_afresh_when_memoryless_and_distils(tmp_path):
