@@ -180,6 +180,20 @@ def test_planner_teacher_labels_are_its_own_actions():
     assert f2 == [m.f2 for m in res.metrics]
 
 
+def _round_0_flown_by(init, args):
+    """Check that round 0 of ``args`` (seed 1, 10 s missions) was the checkpoint ``init`` flying
+    the first two training worlds of the stream; returns the config of those missions."""
+    from csc_env.experiment.missions import run_missions
+
+    cfg = load_config("configs/small.yaml", overrides={"mission.duration_s": 10.0})
+    seeds = [episode_seeds(1, e) for e in range(2)]
+    res = run_missions(cfg, make_policy(f"ppo:{init}", cfg), world_seeds=[w for w, _ in seeds],
+                       sensor_seeds=[z for _, z in seeds], record_paths=False)
+    assert args.log[0]["f2_flown_mean"] == pytest.approx(np.mean([m.f2 for m in res.metrics]),
+                                                         rel=1e-12)
+    return cfg
+
+
 def test_expert_iteration_starts_from_init_and_the_student_flies_every_round(tmp_path):
     """init + teacher planner-seeded:student: the student (the init checkpoint at first) flies
     round 0 too, its labels come from the planner seeded by it, and the result keeps the init's
@@ -198,12 +212,7 @@ def test_expert_iteration_starts_from_init_and_the_student_flies_every_round(tmp
     model = train_bc(args)
     assert [r["flown_by"] for r in args.log] == ["student", "student"]
     # round 0 is the init checkpoint flying the first two training worlds of the stream
-    cfg = load_config("configs/small.yaml", overrides={"mission.duration_s": 10.0})
-    seeds = [episode_seeds(1, e) for e in range(2)]
-    res = run_missions(cfg, make_policy(f"ppo:{init}", cfg), world_seeds=[w for w, _ in seeds],
-                       sensor_seeds=[z for _, z in seeds], record_paths=False)
-    assert args.log[0]["f2_flown_mean"] == pytest.approx(np.mean([m.f2 for m in res.metrics]),
-                                                         rel=1e-12)
+    cfg = _round_0_flown_by(init, args)
     # the refit moves the student from its start, and keeps its network and observation
     start = make_policy(f"ppo:{init}", cfg)
     assert model.csc_observation == {"obs_window": 21, "obs_coarse": 8}
@@ -286,7 +295,6 @@ def test_widen_actions_errors(tmp_path):
 def test_expert_iteration_with_a_widened_head_fits_the_finer_rates(tmp_path):
     """widen_actions: 9 with a 9-rate teacher: round 0 is flown by the unchanged init (the same
     missions as the 5-rate checkpoint), and the refit student has a 9-rate head."""
-    from csc_env.experiment.missions import run_missions
     from csc_train.shipped import shipped_checkpoint
 
     init = shipped_checkpoint("learned_small")
@@ -297,12 +305,7 @@ def test_expert_iteration_with_a_widened_head_fits_the_finer_rates(tmp_path):
                   copies=2, dagger_rounds=0, epochs=2, learning_rate=3e-4,
                   out=str(tmp_path / "w.zip"), progress=False)
     model = train_bc(args)
-    cfg = load_config("configs/small.yaml", overrides={"mission.duration_s": 10.0})
-    seeds = [episode_seeds(1, e) for e in range(2)]
-    res = run_missions(cfg, make_policy(f"ppo:{init}", cfg), world_seeds=[w for w, _ in seeds],
-                       sensor_seeds=[z for _, z in seeds], record_paths=False)
-    assert args.log[0]["f2_flown_mean"] == pytest.approx(np.mean([m.f2 for m in res.metrics]),
-                                                         rel=1e-12)
+    cfg = _round_0_flown_by(init, args)
     assert model.action_space.n == 9 and args.log[0]["loss_last"] < args.log[0]["loss_first"]
     flown = make_policy(f"ppo:{tmp_path / 'w.zip'}", cfg)
     assert flown.policy.action_space.n == 9
