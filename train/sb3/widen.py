@@ -89,9 +89,7 @@ def widen_observation(model, add: Mapping[str, object], observation_space) -> bo
                 wide.bias.copy_(mod.bias)
         parent_name, _, attr = name.rpartition(".")
         setattr(policy.get_submodule(parent_name) if parent_name else policy, attr, wide)
-    # the optimiser held the old parameters: rebuild it on the new ones
-    lr = policy.optimizer.param_groups[0]["lr"]
-    policy.optimizer = policy.optimizer_class(policy.parameters(), lr=lr, **policy.optimizer_kwargs)
+    _rebuild_optimizer(policy)
     model.observation_space = observation_space
     policy.observation_space = observation_space
     for ext in ("features_extractor", "pi_features_extractor", "vf_features_extractor"):
@@ -100,6 +98,13 @@ def widen_observation(model, add: Mapping[str, object], observation_space) -> bo
             mod._observation_space = observation_space
     model.csc_observation = observation_record(new)
     return True
+
+
+def _rebuild_optimizer(policy) -> None:
+    """The optimiser held the replaced layers' parameters: rebuild it on the policy's own, at
+    the same learning rate."""
+    lr = policy.optimizer.param_groups[0]["lr"]
+    policy.optimizer = policy.optimizer_class(policy.parameters(), lr=lr, **policy.optimizer_kwargs)
 
 
 def widened_space(cfg, model, add: Mapping[str, object]):
@@ -159,8 +164,7 @@ def widen_actions(model, n: int, margin: float = 1.0) -> bool:
     policy.action_dist = CategoricalDistribution(n)
     policy.action_space = new_space
     model.action_space = new_space
-    lr = policy.optimizer.param_groups[0]["lr"]
-    policy.optimizer = policy.optimizer_class(policy.parameters(), lr=lr, **policy.optimizer_kwargs)
+    _rebuild_optimizer(policy)
     return True
 
 
