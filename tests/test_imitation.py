@@ -10,7 +10,8 @@ from csc_baselines import make_policy
 from csc_env.config import ConfigError, load_config
 from csc_env.core import STREAM_SEED_FLOOR, Simulation, episode_seeds
 from csc_env.envs.observation import observation_builder_for
-from csc_train.bc.imitation import BCArgs, action_targets, collect, fit_actor, new_model, train_bc
+from csc_train.bc.imitation import (BCArgs, LabelStore, action_targets, collect, fit_actor, new_model,
+                                    train_bc)
 from csc_train.config import load_train_config
 from csc_train.sb3.policy import SB3Policy
 
@@ -57,6 +58,31 @@ def _untrained_and_inputs(tc):
     venv.close()
     D = model.policy.observation_space.shape[0]
     return model, np.random.default_rng(0).uniform(-1, 1, (4000, D)).astype(np.float32)
+
+
+def test_label_store_holds_the_rounds_in_order_once():
+    # the rows of every round, in the order added, as one concatenation would give them, but
+    # as views of one pair of arrays: a round's fit copies none of the earlier labels
+    store = LabelStore(7)
+    X1, y1 = np.arange(6, dtype=np.float32).reshape(3, 2), np.array([.1, .2, .3], np.float32)
+    X2, y2 = np.array([[6, 7], [8, 9]], np.float32), np.array([.4, .5], np.float32)
+    store.add(X1, y1)
+    X, y = store.arrays()
+    assert X.tolist() == [[0, 1], [2, 3], [4, 5]] and len(y) == 3
+    store.add(X2, y2)
+    X, y = store.arrays()
+    assert X.tolist() == [[0, 1], [2, 3], [4, 5], [6, 7], [8, 9]]
+    assert y.tolist() == pytest.approx([.1, .2, .3, .4, .5])
+    assert X.dtype == np.float32 and np.shares_memory(X, store.X) and X.flags.c_contiguous
+    with pytest.raises(ValueError, match="capacity 7"):
+        store.add(np.zeros((3, 2), np.float32), np.zeros(3, np.float32))
+    with pytest.raises(ValueError, match="2 observations and 1 targets"):
+        store.add(np.zeros((2, 2), np.float32), np.zeros(1, np.float32))
+    chunks = LabelStore(4)  # targets of several planned steps: (n, chunk)
+    chunks.add(np.zeros((2, 3), np.float32), np.full((2, 2), np.nan, np.float32))
+    assert chunks.arrays()[1].shape == (2, 2)
+    with pytest.raises(ValueError, match="no rows"):
+        LabelStore(3).arrays()
 
 
 def test_fit_lowers_the_loss_and_learns_a_rule():

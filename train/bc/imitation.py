@@ -305,6 +305,43 @@ def start_model(path: str, chunk: int = 1):
     return model
 
 
+class LabelStore:
+    """The labels of every round so far, ``(X, y)`` rows in one pair of arrays allocated once.
+
+    ``capacity`` bounds the rows ever added (every agent-step of every round); the arrays are
+    made at the first :meth:`add`, when the row shapes are known, and pages of them that no
+    row reaches are never touched, so a ``keep_fraction`` below 1 costs no memory for the rows it
+    drops. A round's fit reads views of the rows so far (:meth:`arrays`), so the labels are held
+    once, not once more per round by a concatenation of all the rounds' pieces.
+    """
+
+    def __init__(self, capacity: int):
+        self.capacity = int(capacity)
+        self.n = 0
+        self.X: Optional[np.ndarray] = None
+        self.y: Optional[np.ndarray] = None
+
+    def add(self, X: np.ndarray, y: np.ndarray) -> None:
+        """Append the rows ``X`` (n, D) and their targets ``y`` (n, ...)."""
+        if len(X) != len(y):
+            raise ValueError(f"LabelStore.add: {len(X)} observations and {len(y)} targets")
+        if self.X is None:
+            self.X = np.empty((self.capacity,) + X.shape[1:], dtype=X.dtype)
+            self.y = np.empty((self.capacity,) + y.shape[1:], dtype=y.dtype)
+        if self.n + len(X) > self.capacity:
+            raise ValueError(f"LabelStore.add: {self.n} + {len(X)} rows exceed the capacity "
+                             f"{self.capacity}")
+        self.X[self.n:self.n + len(X)] = X
+        self.y[self.n:self.n + len(y)] = y
+        self.n += len(X)
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """Views of the rows added so far, in the order they were added."""
+        if self.X is None:
+            raise ValueError("LabelStore.arrays: no rows added")
+        return self.X[:self.n], self.y[:self.n]
+
+
 def train_bc(args: BCArgs):
     """Behaviour cloning + DAgger of ``args.teacher``; writes ``args.out``; returns the model.
 
@@ -352,12 +389,13 @@ def train_bc(args: BCArgs):
         venv.close()
     observation = dict(model.csc_observation)
     rng = np.random.default_rng(int(args.seed))
-    X_all, y_all = [], []
     episode = 0
     t0 = time.perf_counter()
     args.log = []
     rounds = 1 + int(args.dagger_rounds)
     dagger_eps = args.dagger_episodes or max(1, args.episodes // 2)
+    steps_per_episode = sum(c.n_agents * c.mission.n_steps for c in data_cfgs)
+    labels = LabelStore(steps_per_episode * (args.episodes + (rounds - 1) * dagger_eps))
     eval_cfg = load_config(args.eval_config) if args.eval_config else data_cfgs[0]
     eval_worlds = [int(w) for w in args.eval_worlds]
     if any(not 0 <= w < STREAM_SEED_FLOOR for w in eval_worlds):
@@ -384,10 +422,9 @@ def train_bc(args: BCArgs):
                                    [z for _, z in seeds], student=student, keep=kf, rng=rng,
                                    speed_max=model.csc_normalisation["speed_max"],
                                    chunk=int(args.chunk))
-                X_all.append(X)
-                y_all.append(y)
+                labels.add(X, y)
                 f2_flown += f2
-        X, y = np.concatenate(X_all), np.concatenate(y_all)
+        X, y = labels.arrays()
         losses = fit_actor(model.policy, X, y, args.epochs, args.batch_size,
                            args.learning_rate, args.seed + r, args.progress)
         rec = {"round": r, "flown_by": "student" if student is not None else "teacher",
