@@ -1,5 +1,5 @@
 # Expert iteration on the small config: the shipped train/checkpoints/learned_small.zip, by
-# `csc train --config configs/bc_exit_small.yaml` (32 min on one core, 9.3 GB of memory;
+# `csc train --config configs/bc_exit_small.yaml` (60 min on one core, 7.8 GB of memory;
 # docs/rl.md, "Expert iteration"). From es_small (the ES policy) with its hidden layers widened
 # to 256 units, every round the student flies training missions,
 # the team planner seeded by the student itself (planner-seeded: its search starts from the
@@ -16,7 +16,7 @@ teacher: planner-seeded:student  # the planner seeded by the student being train
 init: es_small                # the student's start: the ES policy, configs/es_small.yaml (a path or a shipped name)
 widen_layers: [256, 256]      # its [128, 128] hidden layers widened first (new units read with weight 0: it flies as before)
 episodes: 128                 # missions in round 0 (flown by the student: init is set)
-dagger_rounds: 9              # further rounds, each flown by the student and labelled by the teacher (ten in all)
+dagger_rounds: 15             # further rounds, each flown by the student and labelled by the teacher (sixteen in all)
 dagger_episodes: 128          # missions per further round
 copies: 32                    # missions flown together
 epochs: 4                     # passes over all labels so far after each round
