@@ -62,7 +62,8 @@ def _untrained_and_inputs(tc):
 
 def test_label_store_holds_the_rounds_in_order_once():
     # the rows of every round, in the order added, as one concatenation would give them, but
-    # as views of one pair of arrays: a round's fit copies none of the earlier labels
+    # as views of one pair of arrays: a round's fit copies none of the earlier labels; more rows
+    # than the capacity grow it (by a quarter, at least to the rows held) and keep every row
     store = LabelStore(7)
     X1, y1 = np.arange(6, dtype=np.float32).reshape(3, 2), np.array([.1, .2, .3], np.float32)
     X2, y2 = np.array([[6, 7], [8, 9]], np.float32), np.array([.4, .5], np.float32)
@@ -74,8 +75,12 @@ def test_label_store_holds_the_rounds_in_order_once():
     assert X.tolist() == [[0, 1], [2, 3], [4, 5], [6, 7], [8, 9]]
     assert y.tolist() == pytest.approx([.1, .2, .3, .4, .5])
     assert X.dtype == np.float32 and np.shares_memory(X, store.X) and X.flags.c_contiguous
-    with pytest.raises(ValueError, match="capacity 7"):
-        store.add(np.zeros((3, 2), np.float32), np.zeros(3, np.float32))
+    store.add(np.full((3, 2), 10, np.float32), np.full(3, .6, np.float32))  # past the capacity: grows
+    X, y = store.arrays()
+    assert store.capacity == 8 and X.tolist() == [[0, 1], [2, 3], [4, 5], [6, 7], [8, 9]] + [[10, 10]] * 3
+    assert y.tolist() == pytest.approx([.1, .2, .3, .4, .5, .6, .6, .6])
+    store.add(np.zeros((1, 2), np.float32), np.zeros(1, np.float32))  # by a quarter: 8 -> 10
+    assert store.capacity == 10 and store.arrays()[0].tolist()[:2] == [[0, 1], [2, 3]]
     with pytest.raises(ValueError, match="2 observations and 1 targets"):
         store.add(np.zeros((2, 2), np.float32), np.zeros(1, np.float32))
     chunks = LabelStore(4)  # targets of several planned steps: (n, chunk)

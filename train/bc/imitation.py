@@ -306,17 +306,17 @@ def start_model(path: str, chunk: int = 1):
 
 
 class LabelStore:
-    """The labels of every round so far, ``(X, y)`` rows in one pair of arrays allocated once.
+    """The labels of every round so far, ``(X, y)`` rows in one pair of arrays.
 
-    ``capacity`` bounds the rows ever added (every agent-step of every round); the arrays are
-    made at the first :meth:`add`, when the row shapes are known, and pages of them that no
-    row reaches are never touched, so a ``keep_fraction`` below 1 costs no memory for the rows it
-    drops. A round's fit reads views of the rows so far (:meth:`arrays`), so the labels are held
-    once, not once more per round by a concatenation of all the rounds' pieces.
+    ``capacity`` is the rows expected over the whole run (every agent-step kept of every round);
+    the arrays are made at the first :meth:`add`, when the row shapes are known, and grow by a
+    quarter (a copy) only if more rows come. A round's fit reads views of the rows so far
+    (:meth:`arrays`), so the labels are held once, not once more per round by a concatenation of
+    all the rounds' pieces.
     """
 
     def __init__(self, capacity: int):
-        self.capacity = int(capacity)
+        self.capacity = max(1, int(capacity))
         self.n = 0
         self.X: Optional[np.ndarray] = None
         self.y: Optional[np.ndarray] = None
@@ -329,8 +329,12 @@ class LabelStore:
             self.X = np.empty((self.capacity,) + X.shape[1:], dtype=X.dtype)
             self.y = np.empty((self.capacity,) + y.shape[1:], dtype=y.dtype)
         if self.n + len(X) > self.capacity:
-            raise ValueError(f"LabelStore.add: {self.n} + {len(X)} rows exceed the capacity "
-                             f"{self.capacity}")
+            self.capacity = max(self.n + len(X), self.capacity + self.capacity // 4)
+            for name in ("X", "y"):
+                old = getattr(self, name)
+                grown = np.empty((self.capacity,) + old.shape[1:], dtype=old.dtype)
+                grown[:self.n] = old[:self.n]
+                setattr(self, name, grown)
         self.X[self.n:self.n + len(X)] = X
         self.y[self.n:self.n + len(y)] = y
         self.n += len(X)
@@ -394,8 +398,11 @@ def train_bc(args: BCArgs):
     args.log = []
     rounds = 1 + int(args.dagger_rounds)
     dagger_eps = args.dagger_episodes or max(1, args.episodes // 2)
-    steps_per_episode = sum(c.n_agents * c.mission.n_steps for c in data_cfgs)
-    labels = LabelStore(steps_per_episode * (args.episodes + (rounds - 1) * dagger_eps))
+    # the rows the run keeps: every agent-step of every round, a fraction kf of a data config's
+    # (drawn, so about that many; the store grows if more come)
+    kept_per_episode = sum(kf * c.n_agents * c.mission.n_steps for c, kf in zip(data_cfgs, keep))
+    labels = LabelStore(int(np.ceil(1.01 * kept_per_episode
+                                    * (args.episodes + (rounds - 1) * dagger_eps))))
     eval_cfg = load_config(args.eval_config) if args.eval_config else data_cfgs[0]
     eval_worlds = [int(w) for w in args.eval_worlds]
     if any(not 0 <= w < STREAM_SEED_FLOOR for w in eval_worlds):
