@@ -10,8 +10,8 @@ from csc_baselines import make_policy
 from csc_env.config import ConfigError, load_config
 from csc_env.core import STREAM_SEED_FLOOR, Simulation, episode_seeds
 from csc_env.envs.observation import observation_builder_for
-from csc_train.bc.imitation import (BCArgs, LabelStore, action_targets, collect, fit_actor, new_model,
-                                    train_bc)
+from csc_train.bc.imitation import (BCArgs, LabelStore, action_targets, collect, fit_actor,
+                                    new_model, train_bc)
 from csc_train.config import load_train_config
 from csc_train.sb3.policy import SB3Policy
 
@@ -75,9 +75,11 @@ def test_label_store_holds_the_rounds_in_order_once():
     assert X.tolist() == [[0, 1], [2, 3], [4, 5], [6, 7], [8, 9]]
     assert y.tolist() == pytest.approx([.1, .2, .3, .4, .5])
     assert X.dtype == np.float32 and np.shares_memory(X, store.X) and X.flags.c_contiguous
-    store.add(np.full((3, 2), 10, np.float32), np.full(3, .6, np.float32))  # past the capacity: grows
+    # past the capacity: it grows to the rows held
+    store.add(np.full((3, 2), 10, np.float32), np.full(3, .6, np.float32))
     X, y = store.arrays()
-    assert store.capacity == 8 and X.tolist() == [[0, 1], [2, 3], [4, 5], [6, 7], [8, 9]] + [[10, 10]] * 3
+    assert store.capacity == 8
+    assert X.tolist() == [[0, 1], [2, 3], [4, 5], [6, 7], [8, 9]] + [[10, 10]] * 3
     assert y.tolist() == pytest.approx([.1, .2, .3, .4, .5, .6, .6, .6])
     store.add(np.zeros((1, 2), np.float32), np.zeros(1, np.float32))  # by a quarter: 8 -> 10
     assert store.capacity == 10 and store.arrays()[0].tolist()[:2] == [[0, 1], [2, 3]]
