@@ -430,6 +430,42 @@ def test_summary_hypervolume_against_an_independent_computation(serial_run):
     assert hv["reeval"] == pytest.approx(exact, rel=1e-12) and hv["reeval"] > 0
 
 
+def test_reeval_fronts_on_the_runs_own_worlds_is_its_reevaluation_and_on_others_its_missions(serial_run, cfg):
+    """benchmarks/reeval_fronts.py: on the run's own re-evaluation worlds it gives the run's
+    re-evaluated means, feasibility and hypervolume; on other worlds each design's means are its
+    missions flown there one world at a time, and the hypervolume is the sum of strips by hand."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        from reeval_fronts import reevaluate
+    finally:
+        sys.path.remove(str(ROOT / "benchmarks"))
+    from csc_env.experiment.runner import fly
+    from csc_env.optimize.problem import reeval_seeds, validate_design_vector
+    from csc_env.policy import make_policy
+
+    out, summary = serial_run
+    pts = json.loads((out / "pareto.json").read_text())["points"]
+    own = reevaluate(out, reeval_seeds(cfg))
+    assert own["hv"] == pytest.approx(summary["hypervolume"]["reeval"], rel=1e-12)
+    assert own["hv_run"] == summary["hypervolume"]["reeval"]
+    assert [q["f2"] for q in own["points"]] == pytest.approx([p["reeval_f2_mean"] for p in pts], abs=1e-9)
+    assert [q["feasible"] for q in own["points"]] == [p["reeval_feasible"] for p in pts]
+
+    worlds = [700, 701, 702, 703]
+    other = reevaluate(out, worlds, executor="process", workers=2)
+    assert other["missions"] == len(pts) * 4
+    pol = make_policy(cfg.optimizer.policy, cfg)
+    for q in other["points"]:
+        design = validate_design_vector(q["x"], cfg)
+        rows = [fly(cfg, pol, [w], design=design)[0] for w in worlds]
+        for m in ("f2", "g1", "g2"):
+            assert q[m] == pytest.approx(np.mean([r[m] for r in rows]), abs=1e-12)
+        assert q["feasible"] == (q["g1"] <= 0 and q["g2"] <= 0)  # the tiny config's mean constraints
+    ok = [q for q in other["points"] if q["feasible"]]
+    exact = sum(max([q["f2"] for q in ok if q["f1"] <= a] + [0.0]) for a in range(17))
+    assert other["hv"] == pytest.approx(exact, rel=1e-12)
+
+
 def test_two_processes_give_the_same_adaptive_run(serial_run, cfg, tmp_path):
     from csc_env.optimize.run import optimize
 
