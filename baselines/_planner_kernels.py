@@ -13,12 +13,22 @@ from numba import njit
 from csc_baselines._greedy_kernels import expected_uncertainty_precomputed, plan_footprint_path, unicycle_move
 from csc_env.core.sensing import footprint_index_range as _bbox  # cell range of a footprint (eq. 1)
 
-__all__ = ["plan_value", "improve_team_plans", "greedy_rollout", "value_table", "REL_TOL",
-           "TABLE_LOOKS"]
+__all__ = ["plan_value", "improve_team_plans", "greedy_rollout", "value_table", "outcome_probability",
+           "REL_TOL", "TABLE_LOOKS"]
 
 #: A move is taken only if it raises the team's score by more than this fraction of it: equal
 #: look sets summed in another order differ by rounding only.
 REL_TOL = 1e-9
+
+
+@njit(cache=True, inline="always")
+def outcome_probability(qv, a, b):
+    """The probability that a cell of map log-odds ``qv`` holds a target, which weighs its looks'
+    outcomes in ``E[phi_c | n]``: ``1 / (1 + exp(a + b qv))``. With ``a = 0, b = 1`` it is the
+    map's own ``P`` (``planner_belief: map``); :func:`csc_baselines.planner.belief_calibration`
+    gives the ``a`` (per cell) and ``b`` of ``planner_belief: targets``.
+    """
+    return 1.0 / (1.0 + math.exp(a + b * qv))
 
 
 @njit(cache=True)
@@ -40,9 +50,10 @@ def _constants(p, q, k_phi, c_slope, n_max):
 
 @njit(cache=True)
 def plan_value(log_odds, counts, touched, n_touched, v_miss, c_slope, k_phi, pow_p, pow_q,
-               p, q):
+               p, q, cal_a, cal_b):
     """``sum_c E[phi_c | 0] - E[phi_c | counts_c]`` over the ``touched`` cells (module doc of
-    :mod:`csc_baselines.planner`): the expected uncertainty a team's looks remove."""
+    :mod:`csc_baselines.planner`): the expected uncertainty a team's looks remove, a cell's
+    looks positive with the probability of :func:`outcome_probability`."""
     rp = p / (1.0 - p)
     rq = q / (1.0 - q)
     ratio_pos = math.exp(-k_phi * c_slope)
@@ -53,7 +64,7 @@ def plan_value(log_odds, counts, touched, n_touched, v_miss, c_slope, k_phi, pow
         ix = touched[e, 1]
         qv = log_odds[iy, ix]
         n = counts[iy, ix]
-        prob = 1.0 / (1.0 + math.exp(qv))
+        prob = outcome_probability(qv, cal_a[iy, ix], cal_b)
         g += math.exp(-k_phi * abs(qv)) - expected_uncertainty_precomputed(qv, prob, n, v_miss, c_slope, k_phi,
                                                      pow_p[n], pow_q[n], rp, rq, ratio_pos,
                                                      ratio_neg)
@@ -132,12 +143,12 @@ def _fly(states, path, plan, s0, s1, step, dt, width, height, reflect):
 
 @njit(cache=True)
 def _fill_value(iy, ix, n, log_odds, rect, table, v_miss, c_slope, k_phi, pow_p, pow_q, rp, rq,
-                ratio_pos, ratio_neg):
+                ratio_pos, ratio_neg, cal_a, cal_b):
     """``E[phi_c | n]`` of cell ``(iy, ix)``, kept in ``table[iy - rect[2], ix - rect[0], n]``
     if ``n`` is within its last axis (the search's look-ups read the table first: the map does
     not change during a search, so each value is computed once)."""
     qv = log_odds[iy, ix]
-    prob = 1.0 / (1.0 + math.exp(qv))
+    prob = outcome_probability(qv, cal_a[iy, ix], cal_b)
     v = expected_uncertainty_precomputed(qv, prob, n, v_miss, c_slope, k_phi, pow_p[n], pow_q[n], rp, rq, ratio_pos,
                   ratio_neg)
     if n < table.shape[2]:
@@ -161,7 +172,7 @@ def value_table(rect: np.ndarray) -> tuple:
 @njit(cache=True)
 def improve_team_plans(pos, heading, plans, horizon, log_odds, rect, dx, dy, r2, speed, dt,
                        width, height, reflect, levels, blocks, sweeps, p, q, inc_hit,
-                       inc_miss, scale, k_phi, table, table_q):
+                       inc_miss, scale, k_phi, table, table_q, cal_a, cal_b):
     """Local search on one team's plans; returns the team's score after it.
 
     ``plans (Nt, >= horizon)`` (turn rates, changed in place): agent ``m`` flies
@@ -223,7 +234,7 @@ def improve_team_plans(pos, heading, plans, horizon, log_odds, rect, dx, dy, r2,
     for e in range(n_all):
         seen_old[t_old[e, 0], t_old[e, 1]] = False
     score = plan_value(log_odds, counts, t_old, n_all, v_miss, c_slope, k_phi, pow_p, pow_q,
-                       p, q)
+                       p, q, cal_a, cal_b)
     for _ in range(sweeps):
         for bi in range(blocks.shape[0]):
             size = blocks[bi]
@@ -242,11 +253,13 @@ def improve_team_plans(pos, heading, plans, horizon, log_odds, rect, dx, dy, r2,
                         e0 = table[iy - rect[2], ix - rect[0], n0] if n0 < cap else -1.0
                         if e0 < 0.0:
                             e0 = _fill_value(iy, ix, n0, log_odds, rect, table, v_miss, c_slope,
-                                             k_phi, pow_p, pow_q, rp, rq, ratio_pos, ratio_neg)
+                                             k_phi, pow_p, pow_q, rp, rq, ratio_pos, ratio_neg,
+                                             cal_a, cal_b)
                         e1 = table[iy - rect[2], ix - rect[0], n1] if n1 < cap else -1.0
                         if e1 < 0.0:
                             e1 = _fill_value(iy, ix, n1, log_odds, rect, table, v_miss, c_slope,
-                                             k_phi, pow_p, pow_q, rp, rq, ratio_pos, ratio_neg)
+                                             k_phi, pow_p, pow_q, rp, rq, ratio_pos, ratio_neg,
+                                             cal_a, cal_b)
                         lost += e1 - e0
                         counts[iy, ix] = n1
                     best_gain = 0.0
@@ -282,12 +295,12 @@ def improve_team_plans(pos, heading, plans, horizon, log_odds, rect, dx, dy, r2,
                             if e0 < 0.0:
                                 e0 = _fill_value(iy, ix, n0, log_odds, rect, table, v_miss,
                                                  c_slope, k_phi, pow_p, pow_q, rp, rq,
-                                                 ratio_pos, ratio_neg)
+                                                 ratio_pos, ratio_neg, cal_a, cal_b)
                             e1 = table[iy - rect[2], ix - rect[0], n1] if n1 < cap else -1.0
                             if e1 < 0.0:
                                 e1 = _fill_value(iy, ix, n1, log_odds, rect, table, v_miss,
                                                  c_slope, k_phi, pow_p, pow_q, rp, rq,
-                                                 ratio_pos, ratio_neg)
+                                                 ratio_pos, ratio_neg, cal_a, cal_b)
                             gain += e0 - e1
                             new[iy, ix] = 0
                             seen_new[iy, ix] = False
@@ -315,7 +328,8 @@ def improve_team_plans(pos, heading, plans, horizon, log_odds, rect, dx, dy, r2,
 
 @njit(cache=True)
 def greedy_rollout(pos, heading, plans, horizon, log_odds, rect, dx, dy, r2, speed, dt, width,
-                   height, reflect, cands, look, p, q, inc_hit, inc_miss, scale, k_phi):
+                   height, reflect, cands, look, p, q, inc_hit, inc_miss, scale, k_phi, cal_a,
+                   cal_b):
     """A first plan for one team: greedy, flown forward on the expected map.
 
     Step by step to ``horizon``, each member in index order picks the candidate of ``cands
@@ -361,7 +375,7 @@ def greedy_rollout(pos, heading, plans, horizon, log_odds, rect, dx, dy, r2, spe
                     iy = touched[e, 0]
                     ix = touched[e, 1]
                     qv = log_odds[iy, ix]
-                    prob = 1.0 / (1.0 + math.exp(qv))
+                    prob = outcome_probability(qv, cal_a[iy, ix], cal_b)
                     n0 = counts[iy, ix] + windows[iy, ix]
                     n1 = n0 + delta[iy, ix]
                     g += (expected_uncertainty_precomputed(qv, prob, n0, v_miss, c_slope, k_phi, pow_p[n0], pow_q[n0],

@@ -46,7 +46,45 @@ from csc_env.core import Simulation, World, sensor_key
 from csc_env.envs.observation import observation_builder_for
 from csc_env.policy import Policy, SimView
 
-__all__ = ["PlannerPolicy", "imagined_copy", "policy_rollout"]
+__all__ = ["PlannerPolicy", "imagined_copy", "policy_rollout", "belief_calibration", "BELIEFS"]
+
+#: What weighs a look's outcomes in the planner's expectation (``controller.planner_belief``)
+BELIEFS = ("map", "targets")
+
+
+def target_density(sim: SimView, b: int) -> np.ndarray:
+    """``(ny, nx)`` the probability that each cell of copy ``b`` holds one of the world's
+    ``prior.n_targets`` targets before any look, as the world draws them: proportional to the
+    mixture ``g`` (``P0 - p_floor``, docs/model.md §2), or to a user prior (``prior.prior_path``),
+    summing to ``n_targets`` (clipped into ``(0, 1)``)."""
+    pc = sim.cfg.prior
+    p0 = 1.0 / (1.0 + np.exp(np.asarray(sim.log_odds0[b], float)))  # eq. 3
+    w = p0 if pc.prior_path is not None else np.clip(p0 - pc.p_floor, 0.0, None)
+    total = float(w.sum())
+    rho = (pc.n_targets * w / total) if total > 0 else np.zeros_like(w)
+    return np.clip(rho, 1e-12, 1.0 - 1e-12)
+
+
+def belief_calibration(sim: SimView, b: int, scale: float, belief: str = "map") -> tuple:
+    """``(a (ny, nx), b)`` of :func:`csc_baselines._planner_kernels.outcome_probability` for a team
+    whose looks move its map by ``scale`` times a full update.
+
+    ``map``: ``(0, 1)``, the map's own ``P``. ``targets``: the posterior of the world's target
+    draw (:func:`target_density`, ``rho``) given the team's looks. The looks' increments are the
+    sensor's log-likelihood ratios (eq. 4) and the team's map holds ``Q = Q0 + scale * sum v``
+    (consensus with every member in range: ``scale = 1/N``), so the posterior log-odds of "no
+    target" are ``ln((1 - rho)/rho) + (Q - Q0)/scale``: ``a = ln((1 - rho)/rho) - Q0/scale``,
+    ``b = 1/scale``. The map's ``P`` starts at the prior (0.3 to 0.8 by default) while a world
+    of 80 targets on 40 000 cells has ``rho`` near 0.002, so the map expects far more positive
+    looks than the world gives.
+    """
+    q0 = np.asarray(sim.log_odds0[b], float)
+    if belief == "map":
+        return np.zeros_like(q0), 1.0
+    if belief != "targets":
+        raise ValueError(f"planner: belief must be one of {', '.join(BELIEFS)}, got {belief!r}")
+    rho = target_density(sim, b)
+    return np.ascontiguousarray(np.log((1.0 - rho) / rho) - q0 / scale), 1.0 / scale
 
 
 def imagined_copy(sim: SimView) -> Simulation:
@@ -111,6 +149,9 @@ class PlannerPolicy(Policy):
             forward greedy as the first plan (module docstring; ``None``: greedy).
         reseed: with ``seed_policy``, fly it forward again every this many steps and keep, per
             team, the better of the carried and the new plan (0: at the first step only).
+        belief: what weighs a look's outcomes in the expectation (:func:`belief_calibration`):
+            ``map`` (the map's own ``P``, as greedy) or ``targets`` (the world's target draw
+            updated by the team's looks).
 
     Attributes after :meth:`act`: ``last_scores (B, T)`` each team's planned score (NaN on a
     step without a search); ``reseeds_won`` / ``reseeds_lost``: reseeds (per copy and team)
@@ -123,7 +164,7 @@ class PlannerPolicy(Policy):
     def __init__(self, n_turns: int = 5, blocks: Sequence[int] = (8, 4, 2), sweeps: int = 1,
                  first_sweeps: int = 4, init_look: int = 6, horizon: int = 0,
                  sweep_every: int = 1, replan: bool = False,
-                 seed_policy: Optional[Policy] = None, reseed: int = 0):
+                 seed_policy: Optional[Policy] = None, reseed: int = 0, belief: str = "map"):
         if int(n_turns) != n_turns or n_turns < 3 or n_turns % 2 == 0:
             raise ValueError(f"planner: n_turns must be an odd integer >= 3, got {n_turns}")
         blocks = tuple(int(b) for b in blocks)
@@ -139,6 +180,8 @@ class PlannerPolicy(Policy):
             raise ValueError(f"planner: horizon must be an integer >= 0, got {horizon}")
         if int(reseed) != reseed or reseed < 0:
             raise ValueError(f"planner: reseed must be an integer >= 0, got {reseed}")
+        if belief not in BELIEFS:
+            raise ValueError(f"planner: belief must be one of {', '.join(BELIEFS)}, got {belief!r}")
         if seed_policy is not None and not isinstance(seed_policy, Policy):
             raise ValueError(f"planner: seed_policy must be a Policy, got {seed_policy!r}")
         self.n_turns = int(n_turns)
@@ -151,6 +194,7 @@ class PlannerPolicy(Policy):
         self.replan = bool(replan)
         self.seed_policy = seed_policy
         self.reseed = int(reseed)
+        self.belief = belief
         if seed_policy is not None:
             self.name = f"planner-seeded:{seed_policy.name}"
         self._rollout: Optional[np.ndarray] = None
@@ -158,18 +202,20 @@ class PlannerPolicy(Policy):
         self.reseeds_won = self.reseeds_lost = 0
         self._plans: Optional[np.ndarray] = None
         self._tables: dict = {}
+        self._calibration: dict = {}
         self.last_scores: Optional[np.ndarray] = None
 
     @classmethod
     def from_config(cls, cfg, seed_policy: Optional[Policy] = None) -> "PlannerPolicy":
         """The settings of ``cfg.controller`` (``planner_turns``, ``planner_blocks``,
         ``planner_sweeps``, ``planner_first_sweeps``, ``planner_init_look``,
-        ``planner_horizon``, ``planner_sweep_every``; ``planner_reseed`` with a
-        ``seed_policy``)."""
+        ``planner_horizon``, ``planner_sweep_every``, ``planner_belief``; ``planner_reseed`` with
+        a ``seed_policy``)."""
         c = cfg.controller
         return cls(c.planner_turns, c.planner_blocks, c.planner_sweeps, c.planner_first_sweeps,
                    c.planner_init_look, c.planner_horizon, c.planner_sweep_every,
-                   seed_policy=seed_policy, reseed=c.planner_reseed if seed_policy else 0)
+                   seed_policy=seed_policy, reseed=c.planner_reseed if seed_policy else 0,
+                   belief=c.planner_belief)
 
     def reset(self, sim: SimView, seed: Optional[int] = None) -> None:
         self._seed = seed  # the policy seed, handed to the seed policy's rollouts
@@ -177,6 +223,7 @@ class PlannerPolicy(Policy):
         # per (copy, team's first member): the team's table of E[phi_c | n], kept from step to
         # step (kernel's improve_team_plans)
         self._tables = {}
+        self._calibration = {}  # per (copy, team's first member): belief_calibration's (a, b)
 
     def act(self, sim: SimView, obs: Optional[np.ndarray] = None) -> np.ndarray:
         if self._plans is None or self._plans.shape != (sim.batch, sim.n_agents, sim.n_steps):
@@ -216,6 +263,10 @@ class PlannerPolicy(Policy):
         pos = np.ascontiguousarray(sim.pos[b, idx])
         heading = np.ascontiguousarray(sim.heading[b, idx])
         qmap = np.ascontiguousarray(sim.log_odds[b, sim.map_of_agent[idx[0]]])
+        key = (b, int(idx[0]))
+        if key not in self._calibration:  # the prior and the team's scale are the mission's
+            self._calibration[key] = belief_calibration(sim, b, sensor[4], self.belief)
+        cal = self._calibration[key]
         seeded = self._rollout is not None
         if seeded:  # the seed policy's plan for this team
             rolled = np.ascontiguousarray(self._rollout[b][idx][:, :horizon])
@@ -223,20 +274,19 @@ class PlannerPolicy(Policy):
             plans = rolled
         elif fresh and self.init_look > 0:
             kern.greedy_rollout(pos, heading, plans, horizon, qmap, rect, *world, cands,
-                                self.init_look, *sensor)
+                                self.init_look, *sensor, *cal)
         if not (fresh or seeded) and k % self.sweep_every != 0:
             return np.nan  # no search this step: the plan is flown on
-        key = (b, int(idx[0]))
         if key not in self._tables:
             self._tables[key] = kern.value_table(rect)
         table = self._tables[key]
         score = kern.improve_team_plans(pos, heading, plans, horizon, qmap, rect, *world, levels,
                                         self.blocks, self.first_sweeps if fresh else self.sweeps,
-                                        *sensor, *table)
+                                        *sensor, *table, *cal)
         if seeded and not fresh:  # a reseed: the new rollout, searched as a first plan is
             s_new = kern.improve_team_plans(pos, heading, rolled, horizon, qmap, rect, *world,
                                             levels, self.blocks, self.first_sweeps, *sensor,
-                                            *table)
+                                            *table, *cal)
             if s_new > score:
                 plans, score = rolled, s_new
                 self.reseeds_won += 1

@@ -62,6 +62,7 @@ controller:
   planner_init_look: 6    # planner: look-ahead of the greedy that gives the first plan
   planner_horizon: 56     # planner: steps planned ahead, 0 = to t_f (tuned on worlds 1000..1005 for <= 10 s a mission; small.yaml: 0)
   planner_sweep_every: 2  # planner: a local search every 2 steps, the plan flown between (small.yaml: 1)
+  planner_belief: map     # planner: what weighs a look's outcomes, map (the map's own P) | targets (the world's draw of prior.n_targets; docs/greedy.md)
   planner_reseed: 4       # planner-seeded:SPEC (the planner seeded by the policy SPEC): SPEC flown forward again every 4 steps
 env:
   obs_window: 21

@@ -34,15 +34,17 @@ def expected_uncertainty(log_odds: float, n: int, scale: float, p: float, q: flo
 
 
 def expected_uncertainty_cells(log_odds: np.ndarray, n: np.ndarray, scale: float, p: float,
-                               q: float, k_phi: float) -> np.ndarray:
-    """:func:`expected_uncertainty` of many cells at once (``log_odds``, ``n``: ``(m,)``)."""
+                               q: float, k_phi: float, prob=None) -> np.ndarray:
+    """:func:`expected_uncertainty` of many cells at once (``log_odds``, ``n``: ``(m,)``); the
+    looks' outcomes weighed by ``prob`` (``(m,)``, a cell's chance of a target; default the
+    map's own ``P``)."""
     from scipy.special import comb
 
     n = np.asarray(n, dtype=np.int64)[:, None]
     k = np.arange(int(n.max(initial=0)) + 1)[None, :]
     ok = k <= n
     nk = np.where(ok, n - k, 0)
-    prob = (1.0 / (1.0 + np.exp(log_odds)))[:, None]
+    prob = (1.0 / (1.0 + np.exp(log_odds)) if prob is None else np.asarray(prob, float))[:, None]
     w = comb(n, k) * (prob * p ** k * (1 - p) ** nk + (1 - prob) * q ** k * (1 - q) ** nk)
     hit, miss = math.log(q / p), math.log((1 - q) / (1 - p))
     phi = np.exp(-k_phi * np.abs(log_odds[:, None] + scale * (k * hit + nk * miss)))

@@ -27,23 +27,40 @@ def team_counts(sim, team: int, states, plans) -> np.ndarray:
     return counts
 
 
-def score_of(sim, qmap: np.ndarray, counts: np.ndarray, scale: float, base=None) -> float:
-    """``sum_c E[phi_c | base_c] - E[phi_c | base_c + counts_c]`` (``base`` default 0)."""
+def target_posterior(sim, b: int, qmap: np.ndarray, scale: float) -> np.ndarray:
+    """``(ny, nx)`` ``planner_belief: targets``: each cell's chance of a target given the team's
+    looks, by Bayes' rule on odds. Before any look the world's draw gives the cell the chance
+    ``rho = n_targets w / sum w`` (``w = P0 - p_floor``: the mixture); the team's looks moved its
+    map from ``Q0`` to ``qmap`` by ``scale`` times their log-likelihood ratios of "no target",
+    so the odds of "no target" are ``(1 - rho)/rho`` times ``exp((qmap - Q0)/scale)``."""
+    pc = sim.cfg.prior
+    q0 = np.asarray(sim.log_odds0[b], float)
+    w = 1.0 / (1.0 + np.exp(q0)) - pc.p_floor
+    rho = pc.n_targets * w / w.sum()
+    odds_none = (1.0 - rho) / rho * np.exp((qmap - q0) / scale)
+    return 1.0 / (1.0 + odds_none)
+
+
+def score_of(sim, qmap: np.ndarray, counts: np.ndarray, scale: float, base=None,
+             prob=None) -> float:
+    """``sum_c E[phi_c | base_c] - E[phi_c | base_c + counts_c]`` (``base`` default 0; looks'
+    outcomes weighed by ``prob (ny, nx)``, default the map's own ``P``)."""
     base = np.zeros_like(counts) if base is None else base
     cells = counts > 0
-    e0 = expected_uncertainty_cells(qmap[cells], base[cells], scale, sim.p, sim.q, sim.k_phi)
+    pc = None if prob is None else prob[cells]
+    e0 = expected_uncertainty_cells(qmap[cells], base[cells], scale, sim.p, sim.q, sim.k_phi, pc)
     e1 = expected_uncertainty_cells(qmap[cells], base[cells] + counts[cells], scale, sim.p,
-                                    sim.q, sim.k_phi)
+                                    sim.q, sim.k_phi, pc)
     return float((e0 - e1).sum())
 
 
 def improve_reference(sim, team: int, states, plans: np.ndarray, qmap: np.ndarray,
-                      levels, blocks, sweeps: int) -> float:
+                      levels, blocks, sweeps: int, prob=None) -> float:
     """Local search on ``plans (Nt, H)`` (in place); returns the final score."""
     scale = float(look_scale(sim)[team])
 
     def score(p):
-        return score_of(sim, qmap, team_counts(sim, team, states, p), scale)
+        return score_of(sim, qmap, team_counts(sim, team, states, p), scale, prob=prob)
 
     current = score(plans)
     H = plans.shape[1]
@@ -68,7 +85,7 @@ def improve_reference(sim, team: int, states, plans: np.ndarray, qmap: np.ndarra
 
 
 def rollout_reference(sim, team: int, states, horizon: int, qmap: np.ndarray, cands,
-                      look: int) -> np.ndarray:
+                      look: int, prob=None) -> np.ndarray:
     """Greedy flown forward on the expected map: ``(Nt, horizon)`` first plans."""
     scale = float(look_scale(sim)[team])
     states = [tuple(s) for s in states]
@@ -81,7 +98,7 @@ def rollout_reference(sim, team: int, states, horizon: int, qmap: np.ndarray, ca
             best, best_c, best_own = -1.0, 0, None
             for c, plan in enumerate(cands[:, :h]):
                 own = look_counts(sim, path_of(sim, x, y, psi, plan), team)
-                g = score_of(sim, qmap, own, scale, base=committed + windows)
+                g = score_of(sim, qmap, own, scale, base=committed + windows, prob=prob)
                 if g > best + REL_TOL * abs(best):
                     best, best_c, best_own = g, c, own
             plans[m, s] = cands[best_c, 0]
@@ -110,8 +127,9 @@ class ReferencePlannerPolicy(Policy):
     name = "planner-reference"
 
     def __init__(self, n_turns=5, blocks=(8, 4, 2), sweeps=1, first_sweeps=4, init_look=6,
-                 horizon=0, sweep_every=1):
+                 horizon=0, sweep_every=1, belief="map"):
         self.n_turns, self.blocks, self.sweeps = n_turns, tuple(blocks), sweeps
+        self.belief = belief
         self.first_sweeps, self.init_look = first_sweeps, init_look
         self.horizon, self.sweep_every = horizon, sweep_every
         self.plans: Optional[np.ndarray] = None
@@ -132,13 +150,15 @@ class ReferencePlannerPolicy(Policy):
                 idx = np.flatnonzero(sim.layout.team_of_agent == t)
                 states = [(*sim.pos[b, j], sim.heading[b, j]) for j in idx]
                 qmap = sim.log_odds[b, sim.map_of_agent[idx[0]]]
+                prob = (None if self.belief == "map"
+                        else target_posterior(sim, b, qmap, float(look_scale(sim)[t])))
                 plans = self.plans[b, idx, k:k + horizon].copy()
                 if k == 0 and self.init_look > 0:
                     plans = rollout_reference(sim, t, states, horizon, qmap, cands,
-                                              self.init_look)
+                                              self.init_look, prob)
                 if k % self.sweep_every == 0:
                     improve_reference(sim, t, states, plans, qmap, levels, self.blocks,
-                                      self.first_sweeps if k == 0 else self.sweeps)
+                                      self.first_sweeps if k == 0 else self.sweeps, prob)
                 self.plans[b, idx, k:k + horizon] = plans
                 out[b, idx] = plans[:, 0]
         return out

@@ -37,6 +37,11 @@ def team_args(sim, b, t):
             sim.layout.rects[t].astype(np.int64), world, sensor)
 
 
+def map_belief(qmap):
+    """The kernels' belief arguments of ``planner_belief: map``: the map's own ``P``."""
+    return np.zeros_like(qmap), 1.0
+
+
 def randomise(sim, rng):
     sim.log_odds[:] = rng.normal(0.0, 1.5, sim.log_odds.shape)
     sim.log_odds[rng.random(sim.log_odds.shape) < 0.2] = 0.0
@@ -54,14 +59,14 @@ def test_plan_value_by_hand():
     pw_p, pw_q = kern._powers(0.1, 4), kern._powers(0.9, 4)
     hit, miss = math.log(0.1 / 0.9), math.log(0.9 / 0.1)
     v = kern.plan_value(q, counts, touched, 1, 0.5 * miss, 0.5 * (hit - miss), 0.75, pw_p, pw_q,
-                        0.9, 0.1)
+                        0.9, 0.1, *map_belief(q))
     assert v == pytest.approx(1 - 9 ** -0.375, rel=1e-12)
     assert 1 - 9 ** -0.375 == pytest.approx(0.5613, abs=1e-4)
     # twice: k positives of 2 with probability 1/2 (0.81 + 0.01), 1/2 (0.18 + 0.18),
     # 1/2 (0.01 + 0.81); Q = -ln 9, 0, ln 9: E = 0.41 * 2 * 9 ** -0.75 + 0.18
     counts[0, 0] = 2
     v2 = kern.plan_value(q, counts, touched, 1, 0.5 * miss, 0.5 * (hit - miss), 0.75, pw_p,
-                         pw_q, 0.9, 0.1)
+                         pw_q, 0.9, 0.1, *map_belief(q))
     assert v2 == pytest.approx(1 - (0.82 * 9 ** -0.75 + 0.18), rel=1e-12)
 
 
@@ -88,7 +93,8 @@ def test_local_search_equals_twin(overrides, segregated, spare):
         start = rng.choice(levels, size=(len(idx), H + spare))
         plans = start.copy()
         score = kern.improve_team_plans(pos, heading, plans, H, qmap, rect, *world, levels,
-                                        blocks, 2, *sensor, *kern.value_table(rect))
+                                        blocks, 2, *sensor, *kern.value_table(rect),
+                                        *map_belief(qmap))
         np.testing.assert_array_equal(plans[:, H:], start[:, H:])
         plans, start = plans[:, :H], start[:, :H]
         ref = start.copy()
@@ -116,7 +122,7 @@ def test_rollout_equals_twin(look):
         idx, pos, heading, qmap, rect, world, sensor = team_args(sim, 0, t)
         plans = np.zeros((len(idx), sim.n_steps))
         kern.greedy_rollout(pos, heading, plans, sim.n_steps, qmap, rect, *world,
-                            np.ascontiguousarray(cands), look, *sensor)
+                            np.ascontiguousarray(cands), look, *sensor, *map_belief(qmap))
         states = [(*pos[m], heading[m]) for m in range(len(idx))]
         ref = rollout_reference(sim, t, states, sim.n_steps, qmap, cands, look)
         np.testing.assert_array_equal(plans, ref)
@@ -135,7 +141,8 @@ def test_rollout_spreads_a_team():
     heading = np.array([math.pi / 2, math.pi / 2])
     plans = np.zeros((2, sim.n_steps))
     cands = np.ascontiguousarray(candidate_plans(5, 6, cfg.uav.turn_rate_max_rad_s))
-    kern.greedy_rollout(pos, heading, plans, sim.n_steps, qmap, rect, *world, cands, 6, *sensor)
+    kern.greedy_rollout(pos, heading, plans, sim.n_steps, qmap, rect, *world, cands, 6, *sensor,
+                        *map_belief(qmap))
     assert not np.array_equal(plans[0], plans[1])
 
 
@@ -184,15 +191,16 @@ def test_a_kept_table_is_refreshed_where_the_map_changed():
     start = rng.choice(levels, size=(len(idx), H))
     kept = kern.value_table(rect)
     kern.improve_team_plans(pos, heading, start.copy(), H, qmap, rect, *world, levels, blocks, 2,
-                            *sensor, *kept)
+                            *sensor, *kept, *map_belief(qmap))
     assert (kept[0] >= 0).any()
     qmap2 = qmap.copy()
     qmap2[rng.random(qmap.shape) < 0.5] += 0.7
     a, b = start.copy(), start.copy()
     sa = kern.improve_team_plans(pos, heading, a, H, qmap2, rect, *world, levels, blocks, 2,
-                                 *sensor, *kept)
+                                 *sensor, *kept, *map_belief(qmap))
     sb = kern.improve_team_plans(pos, heading, b, H, qmap2, rect, *world, levels, blocks, 2,
-                                 *sensor, *kern.value_table(rect))
+                                 *sensor, *kern.value_table(rect),
+                                        *map_belief(qmap))
     np.testing.assert_array_equal(a, b)
     assert sa == sb
     ref = start.copy()
@@ -217,11 +225,12 @@ def test_plans_start_from_the_rollout_and_improve_it():
         idx, pos, heading, qmap, rect, world, sensor = team_args(sim, 0, t)
         plans = np.zeros((len(idx), sim.n_steps))
         kern.greedy_rollout(pos, heading, plans, sim.n_steps, qmap, rect, *world, cands, 6,
-                            *sensor)
+                            *sensor, *map_belief(qmap))
         # 0 sweeps: the rollout's own score
         rollout = kern.improve_team_plans(pos, heading, plans.copy(), sim.n_steps, qmap, rect,
                                           *world, levels, np.array([1], dtype=np.int64), 0,
-                                          *sensor, *kern.value_table(rect))
+                                          *sensor, *kern.value_table(rect),
+                                        *map_belief(qmap))
         assert pol.last_scores[0, t] >= rollout > 0
 
 
@@ -234,6 +243,7 @@ def test_plans_start_from_the_rollout_and_improve_it():
                                            ({"horizon": 2.5}, "horizon"),
                                            ({"sweep_every": 0}, "sweep_every"),
                                            ({"reseed": -1}, "reseed"),
+                                           ({"belief": "truth"}, "belief"),
                                            ({"seed_policy": "gradient"}, "seed_policy")])
 def test_bad_arguments(kwargs, field):
     with pytest.raises(ValueError, match=f"planner: {field}"):
@@ -250,10 +260,12 @@ def test_settings_from_the_config():
     cfg = small(**{"controller.planner_blocks": [6, 3], "controller.planner_turns": 7,
                    "controller.planner_sweeps": 2, "controller.planner_first_sweeps": 3,
                    "controller.planner_init_look": 0, "controller.planner_horizon": 9,
-                   "controller.planner_sweep_every": 3, "controller.planner_reseed": 5})
+                   "controller.planner_sweep_every": 3, "controller.planner_reseed": 5,
+                   "controller.planner_belief": "targets"})
     pol = make_policy("planner", cfg)
     assert (pol.n_turns, list(pol.blocks), pol.sweeps, pol.first_sweeps, pol.init_look,
-            pol.horizon, pol.sweep_every) == (7, [6, 3], 2, 3, 0, 9, 3)
+            pol.horizon, pol.sweep_every, pol.belief) == (7, [6, 3], 2, 3, 0, 9, 3, "targets")
+    assert make_policy("planner", small()).belief == "map"  # the default
     assert pol.seed_policy is None and pol.reseed == 0  # the plain planner never reseeds
     seeded = make_policy("planner-seeded:gradient", cfg)
     assert seeded.reseed == 5 and seeded.seed_policy.name == "gradient"
@@ -262,6 +274,8 @@ def test_settings_from_the_config():
 
     with pytest.raises(ConfigError, match="planner_reseed"):
         small(**{"controller.planner_reseed": -1})
+    with pytest.raises(ConfigError, match="planner_belief"):
+        small(**{"controller.planner_belief": "truth"})
     with pytest.raises(ConfigError, match="needs an argument: planner-seeded:SPEC"):
         make_policy("planner-seeded", cfg)
     with pytest.raises(ConfigError, match="unknown policy 'zigzag'"):
@@ -276,6 +290,110 @@ def test_settings_from_the_config():
         small(**{"controller.planner_turns": 6})
     with pytest.raises(ConfigError, match="planner_blocks must be >= 1"):
         small(**{"controller.planner_blocks": [4, 0]})
+
+
+# --- planner_belief: targets ---------------------------------------------------------------
+
+def test_plan_value_with_the_targets_belief_by_hand():
+    # a cell whose prior is P0 = 1/2 (Q0 = 0) and whose world gives it rho = 0.1, after one
+    # negative look of a team of 2 (scale 1/2): the map reads Q = ln(9)/2 (P = 1/4), the world's
+    # posterior odds of "no target" are 9 * 9 = 81 (rho' = 1/82). One more look: positive ->
+    # Q = 0 (phi 1), negative -> Q = ln 9 (phi 9 ** -0.75). The map weighs the positive one by
+    # 1/4 * 0.9 + 3/4 * 0.1 = 0.3, the world's posterior by 0.9/82 + 0.1 * 81/82 = 9/82.
+    q = np.full((1, 1), 0.5 * math.log(9))
+    counts = np.ones((1, 1), dtype=np.int64)
+    touched = np.zeros((1, 2), dtype=np.int64)
+    pw_p, pw_q = kern._powers(0.1, 4), kern._powers(0.9, 4)
+    hit, miss = math.log(0.1 / 0.9), math.log(0.9 / 0.1)
+    args = (q, counts, touched, 1, 0.5 * miss, 0.5 * (hit - miss), 0.75, pw_p, pw_q, 0.9, 0.1)
+    now = 9 ** -0.375
+    assert kern.plan_value(*args, *map_belief(q)) == pytest.approx(
+        now - (0.3 + 0.7 * 9 ** -0.75), rel=1e-12)
+    # belief_calibration's a = ln((1 - rho)/rho) - Q0/scale = ln 9, b = 1/scale = 2
+    cal = (np.full((1, 1), math.log(9)), 2.0)
+    assert kern.plan_value(*args, *cal) == pytest.approx(
+        now - (9 / 82 + 73 / 82 * 9 ** -0.75), rel=1e-12)
+    assert kern.outcome_probability(q[0, 0], *map(float, (cal[0][0, 0], cal[1]))) == pytest.approx(1 / 82)
+
+
+def test_target_density_is_the_worlds_draw():
+    """Proportional to the mixture (P0 - p_floor), summing to prior.n_targets; the posterior
+    through belief_calibration equals the twin's Bayes on odds."""
+    from csc_baselines.planner import belief_calibration, target_density
+    from csc_env.core.world import make_world
+    from csc_env.policy import SimView
+
+    from reference_planner import target_posterior
+
+    cfg = small()
+    sim = Simulation(cfg, batch=2)
+    sim.reset(world_seeds=[4, 9])
+    view = SimView(sim)
+    for b in range(2):
+        rho = target_density(view, b)
+        g = make_world(cfg, [4, 9][b]).prior - cfg.prior.p_floor  # the mixture, up to a factor
+        assert rho.sum() == pytest.approx(cfg.prior.n_targets, rel=1e-12)
+        np.testing.assert_allclose(rho / rho.max(), g / g.max(), rtol=1e-9)
+        assert rho.max() < 0.05  # 16 targets on 1600 cells: far below the map's 0.3 to 0.8
+    randomise(sim, np.random.default_rng(3))
+    for t, scale in enumerate(look_scale(sim)):
+        qmap = sim.log_odds[1, sim.map_of_agent[sim.team_members[t][0]]]
+        a, bb = belief_calibration(view, 1, float(scale), "targets")
+        got = 1.0 / (1.0 + np.exp(a + bb * qmap))
+        np.testing.assert_allclose(got, target_posterior(sim, 1, qmap, float(scale)), rtol=1e-9)
+        a0, b0 = belief_calibration(view, 1, float(scale), "map")
+        assert not a0.any() and b0 == 1.0
+
+
+@pytest.mark.parametrize("overrides, segregated", [
+    ({"mission.duration_s": 12.0}, True),
+    ({"mission.duration_s": 10.0, "mission.design.team_sizes": [3, 1, 2, 2]}, False),
+])
+def test_targets_belief_search_and_rollout_equal_twin(overrides, segregated):
+    from csc_baselines.planner import belief_calibration
+    from csc_env.policy import SimView
+
+    from reference_planner import target_posterior
+
+    cfg = small(**overrides)
+    rng = np.random.default_rng(11)
+    sim = Simulation(cfg, batch=1, segregated=segregated)
+    sim.reset(world_seeds=[6])
+    randomise(sim, rng)
+    levels = np.sort(candidate_turn_rates(5, cfg.uav.turn_rate_max_rad_s))
+    cands = candidate_plans(5, 4, cfg.uav.turn_rate_max_rad_s)
+    blocks = np.array([4, 2], dtype=np.int64)
+    for t in range(len(sim.layout.rects)):
+        idx, pos, heading, qmap, rect, world, sensor = team_args(sim, 0, t)
+        cal = belief_calibration(SimView(sim), 0, sensor[4], "targets")
+        prob = target_posterior(sim, 0, qmap, sensor[4])
+        states = [(*pos[m], heading[m]) for m in range(len(idx))]
+        plans = np.zeros((len(idx), sim.n_steps))
+        kern.greedy_rollout(pos, heading, plans, sim.n_steps, qmap, rect, *world,
+                            np.ascontiguousarray(cands), 4, *sensor, *cal)
+        np.testing.assert_array_equal(
+            plans, rollout_reference(sim, t, states, sim.n_steps, qmap, cands, 4, prob))
+        start = rng.choice(levels, size=(len(idx), sim.n_steps))
+        plans, ref = start.copy(), start.copy()
+        score = kern.improve_team_plans(pos, heading, plans, sim.n_steps, qmap, rect, *world,
+                                        levels, blocks, 2, *sensor, *kern.value_table(rect), *cal)
+        ref_score = improve_reference(sim, t, states, ref, qmap, levels, (4, 2), 2, prob)
+        np.testing.assert_array_equal(plans, ref)
+        assert score == pytest.approx(ref_score, rel=1e-9, abs=1e-12)
+        # the two beliefs disagree: the map's score of the same plans differs
+        assert score != pytest.approx(score_of(sim, qmap, team_counts(sim, t, states, plans),
+                                               sensor[4]), rel=1e-6)
+
+
+def test_targets_belief_missions_equal_twin():
+    cfg = small(**{"mission.duration_s": 10.0})
+    kw = dict(blocks=(4, 2), first_sweeps=2, horizon=6, sweep_every=2, belief="targets")
+    fast = run_missions(cfg, PlannerPolicy(**kw), world_seeds=[3, 8])
+    slow = run_missions(cfg, ReferencePlannerPolicy(**kw), world_seeds=[3, 8])
+    np.testing.assert_array_equal(fast.paths, slow.paths)
+    assert [m.f2 for m in fast.metrics] == [m.f2 for m in slow.metrics]
+    plain = run_missions(cfg, PlannerPolicy(**{**kw, "belief": "map"}), world_seeds=[3, 8])
+    assert not np.array_equal(fast.paths, plain.paths)  # the belief changes the flights
 
 
 # --- seeded by a policy (planner-seeded:SPEC) --------------------------------------------------

@@ -267,6 +267,7 @@ class ControllerConfig(FrozenModel):
     planner_init_look: Int = Field(6, ge=0, le=1000, description="planner: look-ahead of the first plan's forward greedy (0: straight)")
     planner_horizon: Int = Field(56, ge=0, le=100_000, description="planner: steps planned ahead (0: to t_f)")
     planner_sweep_every: Int = Field(2, ge=1, le=1000, description="planner: a local search every this many steps (the plan is flown between)")
+    planner_belief: Literal["map", "targets"] = Field("map", description="planner: what weighs a look's outcomes in its expectation: map (the map's own P) | targets (the world's target draw, prior.n_targets, updated by the team's looks)")
     planner_reseed: Int = Field(4, ge=0, le=100_000, description="planner-seeded:SPEC: the seed policy SPEC is flown forward again every this many steps (0: at the first step only)")
 
     @model_validator(mode="after")
