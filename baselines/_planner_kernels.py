@@ -170,6 +170,19 @@ def value_table(rect: np.ndarray) -> tuple:
 
 
 @njit(cache=True)
+def _refresh_table(log_odds, rect, table, table_q):
+    """Forget the kept ``E[phi_c | n]`` of every cell of ``rect`` whose log-odds are no longer
+    those its row was computed on (observed since, or never computed)."""
+    for ly in range(max(rect[3] - rect[2], 0)):
+        for lx in range(max(rect[1] - rect[0], 0)):
+            qv = log_odds[rect[2] + ly, rect[0] + lx]
+            if table_q[ly, lx] != qv:
+                table_q[ly, lx] = qv
+                for j in range(table.shape[2]):
+                    table[ly, lx, j] = -1.0
+
+
+@njit(cache=True)
 def improve_team_plans(pos, heading, plans, horizon, log_odds, rect, dx, dy, r2, speed, dt,
                        width, height, reflect, levels, blocks, sweeps, p, q, inc_hit,
                        inc_miss, scale, k_phi, table, table_q, cal_a, cal_b):
@@ -200,16 +213,8 @@ def improve_team_plans(pos, heading, plans, horizon, log_odds, rect, dx, dy, r2,
     c_slope = scale * (inc_hit - inc_miss)
     pow_p, pow_q, rp, rq, ratio_pos, ratio_neg = _constants(p, q, k_phi, c_slope,
                                                            nt * horizon + 1)
-    rny = max(rect[3] - rect[2], 0)
-    rnx = max(rect[1] - rect[0], 0)
     cap = table.shape[2]
-    for ly in range(rny):
-        for lx in range(rnx):
-            qv = log_odds[rect[2] + ly, rect[0] + lx]
-            if table_q[ly, lx] != qv:           # observed since (or never computed)
-                table_q[ly, lx] = qv
-                for j in range(cap):
-                    table[ly, lx, j] = -1.0
+    _refresh_table(log_odds, rect, table, table_q)
     counts = np.zeros((ny, nx), dtype=np.int64)
     old = np.zeros((ny, nx), dtype=np.int64)     # the moved agent's looks from the block on
     new = np.zeros((ny, nx), dtype=np.int64)     # a trial's looks from the block on
@@ -328,14 +333,17 @@ def improve_team_plans(pos, heading, plans, horizon, log_odds, rect, dx, dy, r2,
 
 @njit(cache=True)
 def greedy_rollout(pos, heading, plans, horizon, log_odds, rect, dx, dy, r2, speed, dt, width,
-                   height, reflect, cands, look, p, q, inc_hit, inc_miss, scale, k_phi, cal_a,
-                   cal_b):
+                   height, reflect, cands, look, p, q, inc_hit, inc_miss, scale, k_phi, table,
+                   table_q, cal_a, cal_b):
     """A first plan for one team: greedy, flown forward on the expected map.
 
     Step by step to ``horizon``, each member in index order picks the candidate of ``cands
     (U, look)`` (turn-rate sequences) whose next ``look`` steps remove the most expected
     uncertainty given the looks already made by the team's plan so far and the candidate looks
     of the teammates before it at this step, and commits its first step (``plans[m, s]``).
+    The expectations are read from and kept in the team's ``table`` (:func:`value_table`, as in
+    :func:`improve_team_plans`): the map does not change during the rollout, and a team whose
+    plans revisit cells asks for the same ``E[phi_c | n]`` at every step and candidate.
     """
     nt = pos.shape[0]
     ny, nx = log_odds.shape
@@ -345,6 +353,8 @@ def greedy_rollout(pos, heading, plans, horizon, log_odds, rect, dx, dy, r2, spe
     c_slope = scale * (inc_hit - inc_miss)
     pow_p, pow_q, rp, rq, ratio_pos, ratio_neg = _constants(p, q, k_phi, c_slope,
                                                            nt * (horizon + look) + 1)
+    cap = table.shape[2]
+    _refresh_table(log_odds, rect, table, table_q)
     counts = np.zeros((ny, nx), dtype=np.int64)    # committed looks + teammates' windows
     delta = np.zeros((ny, nx), dtype=np.int64)
     seen = np.zeros((ny, nx), dtype=np.bool_)
@@ -374,14 +384,19 @@ def greedy_rollout(pos, heading, plans, horizon, log_odds, rect, dx, dy, r2, spe
                 for e in range(n_t):
                     iy = touched[e, 0]
                     ix = touched[e, 1]
-                    qv = log_odds[iy, ix]
-                    prob = outcome_probability(qv, cal_a[iy, ix], cal_b)
                     n0 = counts[iy, ix] + windows[iy, ix]
                     n1 = n0 + delta[iy, ix]
-                    g += (expected_uncertainty_precomputed(qv, prob, n0, v_miss, c_slope, k_phi, pow_p[n0], pow_q[n0],
-                                    rp, rq, ratio_pos, ratio_neg)
-                          - expected_uncertainty_precomputed(qv, prob, n1, v_miss, c_slope, k_phi, pow_p[n1],
-                                      pow_q[n1], rp, rq, ratio_pos, ratio_neg))
+                    e0 = table[iy - rect[2], ix - rect[0], n0] if n0 < cap else -1.0
+                    if e0 < 0.0:
+                        e0 = _fill_value(iy, ix, n0, log_odds, rect, table, v_miss, c_slope,
+                                         k_phi, pow_p, pow_q, rp, rq, ratio_pos, ratio_neg,
+                                         cal_a, cal_b)
+                    e1 = table[iy - rect[2], ix - rect[0], n1] if n1 < cap else -1.0
+                    if e1 < 0.0:
+                        e1 = _fill_value(iy, ix, n1, log_odds, rect, table, v_miss, c_slope,
+                                         k_phi, pow_p, pow_q, rp, rq, ratio_pos, ratio_neg,
+                                         cal_a, cal_b)
+                    g += e0 - e1
                     delta[iy, ix] = 0
                     seen[iy, ix] = False
                 if g > best + REL_TOL * abs(best):

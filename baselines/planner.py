@@ -272,14 +272,14 @@ class PlannerPolicy(Policy):
             rolled = np.ascontiguousarray(self._rollout[b][idx][:, :horizon])
         if seeded and fresh:
             plans = rolled
-        elif fresh and self.init_look > 0:
-            kern.greedy_rollout(pos, heading, plans, horizon, qmap, rect, *world, cands,
-                                self.init_look, *sensor, *cal)
-        if not (fresh or seeded) and k % self.sweep_every != 0:
-            return np.nan  # no search this step: the plan is flown on
         if key not in self._tables:
             self._tables[key] = kern.value_table(rect)
         table = self._tables[key]
+        if fresh and not seeded and self.init_look > 0:
+            kern.greedy_rollout(pos, heading, plans, horizon, qmap, rect, *world, cands,
+                                self.init_look, *sensor, *table, *cal)
+        if not (fresh or seeded) and k % self.sweep_every != 0:
+            return np.nan  # no search this step: the plan is flown on
         score = kern.improve_team_plans(pos, heading, plans, horizon, qmap, rect, *world, levels,
                                         self.blocks, self.first_sweeps if fresh else self.sweeps,
                                         *sensor, *table, *cal)

@@ -122,7 +122,8 @@ def test_rollout_equals_twin(look):
         idx, pos, heading, qmap, rect, world, sensor = team_args(sim, 0, t)
         plans = np.zeros((len(idx), sim.n_steps))
         kern.greedy_rollout(pos, heading, plans, sim.n_steps, qmap, rect, *world,
-                            np.ascontiguousarray(cands), look, *sensor, *map_belief(qmap))
+                            np.ascontiguousarray(cands), look, *sensor,
+                            *kern.value_table(rect), *map_belief(qmap))
         states = [(*pos[m], heading[m]) for m in range(len(idx))]
         ref = rollout_reference(sim, t, states, sim.n_steps, qmap, cands, look)
         np.testing.assert_array_equal(plans, ref)
@@ -142,7 +143,7 @@ def test_rollout_spreads_a_team():
     plans = np.zeros((2, sim.n_steps))
     cands = np.ascontiguousarray(candidate_plans(5, 6, cfg.uav.turn_rate_max_rad_s))
     kern.greedy_rollout(pos, heading, plans, sim.n_steps, qmap, rect, *world, cands, 6, *sensor,
-                        *map_belief(qmap))
+                        *kern.value_table(rect), *map_belief(qmap))
     assert not np.array_equal(plans[0], plans[1])
 
 
@@ -210,6 +211,33 @@ def test_a_kept_table_is_refreshed_where_the_map_changed():
     assert sa == pytest.approx(ref_score, rel=1e-9, abs=1e-12)
 
 
+def test_a_rollout_with_a_kept_table_equals_one_with_a_fresh_table():
+    """The forward greedy reads and fills the team's table: a table kept from another map is
+    refreshed where the map differs, and gives the rollout a fresh table gives."""
+    cfg = small(**{"mission.duration_s": 12.0})
+    rng = np.random.default_rng(21)
+    sim = Simulation(cfg, batch=1)
+    sim.reset(world_seeds=[2])
+    randomise(sim, rng)
+    idx, pos, heading, qmap, rect, world, sensor = team_args(sim, 0, 1)
+    g = sim.grid  # the team starts at its sub-area's centre
+    pos[:] = [0.5 * (rect[0] + rect[1]) * g.dx, 0.5 * (rect[2] + rect[3]) * g.dy]
+    cands = np.ascontiguousarray(candidate_plans(5, 6, cfg.uav.turn_rate_max_rad_s))
+    kept = kern.value_table(rect)
+    first = np.zeros((len(idx), sim.n_steps))
+    kern.greedy_rollout(pos, heading, first, sim.n_steps, qmap, rect, *world, cands, 6, *sensor,
+                        *kept, *map_belief(qmap))
+    assert (kept[0] >= 0).any()  # it kept what it computed
+    qmap2 = qmap.copy()
+    qmap2[rect[2]:rect[3], rect[0]:rect[0] + 5] += 0.7  # part of the map changes
+    a, b = np.zeros_like(first), np.zeros_like(first)
+    kern.greedy_rollout(pos, heading, a, sim.n_steps, qmap2, rect, *world, cands, 6, *sensor,
+                        *kept, *map_belief(qmap2))
+    kern.greedy_rollout(pos, heading, b, sim.n_steps, qmap2, rect, *world, cands, 6, *sensor,
+                        *kern.value_table(rect), *map_belief(qmap2))
+    np.testing.assert_array_equal(a, b)
+
+
 def test_plans_start_from_the_rollout_and_improve_it():
     # at the first step the team's score is at least the forward-flown greedy's (the search
     # starts there and never goes down)
@@ -225,7 +253,7 @@ def test_plans_start_from_the_rollout_and_improve_it():
         idx, pos, heading, qmap, rect, world, sensor = team_args(sim, 0, t)
         plans = np.zeros((len(idx), sim.n_steps))
         kern.greedy_rollout(pos, heading, plans, sim.n_steps, qmap, rect, *world, cands, 6,
-                            *sensor, *map_belief(qmap))
+                            *sensor, *kern.value_table(rect), *map_belief(qmap))
         # 0 sweeps: the rollout's own score
         rollout = kern.improve_team_plans(pos, heading, plans.copy(), sim.n_steps, qmap, rect,
                                           *world, levels, np.array([1], dtype=np.int64), 0,
@@ -370,7 +398,7 @@ def test_targets_belief_search_and_rollout_equal_twin(overrides, segregated):
         states = [(*pos[m], heading[m]) for m in range(len(idx))]
         plans = np.zeros((len(idx), sim.n_steps))
         kern.greedy_rollout(pos, heading, plans, sim.n_steps, qmap, rect, *world,
-                            np.ascontiguousarray(cands), 4, *sensor, *cal)
+                            np.ascontiguousarray(cands), 4, *sensor, *kern.value_table(rect), *cal)
         np.testing.assert_array_equal(
             plans, rollout_reference(sim, t, states, sim.n_steps, qmap, cands, 4, prob))
         start = rng.choice(levels, size=(len(idx), sim.n_steps))
