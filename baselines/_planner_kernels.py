@@ -373,7 +373,7 @@ def greedy_rollout(pos, heading, plans, horizon, log_odds, rect, dx, dy, r2, spe
         h = min(look, horizon - s)
         n_w = 0
         for m in range(nt):
-            best = -1.0
+            best = 0.0
             best_c = 0
             for c in range(nu):
                 plan_footprint_path(xs[m], ys[m], psis[m], cands[c], h, speed, dt, width,
@@ -399,7 +399,9 @@ def greedy_rollout(pos, heading, plans, horizon, log_odds, rect, dx, dy, r2, spe
                     g += e0 - e1
                     delta[iy, ix] = 0
                     seen[iy, ix] = False
-                if g > best + REL_TOL * abs(best):
+                # the first candidate is the best so far whatever its gain (the world's belief
+                # expects a look to raise the uncertainty of a cell near its prior's peak)
+                if c == 0 or g > best + REL_TOL * abs(best):
                     best = g
                     best_c = c
                     for t in range(h):

@@ -99,7 +99,7 @@ def rollout_reference(sim, team: int, states, horizon: int, qmap: np.ndarray, ca
             for c, plan in enumerate(cands[:, :h]):
                 own = look_counts(sim, path_of(sim, x, y, psi, plan), team)
                 g = score_of(sim, qmap, own, scale, base=committed + windows, prob=prob)
-                if g > best + REL_TOL * abs(best):
+                if c == 0 or g > best + REL_TOL * abs(best):
                     best, best_c, best_own = g, c, own
             plans[m, s] = cands[best_c, 0]
             windows += best_own

@@ -129,6 +129,43 @@ def test_rollout_equals_twin(look):
         np.testing.assert_array_equal(plans, ref)
 
 
+def test_rollout_when_every_candidate_raises_the_uncertainty_equals_twin():
+    """A map at P = 0.85 to 0.97, and a belief that no cell holds a target: every look comes
+    back negative and moves the map towards P = 1/2, so every 3-step candidate's gain is
+    negative (a team of 2: three looks move a cell's log-odds by 3.3 of its -1.7 to -3.5). The forward greedy takes the best of them
+    (before, with every gain below -1, it kept the first candidate and left the chosen path
+    unset: garbage positions, and a rollout that could run for hours). The map is drawn until
+    the first candidate is not the best, so keeping it is wrong."""
+    from reference_greedy import look_counts, path_of
+
+    cfg = small(**{"mission.duration_s": 12.0})
+    sim = Simulation(cfg, batch=1)
+    sim.reset(world_seeds=[1])
+    cands = candidate_plans(5, 3, cfg.uav.turn_rate_max_rad_s)  # 3 steps: at most 3 looks a cell
+    none = (np.full((sim.grid.ny, sim.grid.nx), 50.0), 0.0)  # 1 / (1 + e^50): no target
+    prob = np.full((sim.grid.ny, sim.grid.nx), 1.0 / (1.0 + math.exp(50.0)))
+    for seed in range(200):
+        p0 = np.random.default_rng(seed).uniform(0.85, 0.97, sim.log_odds.shape)
+        sim.log_odds[:] = np.log((1.0 - p0) / p0)
+        idx, pos, heading, qmap, rect, world, sensor = team_args(sim, 0, 0)
+        g = sim.grid
+        pos[:] = [0.5 * (rect[0] + rect[1]) * g.dx, 0.5 * (rect[2] + rect[3]) * g.dy]
+        states = [(*pos[m], heading[m]) for m in range(len(idx))]
+        x, y, psi = states[0]
+        gains = [score_of(sim, qmap, look_counts(sim, path_of(sim, x, y, psi, c[:3]), 0),
+                          sensor[4], prob=prob) for c in cands]
+        if max(gains) < -1.0 and int(np.argmax(gains)) != 0:
+            break
+    else:
+        raise AssertionError("no map where the first candidate is not the best")
+    plans = np.zeros((len(idx), sim.n_steps))
+    kern.greedy_rollout(pos, heading, plans, sim.n_steps, qmap, rect, *world,
+                        np.ascontiguousarray(cands), 3, *sensor, *kern.value_table(rect), *none)
+    ref = rollout_reference(sim, 0, states, sim.n_steps, qmap, cands, 3, prob)
+    np.testing.assert_array_equal(plans, ref)
+    assert plans[0, 0] == cands[int(np.argmax(gains)), 0]  # the best of the negative gains
+
+
 def test_rollout_spreads_a_team():
     # two UAVs side by side, 150 m apart heading north over a uniform P = 1/2 map: flown
     # forward, the second one does not copy the first one's path (its looks would be the
