@@ -202,7 +202,8 @@ def improve_team_plans(pos, heading, plans, horizon, log_odds, rect, dx, dy, r2,
     agent's tail replaced). ``E[phi_c | n]`` is computed once per cell and look count and kept
     in ``table`` (:func:`value_table`, the team's ``rect``): a row stays valid while its cell's
     log-odds equal ``table_q``'s, so from step to step only the cells just observed are
-    recomputed (the team's ``scale`` never changes).
+    recomputed (the team's ``scale`` never changes). ``cal_a (ny, nx)``, ``cal_b``: what weighs a
+    look's outcomes (:func:`outcome_probability`; fixed for a mission, so the table stays valid).
     """
     nt = pos.shape[0]
     ny, nx = log_odds.shape

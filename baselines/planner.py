@@ -46,7 +46,8 @@ from csc_env.core import Simulation, World, sensor_key
 from csc_env.envs.observation import observation_builder_for
 from csc_env.policy import Policy, SimView
 
-__all__ = ["PlannerPolicy", "imagined_copy", "policy_rollout", "belief_calibration", "BELIEFS"]
+__all__ = ["PlannerPolicy", "imagined_copy", "policy_rollout", "belief_calibration", "target_density",
+           "BELIEFS"]
 
 #: What weighs a look's outcomes in the planner's expectation (``controller.planner_belief``)
 BELIEFS = ("map", "targets")
@@ -56,7 +57,8 @@ def target_density(sim: SimView, b: int) -> np.ndarray:
     """``(ny, nx)`` the probability that each cell of copy ``b`` holds one of the world's
     ``prior.n_targets`` targets before any look, as the world draws them: proportional to the
     mixture ``g`` (``P0 - p_floor``, docs/model.md §2), or to a user prior (``prior.prior_path``),
-    summing to ``n_targets`` (clipped into ``(0, 1)``)."""
+    summing to ``n_targets`` (clipped into ``(0, 1)``). With user targets (``prior.targets_path``)
+    their number is taken to be ``prior.n_targets`` all the same."""
     pc = sim.cfg.prior
     p0 = 1.0 / (1.0 + np.exp(np.asarray(sim.log_odds0[b], float)))  # eq. 3
     w = p0 if pc.prior_path is not None else np.clip(p0 - pc.p_floor, 0.0, None)
