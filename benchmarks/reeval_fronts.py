@@ -27,12 +27,9 @@ from pathlib import Path
 
 from csc_env.config import load_config
 from csc_env.optimize.executors import make_executor
-from csc_env.optimize.problem import SegregationProblem
+from csc_env.optimize.problem import VARIABLE_NAMES, SegregationProblem
 from csc_env.optimize.run import hypervolume, hypervolume_reference
 from csc_env.runs.files import atomic_write
-
-DESIGN_COLUMNS = ("n_cX", "n_cY", "N_S1", "N_S2", "N_S3", "N_S4", "psi0_deg", "v_m_s")
-
 
 def reevaluate(run_dir: "str | Path", world_seeds, *, executor: str = "serial", workers: int = 1) -> dict:
     """Fly the front of the finished run in ``run_dir`` on ``world_seeds``.
@@ -46,7 +43,7 @@ def reevaluate(run_dir: "str | Path", world_seeds, *, executor: str = "serial", 
     summary = json.loads((run / "summary.json").read_text())
     with open(run / "pareto.csv", newline="") as f:
         rows = list(csv.DictReader(f))
-    xs = [[float(r[c]) for c in DESIGN_COLUMNS] for r in rows]
+    xs = [[float(r[c]) for c in VARIABLE_NAMES] for r in rows]
     problem = SegregationProblem(cfg)  # judges the constraints as the run did
     seeds = [int(s) for s in world_seeds]
     t0 = time.perf_counter()
@@ -56,8 +53,8 @@ def reevaluate(run_dir: "str | Path", world_seeds, *, executor: str = "serial", 
     finally:
         ex.close()
     points = []
-    for r, res in zip(rows, results):
-        points.append({"f1": res["f1"], "x": [float(r[c]) for c in DESIGN_COLUMNS],
+    for r, x, res in zip(rows, xs, results):
+        points.append({"f1": res["f1"], "x": x,
                        "f2": res["f2"], "f2_sd": res["f2_sd"], "g1": res["g1"], "g2": res["g2"],
                        "feasible": bool(problem.summary_of_result(res)["feasible"]),
                        "run_f2": float(r["reeval_f2_mean"]),
