@@ -274,34 +274,52 @@ print(" ".join(built))
 """
 
 
+def _run_side_by_side(jobs: dict, timeout: float = 300) -> dict:
+    """``{key: (argv, cwd)}`` -> ``{key: CompletedProcess}``, every command started at once (they
+    are independent) and none left running whatever happens."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    procs = {k: subprocess.Popen(argv, cwd=cwd, env=env, stdout=subprocess.PIPE,
+                                 stderr=subprocess.PIPE, text=True) for k, (argv, cwd) in jobs.items()}
+    try:
+        out = {}
+        for k, p in procs.items():  # a process blocked on a full pipe goes on when read
+            stdout, stderr = p.communicate(timeout=timeout)
+            out[k] = subprocess.CompletedProcess(p.args, p.returncode, stdout, stderr)
+        return out
+    finally:
+        for p in procs.values():
+            if p.poll() is None:
+                p.kill()
+                p.communicate()
+
+
 def test_a_users_own_train_and_baselines_do_not_shadow_the_project(tmp_path):
     pytest.importorskip("torch")
-    (tmp_path / "train.py").write_text("raise SystemExit('the user train.py was imported')\n")
-    (tmp_path / "baselines.py").write_text("raise SystemExit('the user baselines.py was imported')\n")
-    (tmp_path / "check.py").write_text(USER_CHECK)
-    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    run = subprocess.run([sys.executable, "check.py"], cwd=tmp_path, env=env, capture_output=True,
-                         text=True, timeout=300)
-    assert run.returncode == 0, run.stderr[-3000:]
-    mods = run.stdout.split()
-    assert "csc_baselines.gradient" in mods and "csc_train.sb3.policy" in mods
-    # a train/ package (the other common layout) does not shadow csc_train either
-    (tmp_path / "train.py").unlink()
-    pkg = tmp_path / "train"
-    pkg.mkdir()
-    (pkg / "__init__.py").write_text("raise SystemExit('the user train/ package was imported')\n")
-    run = subprocess.run([sys.executable, "check.py"], cwd=tmp_path, env=env, capture_output=True,
-                         text=True, timeout=300)
-    assert run.returncode == 0, run.stderr[-3000:]
+    # a user's folder with train.py and baselines.py, and one with a train/ package (the other
+    # common layout) beside baselines.py
+    mod, pkg = tmp_path / "modules", tmp_path / "package"
+    for d in (mod, pkg):
+        d.mkdir()
+        (d / "baselines.py").write_text("raise SystemExit('the user baselines.py was imported')\n")
+        (d / "check.py").write_text(USER_CHECK)
+    (mod / "train.py").write_text("raise SystemExit('the user train.py was imported')\n")
+    (pkg / "train").mkdir()
+    (pkg / "train" / "__init__.py").write_text("raise SystemExit('the user train/ package was imported')\n")
     # every csc subcommand, from the same folder
     csc = Path(sys.executable).with_name("csc")
     cmd = [str(csc)] if csc.exists() else [sys.executable, "-m", "csc_env.cli.main"]
-    for sub in ("simulate", "compare", "evaluate", "optimize", "report", "train"):
-        r = subprocess.run([*cmd, sub, "--help"], cwd=tmp_path, env=env, capture_output=True,
-                           text=True, timeout=120)
+    subs = ("simulate", "compare", "evaluate", "optimize", "report", "train")
+    jobs = {"modules": ([sys.executable, "check.py"], mod), "package": ([sys.executable, "check.py"], pkg),
+            "simulate": ([*cmd, "simulate", "--config", "small", "--set", "mission.duration_s=4",
+                          "--no-figures", "--quiet", "--out", str(mod / "sim")], mod)}
+    jobs.update({f"{sub} --help": ([*cmd, sub, "--help"], mod) for sub in subs})
+    runs = _run_side_by_side(jobs)
+    for key in ("modules", "package"):
+        assert runs[key].returncode == 0, (key, runs[key].stderr[-3000:])
+        mods = runs[key].stdout.split()
+        assert "csc_baselines.gradient" in mods and "csc_train.sb3.policy" in mods, key
+    for sub in subs:
+        r = runs[f"{sub} --help"]
         assert r.returncode == 0 and "usage: csc " + sub in r.stdout, (sub, r.stderr[-2000:])
-    r = subprocess.run([*cmd, "simulate", "--config", "small", "--set", "mission.duration_s=4",
-                        "--no-figures", "--quiet", "--out", str(tmp_path / "sim")], cwd=tmp_path,
-                       env=env, capture_output=True, text=True, timeout=300)
-    assert r.returncode == 0, r.stderr[-2000:]
-    assert (tmp_path / "sim" / "metrics.json").is_file()
+    assert runs["simulate"].returncode == 0, runs["simulate"].stderr[-2000:]
+    assert (mod / "sim" / "metrics.json").is_file()

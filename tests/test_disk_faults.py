@@ -87,7 +87,7 @@ def _fill(fs: Path, leave_kib: int) -> Path:
 @pytest.mark.parametrize("cmd", ["simulate", "compare"])
 def test_a_full_disk_is_one_line_a_failed_status_and_a_rerun_works(small_fs, tmp_path, cmd):
     out = small_fs / "out"
-    argv = (["simulate", "--config", SMALL, "--gif", "--quiet", "--out", str(out)] if cmd == "simulate" else
+    argv = (["simulate", "--config", SMALL, "--gif", "--quiet", "--out", str(out), *FAST] if cmd == "simulate" else
             ["compare", "--config", SMALL, "--worlds", "2", "--quiet", "--out", str(out), *FAST])
     filler = _fill(small_fs, 60)  # the first figure does not fit
     r = _csc(*argv, cwd=tmp_path)

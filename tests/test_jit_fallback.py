@@ -26,14 +26,22 @@ print(json.dumps({"nrt_free": _jit.NRT_FREE, "nrt_option": "_nrt" in opts, "rows
 """
 
 
-def _run(tmp_path, force_fallback: bool) -> dict:
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / ("plain" if force_fallback else "nrt")))
+def _start(tmp_path, force_fallback: bool) -> subprocess.Popen:
+    """The missions in a fresh interpreter: with the option (numba's usual cache, compiled by the
+    tests before) or forced off (a cache folder of its own, so every kernel compiles again)."""
+    env = dict(os.environ)
     env.pop("CSC_ENV_NUMBA_NRT", None)
     if force_fallback:
         env["CSC_ENV_NUMBA_NRT"] = "1"
-    r = subprocess.run([sys.executable, "-c", MISSIONS], env=env, capture_output=True, text=True,
-                       timeout=600, check=True)
-    return json.loads(r.stdout.strip().splitlines()[-1])
+        env["NUMBA_CACHE_DIR"] = str(tmp_path / "plain")
+    return subprocess.Popen([sys.executable, "-c", MISSIONS], env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+
+
+def _result(proc: subprocess.Popen) -> dict:
+    out, err = proc.communicate(timeout=600)
+    assert proc.returncode == 0, err[-3000:]
+    return json.loads(out.strip().splitlines()[-1])
 
 
 def test_numba_nrt_option_is_detected():
@@ -42,8 +50,14 @@ def test_numba_nrt_option_is_detected():
 
 
 def test_kernels_compile_and_give_identical_results_without_the_private_option(tmp_path):
-    normal = _run(tmp_path, force_fallback=False)
-    plain = _run(tmp_path, force_fallback=True)
+    procs = [_start(tmp_path, force_fallback=f) for f in (False, True)]  # side by side
+    try:
+        normal, plain = (_result(p) for p in procs)
+    finally:  # a failure or a timeout leaves none of the two running
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+                p.communicate()
     assert normal["nrt_free"] is True and normal["nrt_option"] is True
     assert plain["nrt_free"] is False and plain["nrt_option"] is False  # really compiled without it
     assert plain["rows"] == normal["rows"]  # bit-identical (JSON keeps every float digit)

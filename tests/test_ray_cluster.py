@@ -14,6 +14,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 import os
 import shutil
@@ -239,18 +240,33 @@ def test_cluster_head_is_on_loopback(cluster):
     assert not outside, f"cluster ports outside loopback: {outside}"
 
 
-def test_csc_optimize_on_the_cluster_gives_the_process_pool_front(cluster, tmp_path):
+@pytest.mark.parametrize("replication", ["fixed", "adaptive"])
+def test_csc_optimize_on_the_cluster_gives_the_process_pool_front(cluster, tmp_path, replication):
+    """The tiny budget with one world per design, and with adaptive replication (the rule of
+    configs/robust_nsga2.yaml, tests/test_robust_optimize.py): the same run as the pool's."""
+    opt = list(OPT)
+    if replication == "adaptive":
+        from test_robust_optimize import ADAPTIVE
+
+        opt = ["--generations", "2", "--no-progress"]
+        for k, v in ADAPTIVE.items():
+            opt += ["--set", f"{k}={v}"]
     a = _csc(cluster, "optimize", "--config", str(TINY), "--executor", "ray", "--address",
-             cluster["address"], "--out", str(tmp_path / "ray"), *OPT)
+             cluster["address"], "--out", str(tmp_path / "ray"), *opt)
     assert a.returncode == 0, a.stderr
     b = _csc(cluster, "optimize", "--config", str(TINY), "--executor", "process", "--workers", "2",
-             "--out", str(tmp_path / "pool"), *OPT)
+             "--out", str(tmp_path / "pool"), *opt)
     assert b.returncode == 0, b.stderr
     ra = json.loads((tmp_path / "ray" / "pareto.json").read_text())
     rb = json.loads((tmp_path / "pool" / "pareto.json").read_text())
     assert ra["points"] == rb["points"] and ra["points"]
     assert (tmp_path / "ray" / "evaluations.csv").read_text() == (tmp_path / "pool" / "evaluations.csv").read_text()
-    assert json.loads((tmp_path / "ray" / "summary.json").read_text())["executor"] == "ray"
+    sa, sb = (json.loads((tmp_path / d / "summary.json").read_text()) for d in ("ray", "pool"))
+    assert sa["executor"] == "ray" and sb["executor"] == "process"
+    assert sa["missions"] == sb["missions"] and sa["hypervolume"] == sb["hypervolume"]
+    if replication == "adaptive":  # the designs really got different numbers of worlds
+        worlds = {int(r["worlds"]) for r in csv.DictReader((tmp_path / "ray" / "evaluations.csv").open())}
+        assert len(worlds) > 1, worlds
 
 
 @pytest.mark.parametrize("how", ["missing", "wrong"])

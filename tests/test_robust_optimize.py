@@ -9,11 +9,7 @@ from __future__ import annotations
 
 import csv
 import json
-import os
-import shutil
-import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -530,47 +526,3 @@ def test_fixed_mode_robust_objective_changes_what_nsga2_sees(cfg, tmp_path):
     assert out["G"][0, 0] == sorted(r["g1_per_seed"])[2]       # share 0.75 of 4: the 3rd smallest
     assert out["G"][0, 1] == sorted(r["g2_per_seed"])[2]
     assert prob.missions == 4 and prob.records[0]["f2_mean"] == pytest.approx(np.mean(r["f2_per_seed"]))
-
-
-def test_ray_cluster_by_address_gives_the_process_pool_run(serial_run, cfg, tmp_path):
-    """A local Ray head started here (loopback only, no dashboard), joined with --address: the
-    same adaptive run as the process pool (which equals the serial one). The head is stopped by
-    its own process."""
-    pytest.importorskip("ray")
-    from csc_env.optimize.run import optimize
-
-    optimize(cfg, tmp_path / "pool", executor="process", workers=2, **QUIET)
-    env = dict(os.environ, RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER="0")
-    # a short temp folder of its own: Ray's socket paths must stay under 108 characters
-    ray_tmp = tempfile.mkdtemp(prefix="csc-ray-", dir="/tmp")
-    head_err = (tmp_path / "head.err").open("w+")  # what the head said, for a failure's message
-    head = subprocess.Popen(
-        [sys.executable, "-c",
-         "import sys, ray; ray.init(num_cpus=2, include_dashboard=False, _node_ip_address='127.0.0.1',"
-         f" _temp_dir={ray_tmp!r}, log_to_driver=False);"
-         "print(ray.get_runtime_context().gcs_address, flush=True); sys.stdin.read(); ray.shutdown()"],
-        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=head_err, env=env, text=True)
-    try:
-        address = head.stdout.readline().strip()
-        head_err.seek(0)
-        assert address.startswith("127.0.0.1:"), (address, head_err.read()[-3000:])
-        code = ("import sys; from csc_env.cli.main import main; sys.exit(main(sys.argv[1:]))")
-        args = ["optimize", "--config", str(TINY), "--out", str(tmp_path / "ray_run"), "--no-progress",
-                "--executor", "ray", "--address", address]
-        for k, v in ADAPTIVE.items():
-            args += ["--set", f"{k}={v}"]
-        rc = subprocess.run([sys.executable, "-c", code, *args], env=env, cwd=ROOT, timeout=600,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-        assert rc.returncode == 0, rc.stderr[-2000:]
-    finally:
-        head.stdin.close()
-        try:
-            head.wait(timeout=60)
-        except subprocess.TimeoutExpired:
-            head.kill()
-            head.wait()
-        head_err.close()
-        shutil.rmtree(ray_tmp, ignore_errors=True)
-    _same_run(tmp_path / "pool", tmp_path / "ray_run")
-    _same_run(serial_run[0], tmp_path / "ray_run")
-    assert json.loads((tmp_path / "ray_run" / "summary.json").read_text())["executor"] == "ray"
