@@ -255,6 +255,25 @@ def test_expert_iteration_starts_from_init_and_the_student_flies_every_round(tmp
                               record_paths=False).metrics[0].f2 < 1.0
 
 
+def test_shipped_stronger_teacher_recipe_is_the_small_world_with_the_teachers_search():
+    """configs/bc_exit_small_targets.yaml (the shipped learned_small's recipe): from
+    exit_small_r16, its teacher's world is configs/small.yaml with only the planner's belief,
+    passes, search interval and reseed changed."""
+    from csc_train.bc.config import load_bc_config
+
+    bc = load_bc_config("configs/bc_exit_small_targets.yaml")
+    assert bc.teacher == "planner-seeded:student" and bc.init_path().name == "exit_small_r16.zip"
+    assert bc.keep_fraction == [1.0] and bc.dagger_rounds == 7 and bc.dagger_episodes == 128
+    teacher = load_config(bc.path(bc.data_configs[0]))
+    small = load_config("configs/small.yaml")
+    changed = {"planner_belief": "targets", "planner_sweeps": 3, "planner_sweep_every": 1,
+               "planner_reseed": 2}
+    assert {k: getattr(teacher.controller, k) for k in changed} == changed
+    assert teacher.controller.model_copy(update={k: getattr(small.controller, k) for k in changed}) \
+        == small.controller
+    assert teacher.model_copy(update={"controller": small.controller}) == small
+
+
 def test_expert_iteration_config_errors(tmp_path):
     from csc_train.bc.config import load_bc_config
 
