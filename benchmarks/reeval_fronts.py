@@ -31,6 +31,7 @@ from csc_env.optimize.problem import VARIABLE_NAMES, SegregationProblem
 from csc_env.optimize.run import hypervolume, hypervolume_reference
 from csc_env.runs.files import atomic_write
 
+
 def reevaluate(run_dir: "str | Path", world_seeds, *, executor: str = "serial", workers: int = 1) -> dict:
     """Fly the front of the finished run in ``run_dir`` on ``world_seeds``.
 

@@ -144,11 +144,11 @@ def test_rollout_when_every_candidate_raises_the_uncertainty_equals_twin():
     cands = candidate_plans(5, 3, cfg.uav.turn_rate_max_rad_s)  # 3 steps: at most 3 looks a cell
     none = (np.full((sim.grid.ny, sim.grid.nx), 50.0), 0.0)  # 1 / (1 + e^50): no target
     prob = np.full((sim.grid.ny, sim.grid.nx), 1.0 / (1.0 + math.exp(50.0)))
+    g = sim.grid
     for seed in range(200):
         p0 = np.random.default_rng(seed).uniform(0.85, 0.97, sim.log_odds.shape)
         sim.log_odds[:] = np.log((1.0 - p0) / p0)
         idx, pos, heading, qmap, rect, world, sensor = team_args(sim, 0, 0)
-        g = sim.grid
         pos[:] = [0.5 * (rect[0] + rect[1]) * g.dx, 0.5 * (rect[2] + rect[3]) * g.dy]
         states = [(*pos[m], heading[m]) for m in range(len(idx))]
         x, y, psi = states[0]
