@@ -29,12 +29,14 @@ from csc_env.config import (
     read_yaml_file,
     set_dotted,
 )
+from csc_env.config import EnvConfig
 from csc_env.config.presets import resolve_config
+from csc_env.envs.settings import OPTIONAL_OBSERVATION_PARTS
 from csc_env.core.simulation import STREAM_SEED_FLOOR
 from csc_train.shipped import resolve_checkpoint
 
 __all__ = ["PPOHyper", "EvalSettings", "RunConfigFile", "FinetuneSettings", "CurriculumStage", "TrainConfig",
-           "config_tree", "validated_config", "load_train_config", "Args"]
+           "config_tree", "validated_config", "load_train_config", "Args", "check_add_inputs"]
 
 
 class PPOHyper(FrozenModel):
@@ -69,6 +71,23 @@ class PPOHyper(FrozenModel):
             raise ValueError(f"shared_trunk ({self.shared_trunk}) exceeds the {len(self.net_arch)} "
                              "layers of net_arch")
         return self
+
+
+def check_add_inputs(add_inputs: Mapping[str, Any]) -> EnvConfig:
+    """The env section that ``add_inputs`` (a run config's optional observation parts to give
+    its init checkpoint, ``train/sb3/widen.py``) sets, its values validated as the env's own.
+
+    Raises:
+        ValueError: an unknown part, or a value the env section rejects (naming the field).
+    """
+    for key in add_inputs:
+        if key not in OPTIONAL_OBSERVATION_PARTS:
+            raise ValueError(f"add_inputs: unknown observation part {key!r} (one of "
+                             f"{', '.join(OPTIONAL_OBSERVATION_PARTS)})")
+    try:
+        return EnvConfig.model_validate(dict(add_inputs))
+    except ValidationError as exc:
+        raise ValueError(format_validation_error(exc, EnvConfig, "add_inputs")) from None
 
 
 class HeldOutWorlds(FrozenModel):

@@ -126,11 +126,12 @@ def observation_size(cfg) -> int:
 def env_observation_size(env) -> int:
     """Floats in one agent's flat observation for an env section (or a mapping of its
     observation fields): ``4 K^2 + G^2 + 6``, plus 1 with ``obs_last_turn`` and ``6 n`` with
-    ``obs_teammates = n``."""
+    ``obs_teammates = n``, and ``K^2`` with ``obs_evidence`` (a mapping without it: off)."""
     get = env.__getitem__ if isinstance(env, Mapping) else (lambda key: getattr(env, key))
     k, g = int(get("obs_window")), int(get("obs_coarse"))
+    evidence = env.get("obs_evidence", False) if isinstance(env, Mapping) else env.obs_evidence
     return (OBS_WINDOW_CHANNELS * k * k + g * g + OBS_STATE + int(bool(get("obs_last_turn")))
-            + OBS_TEAMMATE * int(get("obs_teammates")))
+            + OBS_TEAMMATE * int(get("obs_teammates")) + k * k * int(bool(evidence)))
 
 
 @dataclass(frozen=True)

@@ -313,6 +313,11 @@ class EnvConfig(FrozenModel):
     obs_teammates: Int = Field(0, ge=0, le=64, description=(
         "append the n nearest teammates, 6 floats each: present, forward and rightward offset "
         "(in half-window widths), cos and sin of the heading difference, last turn rate"))
+    obs_evidence: Bool = Field(False, description=(
+        "append a K x K heading-up window of the team's evidence: the looks' summed "
+        "log-likelihood ratio at each cell, (Q - Q0) / s (s: a look's scale on the team map, "
+        "1/N_team under consensus), in misses' worth, squashed as tanh(x / 4); 0 outside the "
+        "own sub-area"))
     action_mode: Literal["continuous", "discrete"] = Field("continuous")
     n_discrete_actions: Int = Field(5, ge=3, le=101, description="odd number of turn rates")
     reward: RewardConfig = Field(default_factory=RewardConfig)

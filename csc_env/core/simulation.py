@@ -181,6 +181,12 @@ class Simulation:
         self.k = 0
         self._kernels_ready = False  # first step / voronoi_moments: say if they must compile
 
+    @property
+    def look_scale(self) -> np.ndarray:
+        """``(T,)`` the factor on one look's log-likelihood ratio as its team's map takes it:
+        ``1 / N_team`` under consensus (every member in range), 1 otherwise."""
+        return self._scale
+
     def _announce_compile(self) -> None:
         if not self._kernels_ready:
             announce_compile(self.kernels())  # one line on stderr if numba must compile

@@ -68,8 +68,12 @@ Observation space (agent ``i``'s own fused map only; see :mod:`csc_env.envs.obse
     * ``teammates`` ``(n, 6)`` (only with ``env.obs_teammates: n > 0``): the ``n`` nearest
       teammates' ``present, forward, right, cos dpsi, sin dpsi, turn`` (offsets in half-window
       widths, bounded by the region's diagonal; zeros for an empty slot).
+    * ``evidence`` ``(1, K, K)`` (only with ``env.obs_evidence: true``): the window's cells of
+      the team's summed look log-likelihood ratios in misses' worth, ``tanh``-squashed into
+      ``[-1, 1]`` (:mod:`csc_env.envs.observation`).
     Default (``env.obs_mode: flat``) a flat ``Box`` of ``4 K^2 + G^2 + 6`` float32 values (1834
-    by default; ``+ 1`` with ``last_turn``, ``+ 6 n`` with ``teammates``) in that order;
+    by default; ``+ 1`` with ``last_turn``, ``+ 6 n`` with ``teammates``, ``+ K^2`` with
+    ``evidence``) in that order;
     ``env.obs_mode: dict`` gives a ``Dict`` of the parts for CNN policies. The size depends on
     ``K``, ``G`` and those two options only, never on the grid, so a policy trained on a small
     region runs on the paper's.
@@ -263,6 +267,8 @@ class CSCParallelEnv(ParallelEnv):
         if b.n_teammates:
             parts["teammates"] = (np.tile(mate_low, (b.n_teammates, 1)),
                                   np.tile(mate_high, (b.n_teammates, 1)))
+        if b.evidence:
+            parts["evidence"] = (-np.ones((1, b.K, b.K)), np.ones((1, b.K, b.K)))
         if self._dict_obs:
             obs_space = spaces.Dict({k: spaces.Box(lo.astype(np.float32), hi.astype(np.float32),
                                                    dtype=np.float32)

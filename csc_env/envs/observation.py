@@ -16,11 +16,17 @@ Agent ``i``'s observation is built from agent ``i``'s own fused map only:
   to the lower index), each ``present, forward, right, cos dpsi, sin dpsi, turn``: 1, its offset
   ahead and to the right of the UAV in half-window widths ``(K - 1) / 2`` cells, the cosine and
   sine of its heading less the UAV's, its last turn rate over ``psi_dot_max``; a slot without a
-  teammate (a team smaller than ``n + 1``) is all zeros.
+  teammate (a team smaller than ``n + 1``) is all zeros;
+* ``evidence`` ``(1, K, K)`` (with ``env.obs_evidence``): the window's cells (as ``window``) of
+  ``tanh(e / EVIDENCE_LOOKS)``, ``e = (Q - Q0) / (s l_miss)`` the team's summed look
+  log-likelihood ratios at the cell in misses' worth (``s``: a look's scale on the team's map,
+  ``1 / N_team`` under consensus, exact with shared maps; ``l_miss``: a miss's increment, eq. 4),
+  inside the own sub-area; 0 outside it. Under consensus a team of 16 moves ``P`` by a
+  sixteenth of a look, which ``window`` barely shows; this part shows the looks at full size.
 
 The flat observation is ``concat(window.ravel(), coarse.ravel(), state, last_turn,
-teammates.ravel())``; its size depends on ``K``, ``G`` and the two options only, never on the
-grid, so a policy trained on a small region runs on a large one.
+teammates.ravel(), evidence.ravel())``; its size depends on ``K``, ``G`` and the options only,
+never on the grid, so a policy trained on a small region runs on a large one.
 """
 
 from __future__ import annotations
@@ -36,12 +42,56 @@ from csc_env.core.simulation import Simulation
 from csc_env.envs.settings import ObservationSettings
 
 __all__ = ["ObservationBuilder", "observation_builder_for", "N_WINDOW_CHANNELS",
-           "N_STATE", "N_TEAMMATE"]
+           "N_STATE", "N_TEAMMATE", "EVIDENCE_LOOKS"]
 
 N_WINDOW_CHANNELS = 4
 _ONE32 = np.float32(1.0)
 N_STATE = 6
 N_TEAMMATE = OBS_TEAMMATE  # floats per teammate slot
+EVIDENCE_LOOKS = 4.0  # the evidence part is tanh(misses' worth / this): 0.76 after 4 misses
+
+
+@njit(cache=True, inline="always")
+def _window_cell(x, y, c, s, r, col, half, dx, dy, nx, ny):
+    """The cell ``(ix, iy)`` under window sample ``(r, col)`` of a UAV at ``(x, y)`` heading
+    ``(c, s) = (cos psi, sin psi)``: ``half - r`` cells ahead and ``col - half`` to the right, at
+    the nearest cell; ``(-1, -1)`` outside the region."""
+    f = (half - r) * dx  # forward offset (m)
+    sd = (col - half) * dx  # rightward offset (m)
+    px = x + f * c + sd * s
+    py = y + f * s - sd * c
+    ix = int(px / dx)
+    iy = int(py / dy)
+    if px < 0.0 or py < 0.0 or ix >= nx or iy >= ny:
+        return -1, -1
+    return ix, iy
+
+
+@njit(cache=True)
+def _evidence_kernel(pos, heading, log_odds, log_odds0, map_of_agent, team_of_agent, rects,
+                     dx, dy, nx, ny, K, gain, out):
+    """Fill ``out (B, N, K*K)`` (float32) with each UAV's heading-up window of
+    ``tanh(gain[t] (Q - Q0))`` of its own map inside its team ``t``'s sub-area, 0 elsewhere."""
+    half = (K - 1) // 2
+    for b in range(pos.shape[0]):
+        q0 = log_odds0[b]
+        for i in range(pos.shape[1]):
+            o = out[b, i]
+            x = pos[b, i, 0]
+            y = pos[b, i, 1]
+            c = math.cos(heading[b, i])
+            s = math.sin(heading[b, i])
+            qa = log_odds[b, map_of_agent[i]]
+            t = team_of_agent[i]
+            g = gain[t]
+            rx0, rx1, ry0, ry1 = rects[t, 0], rects[t, 1], rects[t, 2], rects[t, 3]
+            for r in range(K):
+                for col in range(K):
+                    ix, iy = _window_cell(x, y, c, s, r, col, half, dx, dy, nx, ny)
+                    if ix >= 0 and rx0 <= ix < rx1 and ry0 <= iy < ry1:
+                        o[r * K + col] = math.tanh(g * (qa[iy, ix] - q0[iy, ix]))
+                    else:
+                        o[r * K + col] = 0.0
 
 
 @njit(cache=True)
@@ -77,15 +127,10 @@ def _obs_kernel(pos, heading, log_odds, phi, log_odds0, phi0, map_of_agent, team
             q0 = log_odds0[b]
             p0 = phi0[b]
             for r in range(K):
-                f = (half - r) * dx  # forward offset (m)
                 for col in range(K):
-                    sd = (col - half) * dx  # rightward offset (m)
-                    px = x + f * c + sd * s
-                    py = y + f * s - sd * c
                     n = r * K + col
-                    ix = int(px / dx)
-                    iy = int(py / dy)
-                    if px < 0.0 or py < 0.0 or ix >= nx or iy >= ny:
+                    ix, iy = _window_cell(x, y, c, s, r, col, half, dx, dy, nx, ny)
+                    if ix < 0:
                         o[n] = 0.0  # outside the region: phi, P and the mask are 0
                         o[kk + n] = 0.0
                         o[2 * kk + n] = 0.0
@@ -196,6 +241,10 @@ class ObservationBuilder:
         self.coarse_size = self.G * self.G
         self.last_turn = bool(env_cfg.obs_last_turn)
         self.n_teammates = int(env_cfg.obs_teammates)
+        self.evidence = bool(env_cfg.obs_evidence)
+        # evidence = tanh(gain[t] (Q - Q0)): a miss's increment, scaled as the team's map takes it
+        self._evidence_gain = 1.0 / (np.asarray(sim.look_scale, np.float64) * sim.inc_miss
+                                     * EVIDENCE_LOOKS)
         self.base_size = self.window_size + self.coarse_size + N_STATE
         self.size = env_observation_size(env_cfg)
         lay = sim.layout
@@ -289,7 +338,8 @@ class ObservationBuilder:
                        self._view)
 
     def _fill_extras(self, out: np.ndarray) -> None:
-        """Write ``last_turn`` and ``teammates`` (module docstring) into ``out (B, N, extra)``."""
+        """Write ``last_turn``, ``teammates`` and ``evidence`` (module docstring) into
+        ``out (B, N, extra)``."""
         sim = self.sim
         umax = float(sim.cfg.uav.turn_rate_max_rad_s)
         j = 0
@@ -297,8 +347,19 @@ class ObservationBuilder:
             out[..., 0] = sim.turn_rate / umax
             j = 1
         n = self.n_teammates
-        if not n:
-            return
+        if n:
+            self._fill_teammates(out[..., j:j + n * N_TEAMMATE])
+        if self.evidence:
+            g = sim.grid
+            _evidence_kernel(sim.pos, sim.heading, sim.log_odds, sim.log_odds0, sim.map_of_agent,
+                             sim.layout.team_of_agent, sim.layout.rects, g.dx, g.dy, g.nx, g.ny,
+                             self.K, self._evidence_gain, out[..., j + n * N_TEAMMATE:])
+
+    def _fill_teammates(self, out: np.ndarray) -> None:
+        """Write ``teammates`` (module docstring) into ``out (B, N, n * 6)``."""
+        sim = self.sim
+        umax = float(sim.cfg.uav.turn_rate_max_rad_s)
+        n = self.n_teammates
         valid, idx = self._mate_valid, self._mate_idx
         pos, psi = sim.pos, sim.heading
         d = pos[:, idx, :] - pos[:, :, None, :]  # (B, N, M, 2): teammate minus the UAV
@@ -316,7 +377,7 @@ class ObservationBuilder:
                           (ex * s - ey * c) / self.offset_unit, np.cos(dpsi), np.sin(dpsi),
                           sim.turn_rate[bi, slot_mate] / umax], axis=-1)
         feats *= present[..., None]
-        out[..., j:] = feats.reshape(B, N, n * N_TEAMMATE)
+        out[...] = feats.reshape(B, N, n * N_TEAMMATE)
 
     def split(self, flat: np.ndarray) -> dict:
         """Views of a flat observation ``(..., size)`` as the ``Dict`` parts."""
@@ -332,7 +393,11 @@ class ObservationBuilder:
             parts["last_turn"] = flat[..., j:j + 1]
             j += 1
         if self.n_teammates:
-            parts["teammates"] = flat[..., j:].reshape(*lead, self.n_teammates, N_TEAMMATE)
+            m = self.n_teammates * N_TEAMMATE
+            parts["teammates"] = flat[..., j:j + m].reshape(*lead, self.n_teammates, N_TEAMMATE)
+            j += m
+        if self.evidence:
+            parts["evidence"] = flat[..., j:].reshape(*lead, 1, self.K, self.K)
         return parts
 
 

@@ -15,7 +15,7 @@ __all__ = ["ObservationSettings", "OBSERVATION_DEFAULTS", "OPTIONAL_OBSERVATION_
 #: values a record that lacks one means: the window sizes have no such default (a record
 #: without them flies the flying config's), the optional parts are off.
 OBSERVATION_DEFAULTS = {"obs_window": None, "obs_coarse": None, "obs_last_turn": False,
-                        "obs_teammates": 0}
+                        "obs_teammates": 0, "obs_evidence": False}
 #: the optional parts: appended after the others, so a trained network can be given them
 OPTIONAL_OBSERVATION_PARTS = tuple(k for k, v in OBSERVATION_DEFAULTS.items() if v is not None)
 

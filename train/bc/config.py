@@ -10,7 +10,8 @@ from pydantic import Field, model_validator
 
 from csc_env.config import ConfigError, load_config
 from csc_env.policy import make_policy
-from csc_train.config import HeldOutWorlds, RunConfigFile, load_train_config, validated_config
+from csc_train.config import (HeldOutWorlds, RunConfigFile, check_add_inputs, load_train_config,
+                               validated_config)
 
 __all__ = ["BCConfig", "BCEval", "load_bc_config", "check_chunk_teacher", "STUDENT_SEEDED"]
 
@@ -52,6 +53,10 @@ class BCConfig(RunConfigFile):
         "the init's hidden layers widened to these widths before the first round (trunk, then "
         "actor and critic: [256, 256] for [128, 128]), the new units read with weight 0 so it "
         "flies as before until fitted; needs init"))
+    add_inputs: Dict[str, Any] = Field(default_factory=dict, description=(
+        "observation parts the init checkpoint lacks (obs_last_turn: true, obs_teammates: n, "
+        "obs_evidence: true), appended to its input with zero weights before the first round "
+        "(train/sb3/widen.py), so it flies as before until fitted; needs init"))
     episodes: int = Field(64, ge=1)
     dagger_rounds: int = Field(2, ge=0, le=1000)
     dagger_episodes: Optional[int] = Field(None, ge=1)
@@ -70,6 +75,11 @@ class BCConfig(RunConfigFile):
     def init_path(self) -> Optional[Path]:
         """The starting checkpoint's file (``init`` as a path, else a shipped one by name)."""
         return None if self.init is None else self.checkpoint_path(self.init)
+
+    @model_validator(mode="after")
+    def _inputs(self) -> "BCConfig":
+        check_add_inputs(self.add_inputs)
+        return self
 
     @model_validator(mode="after")
     def _keep(self) -> "BCConfig":
@@ -112,8 +122,8 @@ def load_bc_config(source: "str | Path | Mapping[str, Any]",
     if bc.init is not None:
         bc.check_checkpoint(bc.init, "bc config: init")
     else:
-        for key in ("widen_actions", "widen_layers"):
-            if getattr(bc, key) is not None:
+        for key in ("widen_actions", "widen_layers", "add_inputs"):
+            if getattr(bc, key):
                 raise ConfigError(f"bc config: {key} widens the checkpoint the student starts "
                                   "from, which needs init")
     if bc.teacher == STUDENT_SEEDED:

@@ -44,7 +44,7 @@ from __future__ import annotations
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Callable, Optional, Sequence
+from typing import Callable, Mapping, Optional, Sequence
 
 import numpy as np
 import torch
@@ -65,7 +65,7 @@ from csc_env.runs.procs import sigterm_raises
 from csc_train.bc.config import STUDENT_SEEDED, BCConfig, check_chunk_teacher
 from csc_train.config import TrainConfig, load_train_config
 from csc_train.sb3.policy import SB3Policy, check_checkpoint_file, observation_record
-from csc_train.sb3.widen import widen_actions, widen_hidden
+from csc_train.sb3.widen import widen_actions, widen_hidden, widen_observation, widened_space
 
 __all__ = ["BCArgs", "train_bc", "collect", "fit_actor", "new_model", "bc_args", "train_bc_run",
            "action_targets", "IGNORED"]
@@ -91,6 +91,9 @@ class BCArgs:
     widen_actions: Optional[int] = None
     """the init's discrete head widened to this many turn rates before the first round
     (``csc_train.sb3.widen.widen_actions``: its own rates among them, flying as before)"""
+    add_inputs: Mapping[str, object] = field(default_factory=dict)
+    """observation parts the init lacks, appended with zero weights before the first round
+    (``csc_train.sb3.widen.widen_observation``: flying as before)"""
     widen_layers: Optional[Sequence[int]] = None
     """the init's hidden layers widened to these widths before the first round
     (``csc_train.sb3.widen.widen_hidden``: new units read with weight 0, flying as before)"""
@@ -378,12 +381,15 @@ def train_bc(args: BCArgs):
     torch.manual_seed(int(args.seed))
     if args.teacher == STUDENT_SEEDED and args.init is None:
         raise ConfigError(f"bc.teacher: {STUDENT_SEEDED} needs bc.init (the student's start)")
-    for key in ("widen_actions", "widen_layers"):
-        if getattr(args, key) is not None and args.init is None:
+    for key in ("widen_actions", "widen_layers", "add_inputs"):
+        if getattr(args, key) and args.init is None:
             raise ConfigError(f"bc.{key} widens the checkpoint the student starts from, which "
                               "needs bc.init")
     if args.init is not None:
         model = start_model(args.init, int(args.chunk))
+        if args.add_inputs:
+            widen_observation(model, dict(args.add_inputs),
+                              widened_space(data_cfgs[0], model, dict(args.add_inputs)))
         if args.widen_actions is not None:
             widen_actions(model, int(args.widen_actions))
         if args.widen_layers is not None:
@@ -469,6 +475,7 @@ def bc_args(bc: BCConfig, out: "str | Path", progress: bool = False) -> BCArgs:
         config=bc.path(bc.train_config), env_overrides=dict(bc.env_overrides),
         data_configs=tuple(bc.path(c) for c in bc.data_configs), teacher=bc.teacher,
         init=None if bc.init is None else str(bc.init_path()), widen_actions=bc.widen_actions,
+        add_inputs=dict(bc.add_inputs),
         widen_layers=None if bc.widen_layers is None else tuple(bc.widen_layers),
         episodes=bc.episodes, dagger_rounds=bc.dagger_rounds, dagger_episodes=bc.dagger_episodes,
         copies=bc.copies, keep_fraction=tuple(bc.keep_fraction), epochs=bc.epochs,

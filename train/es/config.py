@@ -6,12 +6,10 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Dict, Literal, Mapping, Optional
 
-from pydantic import Field, ValidationError, model_validator
+from pydantic import Field, model_validator
 
-from csc_env.config import (ConfigError, CSCConfig, EnvConfig, Float, Int,
-                            format_validation_error, load_config)
-from csc_env.envs.settings import OPTIONAL_OBSERVATION_PARTS
-from csc_train.config import HeldOutWorlds, RunConfigFile, validated_config
+from csc_env.config import ConfigError, CSCConfig, Float, Int, load_config
+from csc_train.config import HeldOutWorlds, RunConfigFile, check_add_inputs, validated_config
 
 __all__ = ["ESConfig", "ESEval", "load_es_config", "MAX_COPIES"]
 
@@ -56,20 +54,15 @@ class ESConfig(RunConfigFile):
     torch_threads: Int = Field(1, ge=1, le=64)
     eval: ESEval = Field(default_factory=ESEval)
     add_inputs: Dict[str, Any] = Field(default_factory=dict, description=(
-        "observation parts the init checkpoint lacks (obs_last_turn: true, obs_teammates: n), "
+        "observation parts the init checkpoint lacks (obs_last_turn: true, obs_teammates: n, "
+        "obs_evidence: true), "
         "appended to its input with zero weights before the search (train/sb3/widen.py)"))
 
     @model_validator(mode="after")
     def _inputs(self) -> "ESConfig":
-        for key in self.add_inputs:
-            if key not in OPTIONAL_OBSERVATION_PARTS:
-                raise ValueError(f"add_inputs: unknown observation part {key!r} (one of "
-                                 f"{', '.join(OPTIONAL_OBSERVATION_PARTS)})")
-        try:  # the values as the env section's own fields take them
-            env = EnvConfig.model_validate(dict(self.add_inputs))
-        except ValidationError as exc:
-            raise ValueError(format_validation_error(exc, EnvConfig, "add_inputs")) from None
-        if self.layers == "added" and not (env.obs_last_turn or env.obs_teammates):
+        env = check_add_inputs(self.add_inputs)
+        if self.layers == "added" and not (env.obs_last_turn or env.obs_teammates
+                                           or env.obs_evidence):
             raise ValueError("layers: added searches the weights of the inputs add_inputs "
                              "appends, and add_inputs adds none")
         return self

@@ -1,7 +1,8 @@
 """Give a trained network observation parts it was not trained on, without changing what it does.
 
 The optional parts of the flat observation (``env.obs_last_turn``, ``env.obs_teammates``,
-:mod:`csc_env.envs.observation`) are appended after the parts every policy sees. A checkpoint
+``env.obs_evidence``, :mod:`csc_env.envs.observation`) are appended after the parts every policy
+sees, in that order. A checkpoint
 trained without them can therefore be widened: every ``Linear`` layer that reads the observation
 gets new input columns, all zero, so on the wider observation the network computes exactly what
 it computed on the narrower one, and a search or a fine-tune that starts from it can learn to use
@@ -37,8 +38,9 @@ def widen_observation(model, add: Mapping[str, object], observation_space) -> bo
 
     Args:
         model: the loaded checkpoint (its ``csc_observation`` names what it was trained on).
-        add: optional observation fields to set (``obs_last_turn: true``, ``obs_teammates: n``);
-            a field may only add inputs (turn a part on, or raise the number of teammates).
+        add: optional observation fields to set (``obs_last_turn: true``, ``obs_teammates: n``,
+            ``obs_evidence: true``); a field may only add inputs (turn a part on, or raise the
+            number of teammates), after every part the checkpoint has on.
         observation_space: the env's observation space for the widened fields (its bounds go
             into the model, so a later ``PPO.load`` builds the same network).
 
@@ -46,7 +48,8 @@ def widen_observation(model, add: Mapping[str, object], observation_space) -> bo
         Whether the network changed (``False`` when ``add`` asks for what it already has).
 
     Raises:
-        ConfigError: an unknown field, a field that would remove inputs, a checkpoint without an
+        ConfigError: an unknown field, a field that would remove inputs or add them before a
+            part the checkpoint has on, a checkpoint without an
             observation record or with a ``Dict`` observation, or a space of another size.
     """
     record = getattr(model, "csc_observation", None)
@@ -63,6 +66,13 @@ def widen_observation(model, add: Mapping[str, object], observation_space) -> bo
         if new[key] < old[key]:
             raise ConfigError(f"add_inputs: {key}={new[key]} would remove inputs the checkpoint "
                               f"was trained with ({key}={old[key]})")
+    # the new inputs go after the old ones: no part may grow before one the checkpoint has on
+    on = [i for i, key in enumerate(OPTIONAL_OBSERVATION_PARTS) if old[key]]
+    for i, key in enumerate(OPTIONAL_OBSERVATION_PARTS):
+        if new[key] > old[key] and on and i < on[-1]:
+            raise ConfigError(f"add_inputs: {key} comes before {OPTIONAL_OBSERVATION_PARTS[on[-1]]} "
+                              "in the observation, which the checkpoint already reads; its inputs "
+                              "cannot be appended")
     if new == old:
         return False
     n_old, n_new = env_observation_size(old), env_observation_size(new)
