@@ -1,0 +1,179 @@
+"""Probe: is the paper-scale teacher of expert iteration predictable from what the student sees?
+
+The paper-scale expert iteration (``configs/bc_exit_paper.yaml``) ends with a label loss of 0.97
+nats over 5 turn rates (0.19 on the small config). This probe asks whether the observation is
+what limits it, with the team's evidence (``env.obs_evidence``, ``docs/env.md``) as the candidate
+input: the shipped ``learned_paper`` flies ``--missions`` training missions of
+``configs/paper_targets.yaml`` and ``--held-out`` more, the team planner seeded by it (the world's
+belief, the teacher of that config) labels a ``--keep`` fraction of the agent-steps, and the
+observations are recorded with the evidence part (the plain observation is its first 1834
+floats). Then four actors are fitted to the same training labels for ``--epochs`` epochs (Adam,
+``--lr``, batches of 512) and scored on the held-out labels (cross-entropy, nats, and agreement):
+
+* ``init``: ``learned_paper`` on the plain observation (the expert iteration's fit);
+* ``init+evidence``: ``learned_paper`` widened with the evidence at weight 0;
+* ``fresh`` and ``fresh+evidence``: the same networks with every weight drawn afresh.
+
+    python benchmarks/probe_evidence_fit.py --out /tmp/evfit     # about 12 min on one core
+
+Writes ``fits.csv`` (variant, epoch, train loss, held-out loss, held-out agreement),
+``summary.json`` and ``fits.png`` (the held-out loss by epoch) to ``--out``; ``--replot DIR``
+draws ``fits.png`` again from ``DIR/fits.csv``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import csv
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def held_out_score(policy, X, y) -> tuple[float, float]:
+    """Cross-entropy (nats) and agreement of the actor's logits with the labels ``y``."""
+    import torch
+
+    from csc_train.bc.imitation import _actor_out, action_targets
+
+    with torch.no_grad():
+        logits = _actor_out(policy, torch.as_tensor(X))
+        t = torch.as_tensor(action_targets(y, policy.action_space))
+        ce = float(torch.nn.functional.cross_entropy(logits, t))
+        agree = float((logits.argmax(-1) == t).float().mean())
+    return ce, agree
+
+
+def plot_fits(folder: Path) -> Path:
+    """``folder/fits.png``: held-out cross-entropy and agreement by epoch, one line a variant."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = list(csv.DictReader(open(folder / "fits.csv")))
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+    for name in dict.fromkeys(r["variant"] for r in rows):
+        mine = [r for r in rows if r["variant"] == name]
+        ep = [int(r["epoch"]) for r in mine]
+        style = "-" if "evidence" in name else "--"
+        axes[0].plot(ep, [float(r["held_out_ce"]) for r in mine], style, label=name)
+        axes[1].plot(ep, [float(r["held_out_agreement"]) for r in mine], style, label=name)
+    axes[0].set(xlabel="epoch", ylabel="held-out cross-entropy (nats, 5 rates)")
+    axes[1].set(xlabel="epoch", ylabel="held-out agreement with the teacher")
+    axes[0].legend()
+    fig.suptitle("paper scale: fitting the seeded planner's labels, with and without evidence")
+    fig.tight_layout()
+    path = folder / "fits.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--config", default="configs/paper_targets.yaml")
+    ap.add_argument("--init", default="learned_paper")
+    ap.add_argument("--missions", type=int, default=32)
+    ap.add_argument("--held-out", type=int, default=8)
+    ap.add_argument("--copies", type=int, default=8)
+    ap.add_argument("--keep", type=float, default=0.25)
+    ap.add_argument("--epochs", type=int, default=20)
+    ap.add_argument("--lr", type=float, default=3e-4)
+    ap.add_argument("--seed", type=int, default=7)
+    ap.add_argument("--out")
+    ap.add_argument("--replot", metavar="DIR", help="draw DIR/fits.png from DIR/fits.csv, and stop")
+    a = ap.parse_args(argv)
+    if a.replot:
+        print(plot_fits(Path(a.replot)))
+        return 0
+    if not a.out:
+        ap.error("--out is required (or --replot DIR)")
+
+    import torch
+    from stable_baselines3 import PPO
+
+    from csc_baselines.planner import PlannerPolicy
+    from csc_env.config import load_config
+    from csc_env.core.simulation import episode_seeds
+    from csc_train.bc.imitation import collect, fit_actor
+    from csc_train.sb3.policy import SB3Policy
+    from csc_train.sb3.widen import widen_observation, widened_space
+    from csc_train.shipped import resolve_checkpoint
+
+    torch.set_num_threads(1)
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    cfg = load_config(a.config)
+    path = str(resolve_checkpoint(a.init))
+    plain = PPO.load(path, device="cpu")
+    wide = PPO.load(path, device="cpu")
+    add = {"obs_evidence": True}
+    widen_observation(wide, add, widened_space(cfg, wide, add))
+    n_plain = int(plain.observation_space.shape[0])
+    rng = np.random.default_rng(a.seed)
+    t0 = time.perf_counter()
+    sets = {}
+    for name, n, first in (("train", a.missions, 0), ("held_out", a.held_out, 10_000)):
+        xs, ys = [], []
+        for start in range(0, n, a.copies):
+            seeds = [episode_seeds(a.seed, first + e) for e in range(start, min(n, start + a.copies))]
+            teacher = PlannerPolicy.from_config(cfg, seed_policy=SB3Policy(plain, name="seed"))
+            X, y, _ = collect(cfg, dict(wide.csc_observation), teacher, [w for w, _ in seeds],
+                              [z for _, z in seeds], student=SB3Policy(wide, name="student"),
+                              keep=a.keep, rng=rng,
+                              speed_max=plain.csc_normalisation["speed_max"])
+            xs.append(X)
+            ys.append(y)
+            print(f"{name}: {start + len(seeds)}/{n} missions, {time.perf_counter() - t0:.0f} s",
+                  flush=True)
+        sets[name] = (np.concatenate(xs), np.concatenate(ys))
+    label_s = time.perf_counter() - t0
+    (Xtr, ytr), (Xte, yte) = sets["train"], sets["held_out"]
+
+    def fresh(model):
+        m = copy.deepcopy(model)
+        gen_state = torch.random.get_rng_state()
+        torch.manual_seed(a.seed)
+        for mod in m.policy.modules():
+            if isinstance(mod, torch.nn.Linear):
+                mod.reset_parameters()
+        torch.random.set_rng_state(gen_state)
+        return m
+
+    variants = {"init": (plain, n_plain), "init+evidence": (wide, None),
+                "fresh": (fresh(plain), n_plain), "fresh+evidence": (fresh(wide), None)}
+    rows, summary = [], {"labels_s": round(label_s, 1), "train_rows": int(len(ytr)),
+                         "held_out_rows": int(len(yte)), "variants": {}}
+    for name, (model, cols) in variants.items():
+        Xa, Xb = (Xtr, Xte) if cols is None else (Xtr[:, :cols], Xte[:, :cols])
+        pol = model.policy
+        ce, agree = held_out_score(pol, Xb, yte)
+        rows.append([name, 0, "", ce, agree])
+        for e in range(1, a.epochs + 1):
+            loss = fit_actor(pol, Xa, ytr, 1, 512, a.lr, a.seed + e)[0]
+            pol.set_training_mode(False)
+            ce, agree = held_out_score(pol, Xb, yte)
+            rows.append([name, e, loss, ce, agree])
+            print(f"{name} epoch {e}: train {loss:.4f} held-out {ce:.4f} agree {agree:.3f}",
+                  flush=True)
+        best = min(r[3] for r in rows if r[0] == name)
+        summary["variants"][name] = {"held_out_ce_start": rows[-a.epochs - 1][3],
+                                     "held_out_ce_last": ce, "held_out_ce_best": best,
+                                     "agreement_last": agree}
+    with open(out / "fits.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["variant", "epoch", "train_loss", "held_out_ce", "held_out_agreement"])
+        w.writerows(rows)
+    summary["wall_s"] = round(time.perf_counter() - t0, 1)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    plot_fits(out)
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
