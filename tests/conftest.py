@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import os
 import shutil
+import tempfile
+from pathlib import Path
 
 import pytest
 
@@ -15,10 +17,15 @@ os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
 
 
 @pytest.fixture(scope="session", autouse=True)
-def _ray_temp_dir(tmp_path_factory):
-    """Point Ray at a folder under pytest's basetemp (RAY_TMPDIR, read by ``ray.init``) instead
-    of the system's ``/tmp/ray``; shut Ray down and delete the folder when the session ends."""
-    path = tmp_path_factory.mktemp("ray", numbered=False)
+def _ray_temp_dir():
+    """Point Ray at a folder of this session's own (RAY_TMPDIR, read by ``ray.init``) instead
+    of the system's ``/tmp/ray``; shut Ray down and delete the folder when the session ends.
+
+    The folder is a short one directly in the system's temp dir, not under pytest's basetemp:
+    Ray's socket paths (``.../session_<date>_<pid>/sockets/plasma_store``) must fit in the 107
+    bytes of an ``AF_UNIX`` address, and a basetemp with pytest-xdist's ``popen-gwN`` in it
+    does not leave room."""
+    path = Path(tempfile.mkdtemp(prefix="csc-ray-"))
     old = os.environ.get("RAY_TMPDIR")
     os.environ["RAY_TMPDIR"] = str(path)
     yield path
@@ -40,8 +47,6 @@ def policy_checkpoints(tmp_path_factory):
     """A checkpoint for every policy spec that takes a PATH, at a CI budget, trained once per
     session: ``{"ppo": shipped zip, "benchmarl": tiny MAPPO run, "rllib": tiny PPO run}`` (the
     MARL ones only where their extra is installed), and the seed policy of ``planner-seeded``."""
-    from pathlib import Path
-
     from tiny_marl import ROOT, tiny_benchmarl_config, tiny_rllib_config
 
     out = {"ppo": ROOT / "train" / "checkpoints" / "ppo_small.zip",
