@@ -8,6 +8,7 @@ import shlex
 import subprocess
 import sys
 import tarfile
+import tempfile
 import venv
 import zipfile
 from pathlib import Path
@@ -45,7 +46,7 @@ def test_base_install_has_no_torch_sb3_supersuit_tensorboard_or_ray():
     assert _names(extras["rl"]) >= {"torch", "stable-baselines3", "supersuit", "tensorboard"}
     assert _names(extras["ray"]) == {"ray"}
     assert "csc-env[rl,ray,marl,rllib]" in extras["dev"]  # CI tests every extra
-    assert _names(extras["dev"]) >= {"pytest", "pytest-timeout", "hypothesis", "build"}
+    assert _names(extras["dev"]) >= {"pytest", "pytest-timeout", "pytest-xdist", "hypothesis", "build"}
 
 
 def test_require_passes_for_installed_modules():
@@ -86,10 +87,16 @@ def test_ray_executor_without_ray_names_the_extra(monkeypatch, capsys, tmp_path)
     assert 'pip install "csc-env[ray]"' in capsys.readouterr().err
 
 
-def test_ray_sessions_go_to_pytests_temp_dir(tmp_path_factory):
-    """tests/conftest.py points Ray (``RAY_TMPDIR``) under pytest's basetemp, not ``/tmp/ray``."""
+def test_ray_sessions_go_to_a_short_folder_of_the_test_session():
+    """tests/conftest.py points Ray (``RAY_TMPDIR``) at a folder of this test session's own in
+    the system's temp dir, not ``/tmp/ray``, short enough that the socket path of a Ray
+    session in it (``ray/session_<date>_<time>_<us>_<pid>/sockets/plasma_store``, a 7-digit
+    pid at most) fits in the 107 bytes of an ``AF_UNIX`` address, with pytest-xdist too."""
     ray_tmp = Path(os.environ["RAY_TMPDIR"])
-    assert ray_tmp.is_dir() and ray_tmp.is_relative_to(tmp_path_factory.getbasetemp())
+    assert ray_tmp.is_dir() and ray_tmp.parent.resolve() == Path(tempfile.gettempdir()).resolve()
+    assert ray_tmp.name.startswith("csc-ray-") and ray_tmp != Path("/tmp/ray")
+    socket = ray_tmp / "ray" / "session_2026-12-25_04-56-49_052501_4194304" / "sockets" / "plasma_store"
+    assert len(str(socket)) <= 107, socket
 
 
 # --- configs and checkpoints by name ---------------------------------------------------------
@@ -182,7 +189,7 @@ def test_ci_runs_exactly_the_readme_test_command():
     test_cmd = lines[i + 1]
     # CI reaches the package registries only: the test command itself needs no other index, and
     # the README tells users elsewhere how to get CPU-only torch first
-    assert test_cmd == 'pip install -e ".[dev]" && python -m pytest -q -m "not slow"'
+    assert test_cmd == 'pip install -e ".[dev]" && python -m pytest -q -m "not slow" -n 2 --dist loadfile'
     assert "pip install torch --index-url https://download.pytorch.org/whl/cpu" in (ROOT / "README.md").read_text()
     ci = [ln for ln in (ROOT / ".ci" / "run").read_text().splitlines() if ln and not ln.startswith(("#", "set ", "cd "))]
     assert ci == [test_cmd]

@@ -20,6 +20,7 @@ from csc_env.config import (
     Bool,
     ConfigError,
     CSCConfig,
+    EnvConfig,
     Float,
     FrozenModel,
     Int,
@@ -29,10 +30,9 @@ from csc_env.config import (
     read_yaml_file,
     set_dotted,
 )
-from csc_env.config import EnvConfig
 from csc_env.config.presets import resolve_config
-from csc_env.envs.settings import OPTIONAL_OBSERVATION_PARTS
 from csc_env.core.simulation import STREAM_SEED_FLOOR
+from csc_env.envs.settings import OPTIONAL_OBSERVATION_PARTS
 from csc_train.shipped import resolve_checkpoint
 
 __all__ = ["PPOHyper", "EvalSettings", "RunConfigFile", "FinetuneSettings", "CurriculumStage", "TrainConfig",

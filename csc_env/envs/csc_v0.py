@@ -75,7 +75,7 @@ Observation space (agent ``i``'s own fused map only; see :mod:`csc_env.envs.obse
     by default; ``+ 1`` with ``last_turn``, ``+ 6 n`` with ``teammates``, ``+ K^2`` with
     ``evidence``) in that order;
     ``env.obs_mode: dict`` gives a ``Dict`` of the parts for CNN policies. The size depends on
-    ``K``, ``G`` and those two options only, never on the grid, so a policy trained on a small
+    ``K``, ``G`` and those options only, never on the grid, so a policy trained on a small
     region runs on the paper's.
 
 State (``state()``, ``state_space``):
