@@ -13,12 +13,12 @@ from csc_env.config import ConfigError, load_config
 from csc_env.config.limits import env_observation_size
 from csc_env.core import Simulation
 from csc_env.core.models import look_increments
-from csc_env.envs.csc_v0 import CSCParallelEnv
 from csc_env.envs.observation import ObservationBuilder
 from csc_env.experiment.missions import run_missions
 from csc_train.sb3.policy import SB3Policy
 from csc_train.sb3.widen import widen_observation, widened_space
 from csc_train.shipped import shipped_checkpoint
+from test_team_inputs import fly_checking_the_space
 
 K = 21
 BASE = 4 * K * K + 8 * 8 + 6  # 1834: window, coarse, state
@@ -147,15 +147,8 @@ def test_the_parts_every_policy_sees_do_not_move():
 
 @pytest.mark.parametrize("mode", ["flat", "dict"])
 def test_the_env_space_holds_it(mode):
-    env = CSCParallelEnv("small", overrides={"env.obs_evidence": True, "env.obs_teammates": 1,
-                                             "env.obs_mode": mode})
-    obs, _ = env.reset(seed=2)
-    space = env.observation_space("uav_0")
-    rng = np.random.default_rng(0)
-    for _ in range(6):
-        for a in env.agents:
-            assert space.contains(obs[a]), a
-        obs, *_ = env.step({a: rng.uniform(-1, 1, 1).astype(np.float32) for a in env.agents})
+    obs, space = fly_checking_the_space({"env.obs_evidence": True, "env.obs_teammates": 1,
+                                         "env.obs_mode": mode}, 6)
     if mode == "dict":
         assert obs["uav_0"]["evidence"].shape == (1, K, K)
         assert np.count_nonzero(obs["uav_0"]["evidence"]) > 0

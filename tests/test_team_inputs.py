@@ -100,17 +100,24 @@ def test_the_parts_every_policy_sees_do_not_move():
         sim.step(np.full((1, sim.n_agents), 0.2))
 
 
-@pytest.mark.parametrize("mode", ["flat", "dict"])
-def test_the_env_spaces_hold_the_new_parts(mode):
-    env = CSCParallelEnv("small", overrides={"env.obs_last_turn": True, "env.obs_teammates": 2,
-                                             "env.obs_mode": mode})
+def fly_checking_the_space(overrides: dict, steps: int):
+    """Fly a small mission with random turns for ``steps`` steps, asserting that every agent's
+    observation before each step lies in the env's space; the last observations and the space."""
+    env = CSCParallelEnv("small", overrides=overrides)
     obs, _ = env.reset(seed=2)
     space = env.observation_space("uav_0")
     rng = np.random.default_rng(0)
-    for _ in range(5):
+    for _ in range(steps):
         for a in env.agents:
             assert space.contains(obs[a]), a
         obs, *_ = env.step({a: rng.uniform(-1, 1, 1).astype(np.float32) for a in env.agents})
+    return obs, space
+
+
+@pytest.mark.parametrize("mode", ["flat", "dict"])
+def test_the_env_spaces_hold_the_new_parts(mode):
+    obs, space = fly_checking_the_space({"env.obs_last_turn": True, "env.obs_teammates": 2,
+                                         "env.obs_mode": mode}, 5)
     if mode == "dict":
         assert obs["uav_0"]["last_turn"].shape == (1,)
         assert obs["uav_0"]["teammates"].shape == (2, 6)
