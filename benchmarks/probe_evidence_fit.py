@@ -14,7 +14,13 @@ floats). Then four actors are fitted to the same training labels for ``--epochs`
 * ``init+evidence``: ``learned_paper`` widened with the evidence at weight 0;
 * ``fresh`` and ``fresh+evidence``: the same networks with every weight drawn afresh.
 
+``--parts`` records other optional parts too (``last_turn``, ``teammates=N``, ``evidence``) and
+``--variants`` names the actors fitted (``none`` or ``+``-joined parts; ``--no-fresh``: the
+widened init only). The same ``--seed`` flies and labels the same missions whatever the parts.
+
     python benchmarks/probe_evidence_fit.py --out /tmp/evfit     # about 12 min on one core
+    python benchmarks/probe_evidence_fit.py --parts last_turn,teammates=4,evidence --no-fresh \
+        --variants none,last_turn,last_turn+teammates,last_turn+teammates+evidence --out /tmp/parts
 
 Writes ``fits.csv`` (variant, epoch, train loss, held-out loss, held-out agreement),
 ``summary.json`` and ``fits.png`` (the held-out loss by epoch) to ``--out``; ``--replot DIR``
@@ -59,13 +65,13 @@ def plot_fits(folder: Path) -> Path:
     for name in dict.fromkeys(r["variant"] for r in rows):
         mine = [r for r in rows if r["variant"] == name]
         ep = [int(r["epoch"]) for r in mine]
-        style = "-" if "evidence" in name else "--"
+        style = "--" if name.startswith("fresh") else "-"
         axes[0].plot(ep, [float(r["held_out_ce"]) for r in mine], style, label=name)
         axes[1].plot(ep, [float(r["held_out_agreement"]) for r in mine], style, label=name)
     axes[0].set(xlabel="epoch", ylabel="held-out cross-entropy (nats, 5 rates)")
     axes[1].set(xlabel="epoch", ylabel="held-out agreement with the teacher")
     axes[0].legend()
-    fig.suptitle("paper scale: fitting the seeded planner's labels, with and without evidence")
+    fig.suptitle("paper scale: fitting the seeded planner's labels with other inputs")
     fig.tight_layout()
     path = folder / "fits.png"
     fig.savefig(path, dpi=110)
@@ -84,6 +90,14 @@ def main(argv=None) -> int:
     ap.add_argument("--epochs", type=int, default=20)
     ap.add_argument("--lr", type=float, default=3e-4)
     ap.add_argument("--seed", type=int, default=7)
+    ap.add_argument("--parts", default="evidence",
+                    help="the optional parts recorded, comma-separated: last_turn, teammates=N, "
+                         "evidence")
+    ap.add_argument("--variants", default="none,evidence",
+                    help="the actors fitted, comma-separated: none (the plain observation) or "
+                         "'+'-joined parts among --parts")
+    ap.add_argument("--no-fresh", action="store_true",
+                    help="fit the widened init only, not the same networks with fresh weights")
     ap.add_argument("--out")
     ap.add_argument("--replot", metavar="DIR", help="draw DIR/fits.png from DIR/fits.csv, and stop")
     a = ap.parse_args(argv)
@@ -110,10 +124,34 @@ def main(argv=None) -> int:
     cfg = load_config(a.config)
     path = str(resolve_checkpoint(a.init))
     plain = PPO.load(path, device="cpu")
-    wide = PPO.load(path, device="cpu")
-    add = {"obs_evidence": True}
-    widen_observation(wide, add, widened_space(cfg, wide, add))
+    parts = {}  # part name -> (env field, value), in the observation's order
+    for item in a.parts.split(","):
+        name, _, value = item.partition("=")
+        parts[name] = (f"obs_{name}", int(value) if value else True)
+    order = [p for p in ("last_turn", "teammates", "evidence") if p in parts]
+    if len(order) != len(parts):
+        ap.error(f"--parts: one of last_turn, teammates=N, evidence, got {a.parts!r}")
+    K = int(plain.csc_observation["obs_window"])
+    width = {"last_turn": 1, "teammates": 6 * int(parts.get("teammates", (0, 0))[1]),
+             "evidence": K * K}
     n_plain = int(plain.observation_space.shape[0])
+
+    def widened(names):
+        m = PPO.load(path, device="cpu")
+        add = {parts[p][0]: parts[p][1] for p in names}
+        if add:
+            widen_observation(m, add, widened_space(cfg, m, add))
+        return m
+
+    def columns(names):
+        cols, j = [np.arange(n_plain)], n_plain
+        for p in order:
+            if p in names:
+                cols.append(np.arange(j, j + width[p]))
+            j += width[p]
+        return np.concatenate(cols)
+
+    wide = widened(order)  # records every part; flies as the init does
     rng = np.random.default_rng(a.seed)
     t0 = time.perf_counter()
     sets = {}
@@ -144,12 +182,20 @@ def main(argv=None) -> int:
         torch.random.set_rng_state(gen_state)
         return m
 
-    variants = {"init": (plain, n_plain), "init+evidence": (wide, None),
-                "fresh": (fresh(plain), n_plain), "fresh+evidence": (fresh(wide), None)}
+    variants = {}
+    for v in a.variants.split(","):
+        names = [] if v == "none" else v.split("+")
+        if any(p not in parts for p in names):
+            ap.error(f"--variants: {v!r} names a part not in --parts {a.parts!r}")
+        label = "+".join(["init"] + names)
+        variants[label] = (widened(names), columns(names))
+    if not a.no_fresh:
+        variants.update({label.replace("init", "fresh", 1): (fresh(m), cols)
+                         for label, (m, cols) in list(variants.items())})
     rows, summary = [], {"labels_s": round(label_s, 1), "train_rows": int(len(ytr)),
-                         "held_out_rows": int(len(yte)), "variants": {}}
+                         "held_out_rows": int(len(yte)), "parts": a.parts, "variants": {}}
     for name, (model, cols) in variants.items():
-        Xa, Xb = (Xtr, Xte) if cols is None else (Xtr[:, :cols], Xte[:, :cols])
+        Xa, Xb = Xtr[:, cols], Xte[:, cols]
         pol = model.policy
         ce, agree = held_out_score(pol, Xb, yte)
         rows.append([name, 0, "", ce, agree])
