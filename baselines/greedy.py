@@ -83,11 +83,9 @@ def candidate_plans(n_turns: int, horizon: int, turn_rate_max: float,
 
 
 def look_scale(sim: SimView) -> np.ndarray:
-    """``(T,)`` the factor on one look's increment as the team's map sees it (see module doc)."""
-    sizes = sim.layout.team_sizes.astype(np.float64)
-    if sim.fusion == "consensus":
-        return 1.0 / sizes
-    return np.ones_like(sizes)
+    """``(T,)`` the factor on one look's increment as the team's map sees it (see module doc):
+    the core's own (``Simulation.look_scale``), as a writable float64 copy."""
+    return np.array(sim.look_scale, dtype=np.float64)
 
 
 class GreedyPolicy(Policy):

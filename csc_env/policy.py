@@ -109,7 +109,7 @@ class SimView:
     copy, maps are non-writable views of the live maps. Exposed: ``cfg``, ``batch``, ``n_agents``,
     ``n_teams``, ``n_steps``, ``k``, ``dt``, ``speed``, ``footprint_radius``, ``grid``,
     ``layout``, ``shared``, ``fusion``, the sensor model ``p``, ``q``, ``inc_hit``, ``inc_miss``,
-    ``k_phi``, ``n_maps``, ``map_of_agent``, ``team_members``, ``world_seeds``,
+    ``k_phi``, ``look_scale`` (each team's factor on a look's increment), ``n_maps``, ``map_of_agent``, ``team_members``, ``world_seeds``,
     ``sensor_seeds`` (to key a policy's own randomness per copy), ``pos``, ``heading``,
     ``looks``, ``reflections``, ``log_odds``, ``phi``, ``log_odds0`` and ``phi0`` (the prior),
     ``team_uncertainty()``, ``team_log_odds()``, ``voronoi_moments()``, ``voronoi_owner()``,
@@ -143,6 +143,7 @@ class SimView:
     inc_hit = property(lambda self: float(_BACKING[self].inc_hit))
     inc_miss = property(lambda self: float(_BACKING[self].inc_miss))
     k_phi = property(lambda self: float(_BACKING[self].k_phi))
+    look_scale = property(lambda self: _ro_copy(_BACKING[self].look_scale))
     grid = property(lambda self: _BACKING[self].grid)
     layout = property(lambda self: _BACKING[self].layout)
     world_seeds = property(lambda self: tuple(_BACKING[self].world_seeds))

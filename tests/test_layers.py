@@ -158,6 +158,25 @@ def test_policy_cannot_reach_the_targets():
     np.testing.assert_array_equal(view.phi, sim.phi)
 
 
+@pytest.mark.parametrize("mode, expected", [("consensus", [1 / 3, 1.0, 0.5, 0.5]),
+                                            ("sum", [1.0] * 4), ("none", [1.0] * 4)])
+def test_the_look_scale_by_hand_through_the_view(mode, expected):
+    """A look's factor on its team's map: 1/N_team under consensus (teams of 3, 1, 2, 2), 1 with
+    sum or none; the view's is a read-only copy, the greedy kernels' a writable one."""
+    from csc_baselines.greedy import look_scale
+
+    cfg = load_config(SMALL, overrides={"fusion.mode": mode,
+                                        "mission.design.team_sizes": [3, 1, 2, 2]})
+    sim = Simulation(cfg, batch=1)
+    view = SimView(sim)
+    np.testing.assert_allclose(view.look_scale, expected, rtol=1e-15)
+    assert not view.look_scale.flags.writeable
+    assert not np.shares_memory(view.look_scale, sim.look_scale)
+    scale = look_scale(view)
+    np.testing.assert_allclose(scale, expected, rtol=1e-15)
+    assert scale.flags.writeable and scale.dtype == np.float64
+
+
 def test_run_missions_hands_policies_the_view():
     from csc_env.experiment.missions import run_missions
     from csc_env.policy import Policy
