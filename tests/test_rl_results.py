@@ -177,3 +177,88 @@ def test_the_seeded_planner_probe_plans_afresh_when_memoryless_and_distils(tmp_p
     f2 = run_missions(cfg, make_policy(f"ppo:{out}", cfg), world_seeds=[0],
                       record_paths=False).metrics[0].f2
     assert 0.0 < f2 < 1.0
+
+
+def test_the_joint_probe_gives_teammates_labels_by_hand():
+    """benchmarks/probe_joint_fit.py: each UAV's nearest teammates (lower index only when causal)
+    in its heading frame, with their labels this step; other teams and empty slots give 0."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    import probe_joint_fit as probe
+
+    sim = SimpleNamespace(
+        pos=np.array([[[0.0, 0.0], [100.0, 0.0], [0.0, -200.0], [10.0, 0.0]]]),
+        heading=np.array([[0.0, np.pi / 2, 0.0, 0.0]]),
+        layout=SimpleNamespace(team_of_agent=np.array([0, 0, 0, 1])))
+    labels = np.array([[0.3, -0.3, 0.15, 0.3]])
+    out = probe.mate_labels(sim, labels, 2, False, 100.0, 0.3).reshape(4, 2, 6)
+    # UAV 0 faces east: UAV 1 is 1 half-window ahead, facing 90 degrees left of it; UAV 2 is
+    # 2 to its right (south), facing as it does; UAV 3 (another team, nearest) is not read
+    np.testing.assert_allclose(out[0], [[1, 1, 0, 0, 1, -1], [1, 0, 2, 1, 0, 0.5]], atol=1e-12)
+    np.testing.assert_array_equal(out[3], 0.0)  # alone in its team
+    causal = probe.mate_labels(sim, labels, 2, True, 100.0, 0.3).reshape(4, 2, 6)
+    np.testing.assert_array_equal(causal[0], 0.0)  # no teammate of lower index
+    # UAV 1 faces north: UAV 0 is one half-window to its left, facing 90 degrees right of it
+    np.testing.assert_allclose(causal[1], [[1, 0, -1, 0, -1, 1], [0] * 6], atol=1e-12)
+    # UAV 2 (facing east) has UAV 0 2 to its left and UAV 1 one ahead and 2 to its left
+    np.testing.assert_allclose(causal[2], [[1, 0, -2, 1, 0, 1], [1, 1, -2, 0, 1, -1]],
+                               atol=1e-12)
+
+
+def test_the_joint_probe_widens_a_network_that_computes_as_before():
+    """probe_joint_fit.append_zero_inputs: the widened actor and critic read the new inputs at
+    weight 0, so they give what the checkpoint gives whatever those inputs hold."""
+    pytest.importorskip("stable_baselines3")
+    import numpy as np
+    import torch
+    from stable_baselines3 import PPO
+
+    import probe_joint_fit as probe
+    from csc_train.bc.imitation import _actor_out
+    from csc_train.shipped import resolve_checkpoint
+
+    path = str(resolve_checkpoint("learned_small"))
+    model, wide = PPO.load(path, device="cpu"), PPO.load(path, device="cpu")
+    n = int(model.observation_space.shape[0])
+    probe.append_zero_inputs(wide, n, 12)
+    x = torch.as_tensor(np.random.default_rng(0).uniform(-1, 1, (5, n)), dtype=torch.float32)
+    xw = torch.cat([x, torch.full((5, 12), 3.0)], dim=1)
+    with torch.no_grad():
+        torch.testing.assert_close(_actor_out(wide.policy, xw), _actor_out(model.policy, x))
+        torch.testing.assert_close(wide.policy.predict_values(xw), model.policy.predict_values(x))
+    readers = [m for m in wide.policy.modules() if isinstance(m, torch.nn.Linear)
+               and m.in_features == n + 12]
+    # one layer, the trunk the actor and the critic share, widened once
+    assert len(readers) == 1
+    assert wide.policy.pi_features_extractor is wide.policy.vf_features_extractor
+
+
+def test_the_joint_probe_far_window_by_hand():
+    """probe_joint_fit.far_window: heading-up samples every S cells of the map pooled in S x S
+    blocks, uncertainty inside the team's sub-area only and the block's share in it; 0 outside
+    the region."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    import probe_joint_fit as probe
+
+    phi = np.arange(64.0).reshape(1, 1, 8, 8)  # phi[iy, ix] = 8 iy + ix
+    sim = SimpleNamespace(
+        grid=SimpleNamespace(dx=1.0, dy=1.0), phi=phi, map_of_agent=np.array([0, 0]),
+        pos=np.array([[[3.0, 3.0], [0.5, 3.0]]]), heading=np.array([[0.0, 0.0]]),
+        layout=SimpleNamespace(team_of_agent=np.array([0, 0]),
+                               rects=np.array([[0, 3, 0, 8]])))  # sub-area: ix < 3
+    out = probe.far_window(sim, 3, 2).reshape(2, 2, 3, 3)
+    phi_w, share = out[0, 0], out[0, 1]
+    # UAV 0 faces east from block (1, 1), whose cells ix = 2 (in the sub-area) and 3 (not)
+    assert (phi_w[1, 1], share[1, 1]) == ((18 + 26) / 4, 0.5)
+    assert (phi_w[2, 1], share[2, 1]) == ((16 + 17 + 24 + 25) / 4, 1.0)  # 2 cells behind
+    assert (phi_w[0, 1], share[0, 1]) == (0.0, 0.0)  # 2 cells ahead: outside the sub-area
+    assert (phi_w[1, 0], share[1, 0]) == ((34 + 42) / 4, 0.5)  # 2 cells to its left (north)
+    assert (phi_w[1, 2], share[1, 2]) == ((2 + 10) / 4, 0.5)  # 2 cells to its right (south)
+    # UAV 1 at x = 0.5: the samples 2 cells behind it are outside the region
+    np.testing.assert_array_equal(out[1, :, 2, :], 0.0)
+    assert out[1, 1, 1, 1] == 1.0
