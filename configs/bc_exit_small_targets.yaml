@@ -4,10 +4,11 @@
 # training missions and the planner of configs/small_teacher.yaml (the world's belief, three
 # passes every step, reseeded every 2 steps), seeded by the student, labels every state; the
 # student is refitted from its own weights on all labels of this run so far. About 45 min on one
-# core, 4.3 GB. This run is shipped as exit_small_t8, and learned_small is it continued by eight
-# rounds more:
+# core, 4.3 GB. This run is shipped as exit_small_t8, it continued by eight rounds more as
+# exit_small_t16, and that continued by eight more as learned_small:
 #   csc train --config configs/bc_exit_small_targets.yaml --name t8
 #   csc train --config configs/bc_exit_small_targets.yaml --set init=exit_small_t8 --seed 11 --name t16
+#   csc train --config configs/bc_exit_small_targets.yaml --set init=exit_small_t16 --seed 21 --name t24
 algo: bc
 train_config: ppo_small.yaml  # network and observation come from init; the env section as bc_small's
 env_overrides:
