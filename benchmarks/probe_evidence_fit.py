@@ -53,6 +53,41 @@ def held_out_score(policy, X, y) -> tuple[float, float]:
     return ce, agree
 
 
+def fit_and_score(name: str, policy, Xa, ya, Xb, yb, epochs: int, lr: float,
+                  seed: int) -> tuple[list, dict]:
+    """Fit the actor of ``policy`` to ``(Xa, ya)`` one epoch at a time (Adam ``lr``, batches of
+    512, epoch ``e`` shuffled by ``seed + e``), scoring it on ``(Xb, yb)`` before and after each:
+    the variant's rows of ``fits.csv`` and its entry of ``summary.json``."""
+    from csc_train.bc.imitation import fit_actor
+
+    policy.set_training_mode(False)
+    ce, agree = held_out_score(policy, Xb, yb)
+    rows = [[name, 0, "", ce, agree]]
+    for e in range(1, epochs + 1):
+        loss = fit_actor(policy, Xa, ya, 1, 512, lr, seed + e)[0]
+        policy.set_training_mode(False)
+        ce, agree = held_out_score(policy, Xb, yb)
+        rows.append([name, e, loss, ce, agree])
+        print(f"{name} epoch {e}: train {loss:.4f} held-out {ce:.4f} agree {agree:.3f}",
+              flush=True)
+    return rows, {"held_out_ce_start": rows[0][3], "held_out_ce_last": ce,
+                  "held_out_ce_best": min(r[3] for r in rows), "agreement_start": rows[0][4],
+                  "agreement_last": agree, "agreement_best": max(r[4] for r in rows)}
+
+
+def write_fits(out: Path, rows: list, summary: dict, t0: float) -> None:
+    """Write ``fits.csv``, ``summary.json`` (with the wall time since ``t0``) and ``fits.png``
+    to ``out``, and print the summary."""
+    with open(out / "fits.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["variant", "epoch", "train_loss", "held_out_ce", "held_out_agreement"])
+        w.writerows(rows)
+    summary["wall_s"] = round(time.perf_counter() - t0, 1)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    plot_fits(out)
+    print(json.dumps(summary, indent=2))
+
+
 def plot_fits(folder: Path) -> Path:
     """``folder/fits.png``: held-out cross-entropy and agreement by epoch, one line a variant."""
     import matplotlib
@@ -113,7 +148,7 @@ def main(argv=None) -> int:
     from csc_baselines.planner import PlannerPolicy
     from csc_env.config import load_config
     from csc_env.core.simulation import episode_seeds
-    from csc_train.bc.imitation import collect, fit_actor
+    from csc_train.bc.imitation import collect
     from csc_train.sb3.policy import SB3Policy
     from csc_train.sb3.widen import widen_observation, widened_space
     from csc_train.shipped import resolve_checkpoint
@@ -195,29 +230,10 @@ def main(argv=None) -> int:
     rows, summary = [], {"labels_s": round(label_s, 1), "train_rows": int(len(ytr)),
                          "held_out_rows": int(len(yte)), "parts": a.parts, "variants": {}}
     for name, (model, cols) in variants.items():
-        Xa, Xb = Xtr[:, cols], Xte[:, cols]
-        pol = model.policy
-        ce, agree = held_out_score(pol, Xb, yte)
-        rows.append([name, 0, "", ce, agree])
-        for e in range(1, a.epochs + 1):
-            loss = fit_actor(pol, Xa, ytr, 1, 512, a.lr, a.seed + e)[0]
-            pol.set_training_mode(False)
-            ce, agree = held_out_score(pol, Xb, yte)
-            rows.append([name, e, loss, ce, agree])
-            print(f"{name} epoch {e}: train {loss:.4f} held-out {ce:.4f} agree {agree:.3f}",
-                  flush=True)
-        best = min(r[3] for r in rows if r[0] == name)
-        summary["variants"][name] = {"held_out_ce_start": rows[-a.epochs - 1][3],
-                                     "held_out_ce_last": ce, "held_out_ce_best": best,
-                                     "agreement_last": agree}
-    with open(out / "fits.csv", "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["variant", "epoch", "train_loss", "held_out_ce", "held_out_agreement"])
-        w.writerows(rows)
-    summary["wall_s"] = round(time.perf_counter() - t0, 1)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    plot_fits(out)
-    print(json.dumps(summary, indent=2))
+        mine, summary["variants"][name] = fit_and_score(
+            name, model.policy, Xtr[:, cols], ytr, Xte[:, cols], yte, a.epochs, a.lr, a.seed)
+        rows += mine
+    write_fits(out, rows, summary, t0)
     return 0
 
 

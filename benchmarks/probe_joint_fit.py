@@ -42,8 +42,6 @@ Writes ``fits.csv``, ``summary.json`` and ``fits.png`` to ``--out`` (as ``probe_
 from __future__ import annotations
 
 import argparse
-import csv
-import json
 import sys
 import time
 from pathlib import Path
@@ -51,7 +49,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from probe_evidence_fit import held_out_score, plot_fits  # noqa: E402
+from probe_evidence_fit import fit_and_score, write_fits  # noqa: E402
 
 LABEL_FLOATS = 6  # present, forward, right, cos dpsi, sin dpsi, label
 
@@ -179,7 +177,6 @@ def main(argv=None) -> int:
     from csc_env.core.simulation import episode_seeds
     from csc_env.envs.observation import ObservationBuilder
     from csc_env.envs.settings import with_observation
-    from csc_train.bc.imitation import fit_actor
     from csc_train.sb3.policy import SB3Policy
     from csc_train.sb3.widen import widen_observation, widened_space
     from csc_train.shipped import resolve_checkpoint
@@ -247,39 +244,19 @@ def main(argv=None) -> int:
         variants["init+teammates+far"] = (Ftr.shape[1], np.hstack([Xtr, Ftr]),
                                           np.hstack([Xte, Fte]))
     rows = []
-    summary = {"teacher": a.teacher, "far": a.far, "far_window": a.far_window, "labels_s": round(label_s, 1), "train_rows": int(len(ytr)),
+    summary = {"teacher": a.teacher, "far": a.far, "far_window": a.far_window,
+               "labels_s": round(label_s, 1), "train_rows": int(len(ytr)),
                "held_out_rows": int(len(yte)), "mates": a.mates, "variants": {},
                "causal_slots_filled_mean": float((Ctr[:, ::LABEL_FLOATS] > 0).sum(1).mean())}
     for name, (n_extra, Xa, Xb) in variants.items():
         model = widened()
         if n_extra:
             append_zero_inputs(model, n_obs, n_extra)
-        pol = model.policy
-        pol.set_training_mode(False)
-        ce, agree = held_out_score(pol, Xb, yte)
-        rows.append([name, 0, "", ce, agree])
-        for e in range(1, a.epochs + 1):
-            loss = fit_actor(pol, Xa, ytr, 1, 512, a.lr, a.seed + e)[0]
-            pol.set_training_mode(False)
-            ce, agree = held_out_score(pol, Xb, yte)
-            rows.append([name, e, loss, ce, agree])
-            print(f"{name} epoch {e}: train {loss:.4f} held-out {ce:.4f} agree {agree:.3f}",
-                  flush=True)
-        mine = [r for r in rows if r[0] == name]
-        summary["variants"][name] = {"held_out_ce_start": mine[0][3], "held_out_ce_last": ce,
-                                     "held_out_ce_best": min(r[3] for r in mine),
-                                     "agreement_start": mine[0][4], "agreement_last": agree,
-                                     "agreement_best": max(r[4] for r in mine)}
-    with open(out / "fits.csv", "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["variant", "epoch", "train_loss", "held_out_ce", "held_out_agreement"])
-        w.writerows(rows)
-    summary["wall_s"] = round(time.perf_counter() - t0, 1)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    plot_fits(out)
-    print(json.dumps(summary, indent=2))
+        mine, summary["variants"][name] = fit_and_score(name, model.policy, Xa, ytr, Xb, yte,
+                                                        a.epochs, a.lr, a.seed)
+        rows += mine
+    write_fits(out, rows, summary, t0)
     return 0
-
 
 if __name__ == "__main__":
     raise SystemExit(main())
