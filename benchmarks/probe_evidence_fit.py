@@ -114,8 +114,9 @@ def plot_fits(folder: Path) -> Path:
     return path
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+def add_label_arguments(ap: argparse.ArgumentParser) -> None:
+    """The flags of the missions flown and labelled, and of the fit, shared by the label-fit
+    probes."""
     ap.add_argument("--config", default="configs/paper_targets.yaml")
     ap.add_argument("--init", default="learned_paper")
     ap.add_argument("--missions", type=int, default=32)
@@ -125,6 +126,11 @@ def main(argv=None) -> int:
     ap.add_argument("--epochs", type=int, default=20)
     ap.add_argument("--lr", type=float, default=3e-4)
     ap.add_argument("--seed", type=int, default=7)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    add_label_arguments(ap)
     ap.add_argument("--parts", default="evidence",
                     help="the optional parts recorded, comma-separated: last_turn, teammates=N, "
                          "evidence")

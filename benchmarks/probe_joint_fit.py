@@ -49,7 +49,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from probe_evidence_fit import fit_and_score, write_fits  # noqa: E402
+from probe_evidence_fit import add_label_arguments, fit_and_score, write_fits  # noqa: E402
 
 LABEL_FLOATS = 6  # present, forward, right, cos dpsi, sin dpsi, label
 
@@ -145,16 +145,8 @@ def append_zero_inputs(model, n_old: int, extra: int) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--config", default="configs/paper_targets.yaml")
-    ap.add_argument("--init", default="learned_paper")
-    ap.add_argument("--missions", type=int, default=32)
-    ap.add_argument("--held-out", type=int, default=8)
-    ap.add_argument("--copies", type=int, default=8)
-    ap.add_argument("--keep", type=float, default=0.25)
+    add_label_arguments(ap)
     ap.add_argument("--mates", type=int, default=4)
-    ap.add_argument("--epochs", type=int, default=20)
-    ap.add_argument("--lr", type=float, default=3e-4)
-    ap.add_argument("--seed", type=int, default=7)
     ap.add_argument("--teacher", choices=("carried", "replan"), default="carried",
                     help="carried: the planner as expert iteration uses it (its plan kept from "
                          "step to step); replan: the plan dropped at every step and searched "
