@@ -37,11 +37,14 @@ steps, 4 km, ahead; the window sees 0.5 km each way, the coarse map is in the wo
 and fits ``init+teammates+far``.
 
 Writes ``fits.csv``, ``summary.json`` and ``fits.png`` to ``--out`` (as ``probe_evidence_fit``).
+``--fly 1000,1001`` instead flies the student and both teachers on those worlds (each world its
+own sensor seed) and writes their f2 to ``fly.json``.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from pathlib import Path
@@ -143,6 +146,36 @@ def append_zero_inputs(model, n_old: int, extra: int) -> None:
     model.policy.optimizer = None
 
 
+def fly_teachers(cfg, model, worlds) -> dict:
+    """f2 (%) of the student ``model`` and of the planner seeded by it, keeping its plan and
+    planning afresh every step, on ``worlds`` (each world its own sensor seed)."""
+    from csc_baselines.planner import PlannerPolicy
+    from csc_env.core import Simulation
+    from csc_env.envs.observation import ObservationBuilder
+    from csc_env.envs.settings import with_observation
+    from csc_train.sb3.policy import SB3Policy
+
+    out = {}
+    for who in ("student", "carried", "replan"):
+        sim = Simulation(cfg, batch=len(worlds), record=False)
+        sim.reset(world_seeds=list(worlds), sensor_seeds=list(worlds))
+        if who == "student":
+            pol = SB3Policy(model, name="student")
+            builder = ObservationBuilder(sim, with_observation(cfg.env, dict(model.csc_observation)),
+                                         speed_max=float(model.csc_normalisation["speed_max"]))
+        else:
+            pol = PlannerPolicy.from_config(cfg, seed_policy=SB3Policy(model, name="seed"))
+            pol.replan = who == "replan"
+        pol.reset(sim, seed=0)
+        t0 = time.perf_counter()
+        while not sim.done:
+            sim.step(pol.act(sim, builder.build()) if who == "student" else pol.act(sim))
+        out[who] = {"f2": [round(100 * sim.metrics(b).f2, 2) for b in range(sim.batch)],
+                    "wall_s": round(time.perf_counter() - t0, 1)}
+        print(who, out[who], flush=True)
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     add_label_arguments(ap)
@@ -158,6 +191,9 @@ def main(argv=None) -> int:
     ap.add_argument("--no-labels", action="store_true",
                     help="fit neither labels_all nor labels_causal")
     ap.add_argument("--out", required=True)
+    ap.add_argument("--fly", metavar="W,W,...",
+                    help="fly the student and both teachers on these worlds, write fly.json to "
+                         "--out, and stop")
     a = ap.parse_args(argv)
 
     import torch
@@ -186,6 +222,10 @@ def main(argv=None) -> int:
         widen_observation(m, add, widened_space(cfg, m, add))
         return m
 
+    if a.fly:
+        flown = fly_teachers(cfg, plain, [int(w) for w in a.fly.split(",")])
+        (out / "fly.json").write_text(json.dumps(flown, indent=2) + "\n")
+        return 0
     wide = widened()
     n_obs = int(wide.observation_space.shape[0])
     umax = float(cfg.uav.turn_rate_max_rad_s)
