@@ -128,6 +128,56 @@ def add_label_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--seed", type=int, default=7)
 
 
+def label_missions(a, cfg, seed_model, student_model, replan: bool = False,
+                   extras=None) -> dict:
+    """``{"train": (X, y), "held_out": (X, y)}``: ``--missions`` training and ``--held-out``
+    missions (world indices from 0 and from 10 000 of the ``--seed`` stream, ``--copies`` at a
+    time) flown by ``student_model`` with its observation, a ``--keep`` fraction of their
+    agent-steps labelled by the planner seeded by ``seed_model`` (``replan``: planning afresh
+    every step); ``extras`` as :func:`csc_train.bc.imitation.collect`'s."""
+    from csc_baselines.planner import PlannerPolicy
+    from csc_env.core.simulation import episode_seeds
+    from csc_train.bc.imitation import collect
+    from csc_train.sb3.policy import SB3Policy
+
+    rng = np.random.default_rng(a.seed)
+    t0 = time.perf_counter()
+    sets = {}
+    for name, n, first in (("train", a.missions, 0), ("held_out", a.held_out, 10_000)):
+        xs, ys = [], []
+        for start in range(0, n, a.copies):
+            seeds = [episode_seeds(a.seed, first + e) for e in range(start, min(n, start + a.copies))]
+            teacher = PlannerPolicy.from_config(cfg, seed_policy=SB3Policy(seed_model, name="seed"))
+            teacher.replan = replan
+            X, y, _ = collect(cfg, dict(student_model.csc_observation), teacher,
+                              [w for w, _ in seeds], [z for _, z in seeds],
+                              student=SB3Policy(student_model, name="student"), keep=a.keep,
+                              rng=rng, speed_max=seed_model.csc_normalisation["speed_max"],
+                              extras=extras)
+            xs.append(X)
+            ys.append(y)
+            print(f"{name}: {start + len(seeds)}/{n} missions, {time.perf_counter() - t0:.0f} s",
+                  flush=True)
+        sets[name] = (np.concatenate(xs), np.concatenate(ys))
+    return sets
+
+
+def open_probe(a) -> tuple:
+    """One torch thread; ``(out folder, made; the config; the init checkpoint's path; the init
+    loaded)`` from the flags of :func:`add_label_arguments` and ``--out``."""
+    import torch
+    from stable_baselines3 import PPO
+
+    from csc_env.config import load_config
+    from csc_train.shipped import resolve_checkpoint
+
+    torch.set_num_threads(1)
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    path = str(resolve_checkpoint(a.init))
+    return out, load_config(a.config), path, PPO.load(path, device="cpu")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     add_label_arguments(ap)
@@ -151,20 +201,9 @@ def main(argv=None) -> int:
     import torch
     from stable_baselines3 import PPO
 
-    from csc_baselines.planner import PlannerPolicy
-    from csc_env.config import load_config
-    from csc_env.core.simulation import episode_seeds
-    from csc_train.bc.imitation import collect
-    from csc_train.sb3.policy import SB3Policy
     from csc_train.sb3.widen import widen_observation, widened_space
-    from csc_train.shipped import resolve_checkpoint
 
-    torch.set_num_threads(1)
-    out = Path(a.out)
-    out.mkdir(parents=True, exist_ok=True)
-    cfg = load_config(a.config)
-    path = str(resolve_checkpoint(a.init))
-    plain = PPO.load(path, device="cpu")
+    out, cfg, path, plain = open_probe(a)
     parts = {}  # part name -> (env field, value), in the observation's order
     for item in a.parts.split(","):
         name, _, value = item.partition("=")
@@ -193,23 +232,8 @@ def main(argv=None) -> int:
         return np.concatenate(cols)
 
     wide = widened(order)  # records every part; flies as the init does
-    rng = np.random.default_rng(a.seed)
     t0 = time.perf_counter()
-    sets = {}
-    for name, n, first in (("train", a.missions, 0), ("held_out", a.held_out, 10_000)):
-        xs, ys = [], []
-        for start in range(0, n, a.copies):
-            seeds = [episode_seeds(a.seed, first + e) for e in range(start, min(n, start + a.copies))]
-            teacher = PlannerPolicy.from_config(cfg, seed_policy=SB3Policy(plain, name="seed"))
-            X, y, _ = collect(cfg, dict(wide.csc_observation), teacher, [w for w, _ in seeds],
-                              [z for _, z in seeds], student=SB3Policy(wide, name="student"),
-                              keep=a.keep, rng=rng,
-                              speed_max=plain.csc_normalisation["speed_max"])
-            xs.append(X)
-            ys.append(y)
-            print(f"{name}: {start + len(seeds)}/{n} missions, {time.perf_counter() - t0:.0f} s",
-                  flush=True)
-        sets[name] = (np.concatenate(xs), np.concatenate(ys))
+    sets = label_missions(a, cfg, plain, wide)
     label_s = time.perf_counter() - t0
     (Xtr, ytr), (Xte, yte) = sets["train"], sets["held_out"]
 

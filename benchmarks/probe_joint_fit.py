@@ -52,7 +52,8 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from probe_evidence_fit import add_label_arguments, fit_and_score, write_fits  # noqa: E402
+from probe_evidence_fit import (add_label_arguments, fit_and_score, label_missions,  # noqa: E402
+                                open_probe, write_fits)
 
 LABEL_FLOATS = 6  # present, forward, right, cos dpsi, sin dpsi, label
 
@@ -148,30 +149,23 @@ def append_zero_inputs(model, n_old: int, extra: int) -> None:
 
 def fly_teachers(cfg, model, worlds) -> dict:
     """f2 (%) of the student ``model`` and of the planner seeded by it, keeping its plan and
-    planning afresh every step, on ``worlds`` (each world its own sensor seed)."""
+    planning afresh every step, on ``worlds`` (each world its own sensor seed), flown by the
+    project's mission runner."""
     from csc_baselines.planner import PlannerPolicy
-    from csc_env.core import Simulation
-    from csc_env.envs.observation import ObservationBuilder
-    from csc_env.envs.settings import with_observation
+    from csc_env.experiment.missions import run_missions
     from csc_train.sb3.policy import SB3Policy
 
     out = {}
     for who in ("student", "carried", "replan"):
-        sim = Simulation(cfg, batch=len(worlds), record=False)
-        sim.reset(world_seeds=list(worlds), sensor_seeds=list(worlds))
         if who == "student":
             pol = SB3Policy(model, name="student")
-            builder = ObservationBuilder(sim, with_observation(cfg.env, dict(model.csc_observation)),
-                                         speed_max=float(model.csc_normalisation["speed_max"]))
         else:
             pol = PlannerPolicy.from_config(cfg, seed_policy=SB3Policy(model, name="seed"))
             pol.replan = who == "replan"
-        pol.reset(sim, seed=0)
-        t0 = time.perf_counter()
-        while not sim.done:
-            sim.step(pol.act(sim, builder.build()) if who == "student" else pol.act(sim))
-        out[who] = {"f2": [round(100 * sim.metrics(b).f2, 2) for b in range(sim.batch)],
-                    "wall_s": round(time.perf_counter() - t0, 1)}
+        res = run_missions(cfg, pol, world_seeds=worlds, sensor_seeds=worlds, policy_seed=0,
+                           record_paths=False)
+        out[who] = {"f2": [round(100 * m.f2, 2) for m in res.metrics],
+                    "wall_s": round(res.wall_time_s, 1)}
         print(who, out[who], flush=True)
     return out
 
@@ -196,25 +190,11 @@ def main(argv=None) -> int:
                          "--out, and stop")
     a = ap.parse_args(argv)
 
-    import torch
     from stable_baselines3 import PPO
 
-    from csc_baselines.planner import PlannerPolicy
-    from csc_env.config import load_config
-    from csc_env.core import Simulation
-    from csc_env.core.simulation import episode_seeds
-    from csc_env.envs.observation import ObservationBuilder
-    from csc_env.envs.settings import with_observation
-    from csc_train.sb3.policy import SB3Policy
     from csc_train.sb3.widen import widen_observation, widened_space
-    from csc_train.shipped import resolve_checkpoint
 
-    torch.set_num_threads(1)
-    out = Path(a.out)
-    out.mkdir(parents=True, exist_ok=True)
-    cfg = load_config(a.config)
-    path = str(resolve_checkpoint(a.init))
-    plain = PPO.load(path, device="cpu")
+    out, cfg, path, plain = open_probe(a)
     add = {"obs_teammates": a.mates}
 
     def widened():
@@ -229,43 +209,24 @@ def main(argv=None) -> int:
     wide = widened()
     n_obs = int(wide.observation_space.shape[0])
     umax = float(cfg.uav.turn_rate_max_rad_s)
-    speed_max = plain.csc_normalisation["speed_max"]
-    rng = np.random.default_rng(a.seed)
     t0 = time.perf_counter()
+
+    def extras(sim, label):  # the teammates' labels (all, then causal), then the far window
+        z = [mate_labels(sim, label, a.mates, causal, offset_unit, umax)
+             for causal in (False, True)]
+        if a.far:
+            z.append(far_window(sim, a.far_window, a.far))
+        return np.concatenate(z, axis=-1)
+
+    offset_unit = ((int(wide.csc_observation["obs_window"]) - 1) // 2) * cfg.region.cell_dx_m
+    extra = a.mates * LABEL_FLOATS
     sets = {}
-    for name, n, first in (("train", a.missions, 0), ("held_out", a.held_out, 10_000)):
-        xs, ys, za, zc, zf = [], [], [], [], []
-        for start in range(0, n, a.copies):
-            seeds = [episode_seeds(a.seed, first + e) for e in range(start, min(n, start + a.copies))]
-            teacher = PlannerPolicy.from_config(cfg, seed_policy=SB3Policy(plain, name="seed"))
-            teacher.replan = a.teacher == "replan"
-            student = SB3Policy(wide, name="student")
-            sim = Simulation(cfg, batch=len(seeds), record=False)
-            sim.reset(world_seeds=[w for w, _ in seeds], sensor_seeds=[z for _, z in seeds])
-            teacher.reset(sim, seed=0)
-            student.reset(sim, seed=0)
-            builder = ObservationBuilder(sim, with_observation(cfg.env, dict(wide.csc_observation)),
-                                         speed_max=float(speed_max))
-            while not sim.done:
-                obs = builder.build()
-                label = teacher.act(sim)
-                u = student.act(sim, obs)
-                mask = rng.random(u.shape) < a.keep
-                xs.append(np.asarray(obs[mask], np.float32))
-                ys.append(np.asarray(label[mask] / umax, np.float32))
-                for causal, store in ((False, za), (True, zc)):
-                    z = mate_labels(sim, label, a.mates, causal, builder.offset_unit, umax)
-                    store.append(np.asarray(z[mask], np.float32))
-                if a.far:
-                    zf.append(np.asarray(far_window(sim, a.far_window, a.far)[mask], np.float32))
-                sim.step(u)
-            print(f"{name}: {start + len(seeds)}/{n} missions, {time.perf_counter() - t0:.0f} s",
-                  flush=True)
-        sets[name] = (np.concatenate(xs), np.concatenate(ys), np.concatenate(za),
-                      np.concatenate(zc), np.concatenate(zf) if a.far else None)
+    for name, (X, y) in label_missions(a, cfg, plain, wide, a.teacher == "replan",
+                                       extras).items():
+        X, A, C, F = np.split(X, np.cumsum([n_obs, extra, extra]), axis=1)
+        sets[name] = (X, y, A, C, F if a.far else None)
     label_s = time.perf_counter() - t0
     (Xtr, ytr, Atr, Ctr, Ftr), (Xte, yte, Ate, Cte, Fte) = sets["train"], sets["held_out"]
-    extra = a.mates * LABEL_FLOATS
     variants = {"init+teammates": (0, Xtr, Xte)}
     if not a.no_labels:
         variants["init+teammates+labels_all"] = (extra, np.hstack([Xtr, Atr]),

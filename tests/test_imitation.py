@@ -45,6 +45,30 @@ def test_recorded_observations_are_the_policys_own(tiny_run):
     assert set(np.unique(y)) <= {-1.0, -0.5, 0.0, 0.5, 1.0}  # 5 turn rates (or a fallback)
 
 
+def test_extras_are_appended_to_each_recorded_observation(tiny_run):
+    # collect(extras=...): the columns extras(sim, teacher actions) gives at each step follow the
+    # observation of the same agent-step, the observations and labels otherwise as without it
+    _, model, _ = tiny_run
+    cfg = load_config("configs/small.yaml", overrides={"mission.duration_s": 5.0})
+    seeds = [episode_seeds(2, e) for e in range(2)]
+    w, z = [w for w, _ in seeds], [z for _, z in seeds]
+    steps = []
+
+    def extras(sim, u):
+        steps.append(sim.k)
+        return np.stack([3.0 * u, np.full(u.shape, float(sim.k))], axis=-1)
+
+    X, y, _ = collect(cfg, model.csc_observation, make_policy("greedy", cfg), w, z,
+                      keep=0.5, rng=np.random.default_rng(4), extras=extras)
+    X0, y0, _ = collect(cfg, model.csc_observation, make_policy("greedy", cfg), w, z,
+                        keep=0.5, rng=np.random.default_rng(4))
+    assert steps == list(range(5))
+    np.testing.assert_array_equal(X[:, :-2], X0)
+    np.testing.assert_array_equal(y, y0)
+    np.testing.assert_allclose(X[:, -2], 3.0 * 0.3 * y, rtol=1e-6)  # the teacher's rate, x 3
+    assert set(np.unique(X[:, -1])) == {0.0, 1.0, 2.0, 3.0, 4.0}
+
+
 def test_training_worlds_are_held_out():
     for e in range(50):
         w, _ = episode_seeds(1, e)

@@ -166,7 +166,8 @@ def new_model(tc: TrainConfig, seed: int, chunk: int = 1):
 def collect(cfg: CSCConfig, observation: dict, teacher, world_seeds: Sequence[int],
             sensor_seeds: Sequence[int], student=None, keep: float = 1.0,
             rng: Optional[np.random.Generator] = None, speed_max: Optional[float] = None,
-            chunk: int = 1):
+            chunk: int = 1,
+            extras: Optional[Callable[[Simulation, np.ndarray], np.ndarray]] = None):
     """Fly one batch of missions and record ``(observations, teacher actions)``.
 
     Args:
@@ -181,6 +182,9 @@ def collect(cfg: CSCConfig, observation: dict, teacher, world_seeds: Sequence[in
             flown config's bound).
         chunk: ``> 1``: record the teacher's next ``chunk`` planned turn rates
             (``teacher.planned_turn_rates``) instead of its action.
+        extras: ``extras(sim, teacher_actions) -> (B, N, m)``, called at every step before it
+            is flown: ``m`` columns appended to each recorded observation (probes of inputs the
+            env does not build, ``benchmarks/probe_joint_fit.py``).
 
     Returns:
         ``(X (n, D) float32, y float32 in [-1, 1], f2 list of the flown missions)``, ``y`` of
@@ -203,6 +207,8 @@ def collect(cfg: CSCConfig, observation: dict, teacher, world_seeds: Sequence[in
         u_teacher = teacher.act(sim)
         u = u_teacher if student is None else student.act(sim, obs)
         target = u_teacher if chunk == 1 else teacher.planned_turn_rates(sim, chunk)
+        if extras is not None:
+            obs = np.concatenate([obs, extras(sim, u_teacher)], axis=-1)
         mask = np.ones(u.shape, dtype=bool) if keep >= 1.0 else rng.random(u.shape) < keep
         xs.append(np.asarray(obs[mask], dtype=np.float32))
         ys.append(np.asarray(target[mask] / umax, dtype=np.float32))
