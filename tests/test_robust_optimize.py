@@ -191,6 +191,11 @@ def test_world_effects_by_hand():
 @pytest.mark.parametrize("overrides, words", [
     ({"optimizer.replication": "adaptive", "optimizer.initial_worlds": 3}, "initial_worlds (3) must not exceed seeds_per_individual (2)"),
     ({"optimizer.reeval_offset": 1}, "reeval_offset (1) must be >= seeds_per_individual (2)"),
+    # negative: the re-evaluation worlds (reeval_seeds 4 in TINY) must end before world_seed
+    ({"optimizer.reeval_offset": -3, "world_seed": 100},
+     "reeval_offset (-3) must be >= seeds_per_individual (2), or at most -reeval_seeds (-4)"),
+    ({"optimizer.reeval_offset": -50, "world_seed": 40},
+     "optimizer.reeval_offset (-50) puts the re-evaluation worlds below 0 (world_seed 40)"),
     ({"optimizer.replication": "racing"}, "optimizer.replication"),
     ({"optimizer.initial_worlds": 0}, "optimizer.initial_worlds"),
     ({"optimizer.worlds_step": 0}, "optimizer.worlds_step"),
@@ -233,6 +238,12 @@ def test_reeval_offset_moves_the_reevaluation_worlds():
 
     cfg = load_config(TINY, overrides={"optimizer.reeval_offset": 100})
     assert search_seeds(cfg) == [0, 1] and reeval_seeds(cfg) == [100, 101, 102, 103]
+    # before the search worlds: a search from world 1100 judged on worlds 1000..1003
+    cfg = load_config(TINY, overrides={"world_seed": 1100, "optimizer.reeval_offset": -100})
+    assert search_seeds(cfg) == [1100, 1101] and reeval_seeds(cfg) == [1000, 1001, 1002, 1003]
+    # the last re-evaluation world right before the first search world is allowed
+    cfg = load_config(TINY, overrides={"world_seed": 10, "optimizer.reeval_offset": -4})
+    assert reeval_seeds(cfg) == [6, 7, 8, 9] and search_seeds(cfg) == [10, 11]
 
 
 # ---------------------------------------------------------------------------- adaptive runs

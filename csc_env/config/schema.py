@@ -342,9 +342,10 @@ class OptimizerConfig(FrozenModel):
         "world list of the search, world_seed + 0 .. k-1 (common random numbers): fixed "
         "replication flies every design on all k; adaptive flies at most k (the cap)"))
     reeval_seeds: Int = Field(10, ge=1, le=10_000)
-    reeval_offset: Optional[Int] = Field(None, ge=0, description=(
+    reeval_offset: Optional[Int] = Field(None, ge=-1_000_000_000, le=1_000_000_000, description=(
         "re-evaluation worlds start at world_seed + reeval_offset (null: right after the search "
-        "worlds, offset k); at least k, so the re-evaluation never sees a search world"))
+        "worlds, offset k); at least k, or negative with the re-evaluation worlds ending before "
+        "world_seed, so the re-evaluation never sees a search world"))
     seed: Int = Field(1, ge=0)
     policy: str = Field("gradient", description="inner controller: gradient | lawnmower | random | ppo:PATH")
     # robust segregation (docs/optimize.md, "Robust segregation")
@@ -389,9 +390,11 @@ class OptimizerConfig(FrozenModel):
         if self.constraint_correction and not self.world_correction:
             raise ValueError("constraint_correction: true needs world_correction: true (the world "
                              "effects of f2 and of the constraints are judged together)")
-        if self.reeval_offset is not None and self.reeval_offset < k:
-            raise ValueError(f"reeval_offset ({self.reeval_offset}) must be >= seeds_per_individual "
-                             f"({k}): the re-evaluation worlds must not overlap the search worlds")
+        r = self.reeval_offset
+        if r is not None and r < k and r + self.reeval_seeds > 0:
+            raise ValueError(f"reeval_offset ({r}) must be >= seeds_per_individual ({k}), or at most "
+                             f"-reeval_seeds ({-self.reeval_seeds}): the re-evaluation worlds must "
+                             f"not overlap the search worlds")
         return self
 
 
@@ -428,6 +431,10 @@ class CSCConfig(FrozenModel):
             raise ValueError(f"bounds.n_cy {b.n_cy} must lie in [1, {ny - 1}]")
         if self.prior.prior_path is None and self.prior.n_targets > nx * ny:
             raise ValueError(f"prior.n_targets ({self.prior.n_targets}) exceeds the {nx * ny} cells")
+        r = self.optimizer.reeval_offset
+        if r is not None and self.world_seed + r < 0:
+            raise ValueError(f"optimizer.reeval_offset ({r}) puts the re-evaluation worlds below 0 "
+                             f"(world_seed {self.world_seed}); world seeds are >= 0")
         steps = self.mission.duration_s / self.mission.dt_s
         if abs(steps - round(steps)) > 1e-9 * max(1.0, steps) or round(steps) < 1:
             raise ValueError(f"mission.duration_s / mission.dt_s must be a whole number of steps, got {steps:g}")
