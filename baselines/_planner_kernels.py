@@ -13,8 +13,8 @@ from numba import njit
 from csc_baselines._greedy_kernels import expected_uncertainty_precomputed, plan_footprint_path, unicycle_move
 from csc_env.core.sensing import footprint_index_range as _bbox  # cell range of a footprint (eq. 1)
 
-__all__ = ["plan_value", "improve_team_plans", "greedy_rollout", "value_table", "outcome_probability",
-           "REL_TOL", "TABLE_LOOKS"]
+__all__ = ["plan_value", "improve_team_plans", "team_move_values", "greedy_rollout", "value_table",
+           "outcome_probability", "REL_TOL", "TABLE_LOOKS"]
 
 #: A move is taken only if it raises the team's score by more than this fraction of it: equal
 #: look sets summed in another order differ by rounding only.
@@ -186,6 +186,34 @@ def _refresh_table(log_odds, rect, table, table_q):
 def improve_team_plans(pos, heading, plans, horizon, log_odds, rect, dx, dy, r2, speed, dt,
                        width, height, reflect, levels, blocks, sweeps, p, q, inc_hit,
                        inc_miss, scale, k_phi, table, table_q, cal_a, cal_b):
+    """Local search on one team's plans; returns the team's score after it (the search of
+    :func:`_search_team_plans`, no move values recorded)."""
+    return _search_team_plans(pos, heading, plans, horizon, log_odds, rect, dx, dy, r2, speed,
+                              dt, width, height, reflect, levels, blocks, sweeps, p, q, inc_hit,
+                              inc_miss, scale, k_phi, table, table_q, cal_a, cal_b,
+                              np.empty((0, 0)))
+
+
+@njit(cache=True)
+def team_move_values(pos, heading, plans, horizon, log_odds, rect, dx, dy, r2, speed, dt,
+                     width, height, reflect, levels, block, p, q, inc_hit, inc_miss, scale,
+                     k_phi, table, table_q, cal_a, cal_b):
+    """``(Nt, len(levels))``: for each member ``m`` and level ``u``, the change of the team's
+    score (:func:`improve_team_plans`'s) if ``plans[m, :block]`` were set to ``u``, the rest of
+    every plan kept (member ``m``'s tail flown on from where the block leaves it); 0 where the
+    block already is ``u``. ``plans`` is not changed: the values of the first move that the
+    search weighs, at the plans it ends on."""
+    gains = np.zeros((pos.shape[0], levels.shape[0]))
+    _search_team_plans(pos, heading, plans, horizon, log_odds, rect, dx, dy, r2, speed, dt,
+                       width, height, reflect, levels, np.array([block], dtype=np.int64), 0, p, q,
+                       inc_hit, inc_miss, scale, k_phi, table, table_q, cal_a, cal_b, gains)
+    return gains
+
+
+@njit(cache=True)
+def _search_team_plans(pos, heading, plans, horizon, log_odds, rect, dx, dy, r2, speed, dt,
+                       width, height, reflect, levels, blocks, sweeps, p, q, inc_hit,
+                       inc_miss, scale, k_phi, table, table_q, cal_a, cal_b, gains):
     """Local search on one team's plans; returns the team's score after it.
 
     ``plans (Nt, >= horizon)`` (turn rates, changed in place): agent ``m`` flies
@@ -204,6 +232,10 @@ def improve_team_plans(pos, heading, plans, horizon, log_odds, rect, dx, dy, r2,
     log-odds equal ``table_q``'s, so from step to step only the cells just observed are
     recomputed (the team's ``scale`` never changes). ``cal_a (ny, nx)``, ``cal_b``: what weighs a
     look's outcomes (:func:`outcome_probability`; fixed for a mission, so the table stays valid).
+
+    ``gains (Nt, len(levels))``, when not empty: after the sweeps, one more pass over the block
+    at step 0 of each member (the last block size) that moves nothing and records every level's
+    gain (:func:`team_move_values`).
     """
     nt = pos.shape[0]
     ny, nx = log_odds.shape
@@ -241,11 +273,17 @@ def improve_team_plans(pos, heading, plans, horizon, log_odds, rect, dx, dy, r2,
         seen_old[t_old[e, 0], t_old[e, 1]] = False
     score = plan_value(log_odds, counts, t_old, n_all, v_miss, c_slope, k_phi, pow_p, pow_q,
                        p, q, cal_a, cal_b)
-    for _ in range(sweeps):
+    record = gains.shape[0] > 0
+    for sw in range(sweeps + (1 if record else 0)):
+        values = sw == sweeps  # the recording pass: block 0 of each member, nothing moved
         for bi in range(blocks.shape[0]):
+            if values and bi < blocks.shape[0] - 1:
+                continue
             size = blocks[bi]
             for m in range(nt):
                 for a in range(0, horizon, size):
+                    if values and a > 0:
+                        break
                     b_end = min(horizon, a + size)
                     # the agent's looks from a on out of the team's: what they were worth
                     n_old = _add_path(paths[m], a, horizon, rect, dx, dy, r, r2, 1, old, t_old,
@@ -279,6 +317,8 @@ def improve_team_plans(pos, heading, plans, horizon, log_odds, rect, dx, dy, r2,
                                 same = False
                                 break
                         if same:
+                            if values:
+                                gains[m, li] = 0.0
                             continue
                         for s in range(a, horizon):
                             trial[s] = plans[m, s]
@@ -310,6 +350,9 @@ def improve_team_plans(pos, heading, plans, horizon, log_odds, rect, dx, dy, r2,
                             gain += e0 - e1
                             new[iy, ix] = 0
                             seen_new[iy, ix] = False
+                        if values:
+                            gains[m, li] = gain
+                            continue
                         if gain > best_gain + REL_TOL * abs(score):
                             best_gain = gain
                             best_u = u

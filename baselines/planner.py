@@ -157,7 +157,12 @@ class PlannerPolicy(Policy):
 
     Attributes after :meth:`act`: ``last_scores (B, T)`` each team's planned score (NaN on a
     step without a search); ``reseeds_won`` / ``reseeds_lost``: reseeds (per copy and team)
-    where the new rollout's plan was kept / the carried one.
+    where the new rollout's plan was kept / the carried one. With ``record_values = True`` (not
+    a config field; ``benchmarks/probe_value_fit.py``), also ``last_values (B, N, n_turns)``:
+    per UAV and turn-rate level (ascending), what setting the first ``blocks[-1]`` steps of its
+    plan to that level would change its team's score by, every other plan kept
+    (:func:`~csc_baselines._planner_kernels.team_move_values`, at the plans just chosen, on
+    every step): the values behind the action, 0 at the level the plan holds.
     """
 
     name = "planner"
@@ -206,6 +211,8 @@ class PlannerPolicy(Policy):
         self._tables: dict = {}
         self._calibration: dict = {}
         self.last_scores: Optional[np.ndarray] = None
+        self.record_values = False
+        self.last_values: Optional[np.ndarray] = None
 
     @classmethod
     def from_config(cls, cfg, seed_policy: Optional[Policy] = None) -> "PlannerPolicy":
@@ -244,6 +251,8 @@ class PlannerPolicy(Policy):
                                              or (self.reseed and k % self.reseed == 0)):
             self._rollout = policy_rollout(self.seed_policy, sim, self._seed)
         self.last_scores = np.zeros((sim.batch, len(sim.layout.rects)))
+        if self.record_values:
+            self.last_values = np.full((sim.batch, sim.n_agents, len(levels)), np.nan)
         out = np.zeros((sim.batch, sim.n_agents))
         for b in range(sim.batch):
             for t, rect in enumerate(sim.layout.rects.astype(np.int64)):
@@ -281,6 +290,8 @@ class PlannerPolicy(Policy):
             kern.greedy_rollout(pos, heading, plans, horizon, qmap, rect, *world, cands,
                                 self.init_look, *sensor, *table, *cal)
         if not (fresh or seeded) and k % self.sweep_every != 0:
+            self._record_values(b, idx, pos, heading, plans, horizon, qmap, rect, world,
+                                levels, sensor, table, cal)
             return np.nan  # no search this step: the plan is flown on
         score = kern.improve_team_plans(pos, heading, plans, horizon, qmap, rect, *world, levels,
                                         self.blocks, self.first_sweeps if fresh else self.sweeps,
@@ -295,7 +306,17 @@ class PlannerPolicy(Policy):
             else:
                 self.reseeds_lost += 1
         self._plans[b, idx, k:k + horizon] = plans
+        self._record_values(b, idx, pos, heading, plans, horizon, qmap, rect, world, levels,
+                            sensor, table, cal)
         return score
+
+    def _record_values(self, b, idx, pos, heading, plans, horizon, qmap, rect, world, levels,
+                       sensor, table, cal) -> None:
+        """``last_values[b, idx]`` of the plans flown (with ``record_values``)."""
+        if self.record_values:
+            self.last_values[b, idx] = kern.team_move_values(
+                pos, heading, np.ascontiguousarray(plans), horizon, qmap, rect, *world, levels,
+                int(self.blocks[-1]), *sensor, *table, *cal)
 
     def planned_turn_rates(self, sim: SimView, steps: int) -> np.ndarray:
         """The plans after :meth:`act` at step ``k``: turn rates ``(B, N, steps)`` (rad/s) for

@@ -129,12 +129,15 @@ def add_label_arguments(ap: argparse.ArgumentParser) -> None:
 
 
 def label_missions(a, cfg, seed_model, student_model, replan: bool = False,
-                   extras=None) -> dict:
+                   extras=None, values: bool = False) -> dict:
     """``{"train": (X, y), "held_out": (X, y)}``: ``--missions`` training and ``--held-out``
     missions (world indices from 0 and from 10 000 of the ``--seed`` stream, ``--copies`` at a
     time) flown by ``student_model`` with its observation, a ``--keep`` fraction of their
     agent-steps labelled by the planner seeded by ``seed_model`` (``replan``: planning afresh
-    every step); ``extras`` as :func:`csc_train.bc.imitation.collect`'s."""
+    every step); ``extras`` as :func:`csc_train.bc.imitation.collect`'s. ``values``: the last
+    ``planner_turns`` columns of ``X`` (after any ``extras``) are the teacher's values of each
+    turn-rate level (``PlannerPolicy.last_values``) in points of ``f2``: 100 / the region's
+    uncertainty at the start."""
     from csc_baselines.planner import PlannerPolicy
     from csc_env.core.simulation import episode_seeds
     from csc_train.bc.imitation import collect
@@ -149,17 +152,26 @@ def label_missions(a, cfg, seed_model, student_model, replan: bool = False,
             seeds = [episode_seeds(a.seed, first + e) for e in range(start, min(n, start + a.copies))]
             teacher = PlannerPolicy.from_config(cfg, seed_policy=SB3Policy(seed_model, name="seed"))
             teacher.replan = replan
+            teacher.record_values = values
             X, y, _ = collect(cfg, dict(student_model.csc_observation), teacher,
                               [w for w, _ in seeds], [z for _, z in seeds],
                               student=SB3Policy(student_model, name="student"), keep=a.keep,
                               rng=rng, speed_max=seed_model.csc_normalisation["speed_max"],
-                              extras=extras)
+                              extras=_with_values(extras, teacher) if values else extras)
             xs.append(X)
             ys.append(y)
             print(f"{name}: {start + len(seeds)}/{n} missions, {time.perf_counter() - t0:.0f} s",
                   flush=True)
         sets[name] = (np.concatenate(xs), np.concatenate(ys))
     return sets
+
+
+def _with_values(extras, teacher):
+    """``extras`` followed by ``teacher.last_values`` in points of ``f2``."""
+    def columns(sim, label):
+        v = 100.0 * teacher.last_values / sim.region_phi_sum0[:, None, None]
+        return v if extras is None else np.concatenate([extras(sim, label), v], axis=-1)
+    return columns
 
 
 def open_probe(a) -> tuple:

@@ -10,7 +10,7 @@ from csc_baselines import make_policy
 from csc_env.config import ConfigError, load_config
 from csc_env.core import STREAM_SEED_FLOOR, Simulation, episode_seeds
 from csc_env.envs.observation import observation_builder_for
-from csc_train.bc.imitation import (BCArgs, LabelStore, action_targets, collect, fit_actor,
+from csc_train.bc.imitation import (BCArgs, LabelStore, _actor_out, action_targets, collect, fit_actor,
                                     new_model, train_bc)
 from csc_train.config import load_train_config
 from csc_train.sb3.policy import SB3Policy
@@ -181,6 +181,30 @@ def test_discrete_targets_by_hand():
     # 5 rates -1, -0.5, 0, 0.5, 1: nearest index; 0.3 -> 0.5 (index 3), -0.8 -> -1 (index 0)
     np.testing.assert_array_equal(action_targets(y, spaces.Discrete(5)), [0, 1, 2, 3, 4, 3, 0])
     np.testing.assert_array_equal(action_targets(y, spaces.Box(-1, 1, (1,))), y)
+
+
+def test_soft_targets_fit_a_distribution_and_one_hot_ones_are_the_labels():
+    # fit_actor(probs=...): one-hot targets give the hard labels' fit to the last digit; soft
+    # targets (0.7, 0.2, 0.1, 0, 0) where the first input is positive, reversed elsewhere, are
+    # learned as distributions (softmax of the logits near them), not as their argmax
+    tc = load_train_config("configs/ppo_small.yaml",
+                           overrides={"env_overrides": {"env.obs_window": 11,
+                                                        "env.action_mode": "discrete"}})
+    (a, X), (b, _), (model, _) = (_untrained_and_inputs(tc) for _ in range(3))  # equal models
+    y = np.where(X[:, 0] > 0, 1.0, -1.0).astype(np.float32)
+    la = fit_actor(a.policy, X, y, 2, 256, 3e-3, seed=0)
+    lb = fit_actor(b.policy, X, None, 2, 256, 3e-3, seed=0,
+                   probs=np.eye(5)[action_targets(y, a.policy.action_space)])
+    np.testing.assert_allclose(la, lb, rtol=1e-6)
+    for pa, pb in zip(a.policy.parameters(), b.policy.parameters()):
+        torch.testing.assert_close(pa, pb, rtol=1e-5, atol=1e-6)
+    want = np.where(X[:, :1] > 0, [0.7, 0.2, 0.1, 0.0, 0.0], [0.0, 0.0, 0.1, 0.2, 0.7])
+    fit_actor(model.policy, X, None, 30, 256, 3e-3, seed=0, probs=want)
+    with torch.no_grad():
+        got = torch.softmax(_actor_out(model.policy, torch.as_tensor(X[:500])), -1).numpy()
+    assert np.abs(got - want[:500]).mean() < 0.05
+    with pytest.raises(ValueError, match=r"probs must be \(10, n_actions\)"):
+        fit_actor(model.policy, X[:10], None, 1, 256, 3e-3, seed=0, probs=np.ones((10, 3)) / 3)
 
 
 def test_discrete_head_learns_a_rule_and_flies(tmp_path):

@@ -214,6 +214,57 @@ def test_missions_are_batch_invariant(kw):
     assert batch.metrics[2].f2 == alone.metrics[0].f2
 
 
+@pytest.mark.parametrize("overrides, block", [
+    ({"mission.duration_s": 12.0}, 4),
+    ({"mission.duration_s": 10.0, "uav.boundary": "none", "fusion.mode": "sum"}, 3),
+    ({"mission.duration_s": 10.0, "mission.design.team_sizes": [3, 1, 2, 2]}, 1),
+])
+def test_move_values_equal_the_scores_recomputed_from_scratch(overrides, block):
+    # team_move_values' gain of setting member m's first `block` steps to level u equals the
+    # score of those plans minus the score of the plans, both recomputed from scratch (the
+    # twin's score_of), and it changes neither the plans nor anything the search reads
+    cfg = small(**overrides)
+    rng = np.random.default_rng(block)
+    sim = Simulation(cfg, batch=1)
+    sim.reset(world_seeds=[3])
+    randomise(sim, rng)
+    levels = np.sort(candidate_turn_rates(5, cfg.uav.turn_rate_max_rad_s))
+    H = sim.n_steps
+    spread = []
+    for t in range(len(sim.layout.rects)):
+        idx, pos, heading, qmap, rect, world, sensor = team_args(sim, 0, t)
+        plans = rng.choice(levels, size=(len(idx), H))
+        plans[0, :block] = levels[1]  # one member whose block is already a level
+        before = plans.copy()
+        gains = kern.team_move_values(pos, heading, plans, H, qmap, rect, *world, levels, block,
+                                      *sensor, *kern.value_table(rect), *map_belief(qmap))
+        np.testing.assert_array_equal(plans, before)
+        assert gains.shape == (len(idx), len(levels))
+        assert gains[0, 1] == 0.0
+        states = [(*pos[m], heading[m]) for m in range(len(idx))]
+        scale = float(look_scale(sim)[t])
+        base = score_of(sim, qmap, team_counts(sim, t, states, plans), scale)
+        for m in range(len(idx)):
+            for li, u in enumerate(levels):
+                moved = plans.copy()
+                moved[m, :block] = u
+                want = score_of(sim, qmap, team_counts(sim, t, states, moved), scale) - base
+                assert gains[m, li] == pytest.approx(want, rel=1e-9, abs=1e-12), (t, m, li)
+        spread.append(np.ptp(gains))
+        # the search from those plans is the one without the values computed first
+        a, b = plans.copy(), plans.copy()
+        kern.team_move_values(pos, heading, a, H, qmap, rect, *world, levels, block, *sensor,
+                              *kern.value_table(rect), *map_belief(qmap))
+        blocks = np.array([4, 2], dtype=np.int64)
+        sa = kern.improve_team_plans(pos, heading, a, H, qmap, rect, *world, levels, blocks, 1,
+                                     *sensor, *kern.value_table(rect), *map_belief(qmap))
+        sb = kern.improve_team_plans(pos, heading, b, H, qmap, rect, *world, levels, blocks, 1,
+                                     *sensor, *kern.value_table(rect), *map_belief(qmap))
+        np.testing.assert_array_equal(a, b)
+        assert sa == sb
+    assert max(spread) > 0.01  # on some team the moves are worth different amounts
+
+
 def test_a_kept_table_is_refreshed_where_the_map_changed():
     # the table of expectations filled on one map, then passed with another map that differs
     # in some cells, gives the search a fresh table gives (and the twin)
@@ -594,3 +645,46 @@ def test_a_random_seed_policy_is_keyed_by_the_missions_seeds_and_the_policy_seed
     f2 = [[m.f2 for m in r.metrics] for r in runs]
     assert f2[0] == f2[1] and f2[0] != f2[2]
     assert f2[0][0] != f2[0][1]
+
+
+def test_recorded_values_are_those_of_the_plans_flown_and_change_no_action():
+    # record_values flies exactly as without; at every step (searched or not) last_values are
+    # team_move_values of the plans just chosen, from the state the step starts in
+    from csc_env.policy import SimView
+
+    cfg = small(**{"mission.duration_s": 12.0, "controller.planner_sweep_every": 2,
+                   "controller.planner_blocks": [4, 2]})
+    plain, rec = make_policy("planner-seeded:gradient", cfg), make_policy("planner-seeded:gradient", cfg)
+    rec.record_values = True
+    sims = [Simulation(cfg, batch=2, record=False) for _ in range(2)]
+    for s in sims:
+        s.reset(world_seeds=[4, 9], sensor_seeds=[4, 9])
+    levels = np.sort(candidate_turn_rates(rec.n_turns, cfg.uav.turn_rate_max_rad_s))
+    zeros = 0
+    while not sims[0].done:
+        u0, u1 = plain.act(SimView(sims[0])), rec.act(SimView(sims[1]))
+        np.testing.assert_array_equal(u0, u1)
+        assert rec.last_values.shape == (2, sims[1].n_agents, len(levels))
+        assert np.isfinite(rec.last_values).all()
+        sim, k = sims[1], sims[1].k
+        horizon = rec.plan_steps(sim)
+        for b in range(2):
+            for t in range(sim.n_teams):
+                idx, pos, heading, qmap, rect, world, sensor = team_args(sim, b, t)
+                qmap = np.ascontiguousarray(sim.log_odds[b, sim.map_of_agent[idx[0]]])
+                want = kern.team_move_values(
+                    pos, heading, np.ascontiguousarray(rec._plans[b, idx, k:k + horizon]), horizon,
+                    qmap, rect, *world, levels, 2, *sensor, *kern.value_table(rect),
+                    *rec._calibration[(b, int(idx[0]))])
+                np.testing.assert_allclose(rec.last_values[b, idx], want, rtol=1e-9, atol=1e-12)
+                # where the next two planned steps hold a level (the seed policy's rates are
+                # not levels until the search moves them), that level's value is 0
+                for i in idx:
+                    li = np.flatnonzero(levels == u1[b, i])
+                    if len(li) and horizon >= 2 and np.all(rec._plans[b, i, k:k + 2] == u1[b, i]):
+                        assert rec.last_values[b, i, li[0]] == 0.0
+                        zeros += 1
+        for s, u in zip(sims, (u0, u1)):
+            s.step(u)
+    assert plain.last_values is None
+    assert zeros > 20

@@ -262,3 +262,27 @@ def test_the_joint_probe_far_window_by_hand():
     # UAV 1 at x = 0.5: the samples 2 cells behind it are outside the region
     np.testing.assert_array_equal(out[1, :, 2, :], 0.0)
     assert out[1, 1, 1, 1] == 1.0
+
+
+def test_the_value_probe_measures_gaps_and_regrets_by_hand():
+    """benchmarks/probe_value_fit.py: the spread of the teacher's values and the labels' regret,
+    worked by hand; soft targets are the values' softmax."""
+    import numpy as np
+
+    import probe_value_fit as probe
+
+    values = np.array([[0.0, -0.1, 0.2, 0.05, -0.3],
+                       [0.0, 0.0, -0.2, -0.1, -0.4]])
+    s = probe.value_stats(values, np.array([0, 1]))
+    # best - second: 0.2 - 0.05 and 0 - 0; best - worst: 0.5 and 0.4
+    assert s["gap_best_second"]["mean"] == pytest.approx(0.075)
+    assert s["spread_best_worst"]["mean"] == pytest.approx(0.45)
+    # label 0 of row 0 is worth 0, the best 0.2; label 1 of row 1 ties the best
+    assert s["label_is_best"] == 0.5 and s["label_regret_mean"] == pytest.approx(0.1)
+    # a uniform choice: 0.2 - (-0.03) and 0 - (-0.14)
+    assert s["uniform_regret_mean"] == pytest.approx(0.185)
+    p = probe.softmax(values, 0.1)
+    e = np.exp(values[0] / 0.1)
+    np.testing.assert_allclose(p[0], e / e.sum(), rtol=1e-12)
+    np.testing.assert_allclose(p.sum(axis=1), 1.0)
+    assert p[1, 0] == p[1, 1] > p[1, 3] > p[1, 2] > p[1, 4]

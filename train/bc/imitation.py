@@ -247,13 +247,16 @@ IGNORED = -100
 
 
 def fit_actor(policy, X: np.ndarray, y: np.ndarray, epochs: int, batch_size: int,
-              learning_rate: float, seed: int, progress: bool = False) -> list[float]:
+              learning_rate: float, seed: int, progress: bool = False,
+              probs: Optional[np.ndarray] = None) -> list[float]:
     """Fit the actor to the teacher's normalised turn rates ``y`` (Adam); returns the mean loss
     of each epoch.
 
     Continuous actions: MSE of the mean action. Discrete actions: cross-entropy of the logits
-    against the nearest discrete rate (:func:`action_targets`). Only the actor's layers move (the
-    shared trunk, ``policy_net``, ``action_net``); the critic's own layers and ``log_std`` stay.
+    against the nearest discrete rate (:func:`action_targets`), or, with ``probs (n, n_actions)``
+    (``Discrete`` only; ``y`` then unused), against those target distributions (soft labels,
+    ``benchmarks/probe_value_fit.py``). Only the actor's layers move (the shared trunk,
+    ``policy_net``, ``action_net``); the critic's own layers and ``log_std`` stay.
     """
     params = list(policy.pi_features_extractor.parameters()) \
         + list(policy.mlp_extractor.policy_net.parameters()) + list(policy.action_net.parameters())
@@ -267,7 +270,14 @@ def fit_actor(policy, X: np.ndarray, y: np.ndarray, epochs: int, batch_size: int
                 logits.reshape(-1, logits.shape[-1]), target.reshape(-1), ignore_index=IGNORED)
     else:
         loss_fn = torch.nn.functional.cross_entropy if discrete else torch.nn.functional.mse_loss
-    Xt, yt = torch.as_tensor(X), torch.as_tensor(action_targets(y, policy.action_space))
+    if probs is not None:
+        if not discrete or np.shape(probs) != (len(X), policy.action_space.n):
+            raise ValueError(f"fit_actor: probs must be ({len(X)}, n_actions) for a Discrete "
+                             f"action space, got {np.shape(probs)} for {policy.action_space}")
+        yt = torch.as_tensor(np.asarray(probs, dtype=np.float32))
+    else:
+        yt = torch.as_tensor(action_targets(y, policy.action_space))
+    Xt = torch.as_tensor(X)
     n = len(Xt)
     policy.set_training_mode(True)
     losses = []
