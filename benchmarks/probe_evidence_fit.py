@@ -88,25 +88,32 @@ def write_fits(out: Path, rows: list, summary: dict, t0: float) -> None:
     print(json.dumps(summary, indent=2))
 
 
-def plot_fits(folder: Path) -> Path:
-    """``folder/fits.png``: held-out cross-entropy and agreement by epoch, one line a variant."""
+#: the columns of ``fits.csv`` that :func:`plot_fits` draws by default, with their axis labels
+FIT_COLUMNS = (("held_out_ce", "held-out cross-entropy (nats, 5 rates)"),
+               ("held_out_agreement", "held-out agreement with the teacher"))
+
+
+def plot_fits(folder: Path, columns=FIT_COLUMNS,
+              title: str = "paper scale: fitting the seeded planner's labels with other inputs") -> Path:
+    """``folder/fits.png``: each of ``columns`` of ``folder/fits.csv`` (``(column, axis label)``)
+    by epoch, one line a variant (dashed: fresh weights)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     rows = list(csv.DictReader(open(folder / "fits.csv")))
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+    fig, axes = plt.subplots(1, len(columns), figsize=(5 * len(columns), 3.8))
     for name in dict.fromkeys(r["variant"] for r in rows):
         mine = [r for r in rows if r["variant"] == name]
         ep = [int(r["epoch"]) for r in mine]
         style = "--" if name.startswith("fresh") else "-"
-        axes[0].plot(ep, [float(r["held_out_ce"]) for r in mine], style, label=name)
-        axes[1].plot(ep, [float(r["held_out_agreement"]) for r in mine], style, label=name)
-    axes[0].set(xlabel="epoch", ylabel="held-out cross-entropy (nats, 5 rates)")
-    axes[1].set(xlabel="epoch", ylabel="held-out agreement with the teacher")
+        for ax, (key, _) in zip(axes, columns):
+            ax.plot(ep, [float(r[key]) for r in mine], style, label=name)
+    for ax, (_, label) in zip(axes, columns):
+        ax.set(xlabel="epoch", ylabel=label)
     axes[0].legend()
-    fig.suptitle("paper scale: fitting the seeded planner's labels with other inputs")
+    fig.suptitle(title)
     fig.tight_layout()
     path = folder / "fits.png"
     fig.savefig(path, dpi=110)

@@ -46,7 +46,8 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from probe_evidence_fit import add_label_arguments, label_missions, open_probe  # noqa: E402
+from probe_evidence_fit import (add_label_arguments, label_missions, open_probe,  # noqa: E402
+                                plot_fits)
 
 
 def softmax(v: np.ndarray, temperature: float) -> np.ndarray:
@@ -113,29 +114,10 @@ def fit(name, policy, X, labels, probs, Xb, lb, vb, epochs, lr, seed) -> list:
 
 def plot(folder: Path) -> Path:
     """``folder/fits.png``: held-out cross-entropy, agreement and regret by epoch."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    rows = list(csv.DictReader(open(folder / "fits.csv")))
-    keys = (("ce", "held-out cross-entropy to the labels (nats)"),
-            ("agree", "held-out agreement with the labels"),
-            ("regret_argmax", "held-out regret of the argmax (f2 pts)"))
-    fig, axes = plt.subplots(1, 3, figsize=(14, 3.8))
-    for name in dict.fromkeys(r["variant"] for r in rows):
-        mine = [r for r in rows if r["variant"] == name]
-        for ax, (k, _) in zip(axes, keys):
-            ax.plot([int(r["epoch"]) for r in mine], [float(r[k]) for r in mine], label=name)
-    for ax, (_, label) in zip(axes, keys):
-        ax.set(xlabel="epoch", ylabel=label)
-    axes[0].legend()
-    fig.suptitle("paper scale: fitting the seeded planner's labels, or its values")
-    fig.tight_layout()
-    path = folder / "fits.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return plot_fits(folder, (("ce", "held-out cross-entropy to the labels (nats)"),
+                              ("agree", "held-out agreement with the labels"),
+                              ("regret_argmax", "held-out regret of the argmax (f2 pts)")),
+                     "paper scale: fitting the seeded planner's labels, or its values")
 
 
 def main(argv=None) -> int:
