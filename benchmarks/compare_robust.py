@@ -199,6 +199,7 @@ def _write_table_and_plot(record: dict, out: Path, args) -> None:
                      f"({r['reeval_feasible_points']}) | {r['missions']} | {r['search_wall_s']:.1f}"
                      f"{x(r, 'search_wall_s')} | {r['run_wall_s']:.1f}{x(r, 'run_wall_s')} | {load} |")
     lines += _seed_summary(runs)
+    lines += paired_summary(runs)
     write_text(out.with_suffix(".md"), "\n".join(lines) + "\n")
     _plot(runs, out.with_suffix(".png"), args)
     _plot_hv_by_seed(runs, out.with_name(out.name + "_hv.png"))
@@ -235,6 +236,59 @@ def _seed_summary(runs: dict) -> list:
         lines.append(f"| {base} | {', '.join(map(str, hv))} | {v.mean():.3f}{sd} | {wins} | {atleast} | "
                      f"{np.mean(missions[base]):.0f} |")
     return lines
+
+
+PAIRS = (("adaptive", "fixed-10"), ("adaptive", "one-world"), ("fixed-10", "one-world"))
+
+
+def common_start_hv(run: dict, start: float) -> float:
+    """The hypervolume of ``run``'s re-evaluated feasible front counted from ``start`` agents
+    on: every point's ``f1`` raised to at least ``start`` (the strip below ``start`` left out,
+    each point still covering what it covers above it); the run's own ``hv_reeval`` when
+    ``start`` is its fewest feasible agents."""
+    from csc_env.optimize.run import hypervolume
+
+    pts = [p for p in run["front"] if p["reeval_feasible"]]
+    ref = run["hv_reference_point"]  # as summary.json gives it: {"f1": 81.0, "f2": 0.0}
+    ref = (ref["f1"], ref["f2"])
+    return hypervolume([max(p["f1"], start) for p in pts], [p["reeval_f2_mean"] for p in pts], ref)
+
+
+def paired_summary(runs: dict) -> list:
+    """Lines of the paired comparison over NSGA-II seeds (labels ``RUN-sSEED``): for each pair of
+    :data:`PAIRS`, over the seeds both ran, the mean ± standard error of the per-seed difference
+    of re-evaluated hypervolume and the seeds ahead; then the same with each seed's three fronts
+    counted from their common start (the most of the runs' fewest feasible agents,
+    :func:`common_start_hv`), which leaves out the low-agent strip that one run's front reaches
+    and another's does not. [] for fewer than two seeds."""
+    by = {}
+    for label, r in runs.items():
+        base, sep, seed = label.rpartition("-s")
+        if sep and seed.isdigit():
+            by.setdefault(int(seed), {})[base] = r
+    names = {n for pair in PAIRS for n in pair}
+    start = {}
+    for seed, rs in by.items():
+        firsts = [min(p["f1"] for p in r["front"] if p["reeval_feasible"])
+                  for b, r in rs.items() if b in names and any(p["reeval_feasible"] for p in r["front"])]
+        start[seed] = max(firsts) if firsts else 0.0
+    lines = []
+    for a, b in PAIRS:
+        seeds = sorted(k for k, rs in by.items() if a in rs and b in rs)
+        if len(seeds) < 2:
+            continue
+        d = np.array([by[k][a]["hv_reeval"] - by[k][b]["hv_reeval"] for k in seeds])
+        c = np.array([common_start_hv(by[k][a], start[k]) - common_start_hv(by[k][b], start[k])
+                      for k in seeds])
+        row = [f"{a} - {b}", str(len(seeds))]
+        for x in (d, c):
+            row += [f"{x.mean():+.3f} ± {x.std(ddof=1) / np.sqrt(len(x)):.3f}",
+                    f"{int((x > 0).sum())} of {len(x)}"]
+        lines.append("| " + " | ".join(row) + " |")
+    if not lines:
+        return []
+    return ["", "| paired, per seed | seeds | HV re-evaluated: mean ± SE of the difference | ahead | "
+                "HV from the common start: mean ± SE | ahead |", "|---|---|---|---|---|---|", *lines]
 
 
 def _plot_hv_by_seed(runs: dict, path: Path) -> None:

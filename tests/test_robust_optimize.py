@@ -537,3 +537,39 @@ def test_fixed_mode_robust_objective_changes_what_nsga2_sees(cfg, tmp_path):
     assert out["G"][0, 0] == sorted(r["g1_per_seed"])[2]       # share 0.75 of 4: the 3rd smallest
     assert out["G"][0, 1] == sorted(r["g2_per_seed"])[2]
     assert prob.missions == 4 and prob.records[0]["f2_mean"] == pytest.approx(np.mean(r["f2_per_seed"]))
+
+
+def test_paired_summary_of_seeds_by_hand():
+    # benchmarks/compare_robust.py: per-seed paired differences of re-evaluated hypervolume from
+    # (81, 0), and the same with each seed's fronts counted from their common start
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import compare_robust as cr
+
+    def run(points, hv):
+        return {"hv_reeval": hv, "hv_reference_point": {"f1": 81.0, "f2": 0.0},
+                "front": [{"f1": f1, "reeval_f2_mean": f2, "reeval_feasible": ok}
+                          for f1, f2, ok in points]}
+
+    runs = {  # seed 1: one-world starts at 17 (an infeasible 15 ignored), fixed-10 at 19
+        "one-world-s1": run([(15, 0.3, False), (17, 0.4, True), (20, 0.5, True)], 64 * .4 + 61 * .1),
+        "adaptive-s1": run([(18, 0.42, True), (21, 0.55, True)], 63 * .42 + 60 * .13),
+        "fixed-10-s1": run([(19, 0.45, True), (20, 0.52, True)], 62 * .45 + 61 * .07),
+        "one-world-s2": run([(20, 0.5, True)], 61 * .5),
+        "adaptive-s2": run([(22, 0.6, True)], 59 * .6),
+        "fixed-10-s2": run([(20, 0.6, True)], 61 * .6),
+    }
+    for label, r in runs.items():  # from its own start: the run's hypervolume
+        own = min(p["f1"] for p in r["front"] if p["reeval_feasible"])
+        assert cr.common_start_hv(r, own) == pytest.approx(r["hv_reeval"], rel=1e-12), label
+    # from 19: the one-world front's (17, 0.4) covers 19..20 only
+    assert cr.common_start_hv(runs["one-world-s1"], 19) == pytest.approx(62 * .4 + 61 * .1)
+    lines = cr.paired_summary(runs)
+    rows = {ln.split(" | ")[0].strip("| "): ln.strip("| ").split(" | ") for ln in lines[3:]}
+    # adaptive - fixed-10: 2.09 and -1.2 (mean 0.445, se 3.29 / 2); from the common start (19 and
+    # 22): 1.67 and 0 (mean 0.835, se 0.835), ahead on one seed (a tie is not ahead)
+    assert rows["adaptive - fixed-10"][1:] == ["2", "+0.445 ± 1.645", "1 of 2", "+0.835 ± 0.835", "1 of 2"]
+    # fixed-10 - one-world: 0.47 and 6.1; from the common start: 1.27 and 5.9
+    assert rows["fixed-10 - one-world"][1:] == ["2", "+3.285 ± 2.815", "2 of 2", "+3.585 ± 2.315", "2 of 2"]
+    # adaptive - one-world: 2.56 and 4.9; from the common start: 2.94 and 5.9
+    assert rows["adaptive - one-world"][1:] == ["2", "+3.730 ± 1.170", "2 of 2", "+4.420 ± 1.480", "2 of 2"]
+    assert cr.paired_summary({k: v for k, v in runs.items() if k.endswith("s1")}) == []
