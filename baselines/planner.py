@@ -162,7 +162,7 @@ class PlannerPolicy(Policy):
     per UAV and turn-rate level (ascending), what setting the first ``blocks[-1]`` steps of its
     plan to that level would change its team's score by, every other plan kept
     (:func:`~csc_baselines._planner_kernels.team_move_values`, at the plans just chosen, on
-    every step): the values behind the action, 0 at the level the plan holds.
+    every step): the values behind the action, 0 at a level the whole block already holds.
     """
 
     name = "planner"
