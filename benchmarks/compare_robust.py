@@ -23,11 +23,15 @@ the re-evaluation worlds, sd / sqrt(30)), and keeps the run folders under ``--ru
 
 With ``--seeds``, each of the three runs is repeated for every NSGA-II seed (``optimizer.seed``;
 labels ``one-world-s2`` ...) and the table ends with the mean and sd over the seeds of each
-run's re-evaluated hypervolume, with the number of seeds on which it beats the one-world run;
+run's re-evaluated hypervolume, with the number of seeds on which it beats the one-world run,
+and the paired comparison of each two runs (mean ± standard error of the per-seed difference,
+seeds ahead), also with each seed's fronts counted from their common start, the most of the
+three runs' fewest feasible agents (:func:`paired_summary`);
 ``OUT_hv.png`` plots each run's hypervolume against the seed. The seeds then share the search
 worlds (``world_seed + 0 ..``): with ``--world-stride S`` seed ``s`` searches on its own,
 ``world_seed = S * s``, so that the replicates also sample the luck of the search worlds (the
-re-evaluation worlds stay the same, ``world_seed + reeval_offset`` of the config):
+re-evaluation worlds stay the same, ``world_seed + reeval_offset`` of the config, an offset that
+is negative from seed 11 on with a stride of 100):
 
     python benchmarks/compare_robust.py --out docs/results/robust/seeds_fresh --workers 1 --seeds 4,5,6 --world-stride 100
     python benchmarks/compare_robust.py --out /tmp/cc --seeds 1,2,3 --only one-world --only adaptive \
