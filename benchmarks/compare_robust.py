@@ -323,6 +323,10 @@ def _plot_hv_by_seed(runs: dict, path: Path) -> None:
     save_figure(fig, path)
 
 
+#: runs beyond which the fronts' plot gives one legend entry a run kind, not one a run
+MAX_LEGEND_RUNS = 12
+
+
 def _plot(runs: dict, path: Path, args) -> None:
     """The re-evaluated fronts with standard-error bars; runs of several seeds (``RUN-sSEED``):
     one colour per run, one marker per seed."""
@@ -344,10 +348,16 @@ def _plot(runs: dict, path: Path, args) -> None:
         sd = np.array([p["reeval_f2_sd"] for p in pts])
         se = sd / np.sqrt(args.reeval)  # the precision of each mean, not the world-to-world scatter
         marker = markers[seeds.index(seed) % len(markers)] if seed in seeds and base != label else "o"
+        if len(runs) <= MAX_LEGEND_RUNS:
+            name = (f"{label}: HV {r['hv_reeval']:.2f}, {r['missions']} missions, "
+                    f"{r['run_wall_s']:.0f} s")
+        else:  # one entry a run kind: its seeds and mean hypervolume
+            mine = [q["hv_reeval"] for lb, q in runs.items() if (lb.rpartition("-s")[0] or lb) == base]
+            first = next(lb for lb in runs if (lb.rpartition("-s")[0] or lb) == base)
+            name = (f"{base}: {len(mine)} seeds, HV {np.mean(mine):.2f} mean" if label == first
+                    else None)
         ax.errorbar(f1 + shift, 100 * m, yerr=100 * se, fmt=marker, ms=3.5, capsize=2, lw=0.8,
-                    color=colours[bases.index(base) % len(colours)],
-                    label=f"{label}: HV {r['hv_reeval']:.2f}, {r['missions']} missions, "
-                          f"{r['run_wall_s']:.0f} s")
+                    color=colours[bases.index(base) % len(colours)], label=name)
     ax.set_xlabel("f1: number of UAVs")
     ax.set_ylabel(f"f2 re-evaluated (%): mean ± se, {args.reeval} worlds")
     ax.set_title("NSGA-II fronts (pop 50, 30 gens) re-evaluated on the same fresh worlds", fontsize=9)
