@@ -210,16 +210,24 @@ def _write_table_and_plot(record: dict, out: Path, args) -> None:
     print("\n".join(lines))
 
 
+def _by_seed(runs: dict) -> dict:
+    """``{RUN: {SEED: record}}`` of the runs labelled ``RUN-sSEED`` (the others left out), in the
+    order of ``runs``."""
+    by = {}
+    for label, r in runs.items():
+        base, sep, seed = label.rpartition("-s")
+        if sep and seed.isdigit():
+            by.setdefault(base, {})[int(seed)] = r
+    return by
+
+
 def _seed_summary(runs: dict) -> list:
     """Lines of the per-run mean and sd over NSGA-II seeds (labels ``RUN-sSEED``), with the number of
     seeds on which the run's re-evaluated hypervolume beats the one-world run's and is at least
     the fixed-10 run's, and the mean missions; [] for one seed."""
-    by, missions = {}, {}
-    for label, r in runs.items():
-        base, sep, seed = label.rpartition("-s")
-        if sep and seed.isdigit():
-            by.setdefault(base, {})[int(seed)] = r["hv_reeval"]
-            missions.setdefault(base, []).append(r["missions"])
+    records = _by_seed(runs)
+    by = {b: {k: r["hv_reeval"] for k, r in rs.items()} for b, rs in records.items()}
+    missions = {b: [r["missions"] for r in rs.values()] for b, rs in records.items()}
     if not by or max(len(v) for v in by.values()) < 2:
         return []
     one, ten = by.get("one-world", {}), by.get("fixed-10", {})
@@ -266,10 +274,9 @@ def paired_summary(runs: dict) -> list:
     :func:`common_start_hv`), which leaves out the low-agent strip that one run's front reaches
     and another's does not. [] for fewer than two seeds."""
     by = {}
-    for label, r in runs.items():
-        base, sep, seed = label.rpartition("-s")
-        if sep and seed.isdigit():
-            by.setdefault(int(seed), {})[base] = r
+    for base, rs in _by_seed(runs).items():
+        for seed, r in rs.items():
+            by.setdefault(seed, {})[base] = r
     names = {n for pair in PAIRS for n in pair}
     start = {}
     for seed, rs in by.items():
@@ -298,11 +305,7 @@ def paired_summary(runs: dict) -> list:
 def _plot_hv_by_seed(runs: dict, path: Path) -> None:
     """Runs of several seeds (``RUN-sSEED``): each run's re-evaluated hypervolume against the seed,
     one line per run; nothing for fewer than two seeds."""
-    by = {}
-    for label, r in runs.items():
-        base, sep, seed = label.rpartition("-s")
-        if sep and seed.isdigit():
-            by.setdefault(base, {})[int(seed)] = r["hv_reeval"]
+    by = {b: {k: r["hv_reeval"] for k, r in rs.items()} for b, rs in _by_seed(runs).items()}
     seeds = sorted({k for v in by.values() for k in v})
     if len(seeds) < 2:
         return
@@ -339,6 +342,15 @@ def _plot(runs: dict, path: Path, args) -> None:
     seeds = list(dict.fromkeys(label.rpartition("-s")[2] for label in runs if label.rpartition("-s")[0]))
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     markers = "os^Dv"
+    kinds = {}  # many runs: one legend entry a run kind, on its first run (its seeds, mean HV)
+    if len(runs) > MAX_LEGEND_RUNS:
+        by, seen = _by_seed(runs), set()
+        for label in runs:
+            base = label.rpartition("-s")[0]
+            if base in by and base not in seen:
+                seen.add(base)
+                hv = [r["hv_reeval"] for r in by[base].values()]
+                kinds[label] = f"{base}: {len(hv)} seeds, HV {np.mean(hv):.2f} mean"
     for (label, r), shift in zip(runs.items(), shifts):
         base, _, seed = label.rpartition("-s")
         base = base or label
@@ -351,11 +363,8 @@ def _plot(runs: dict, path: Path, args) -> None:
         if len(runs) <= MAX_LEGEND_RUNS:
             name = (f"{label}: HV {r['hv_reeval']:.2f}, {r['missions']} missions, "
                     f"{r['run_wall_s']:.0f} s")
-        else:  # one entry a run kind: its seeds and mean hypervolume
-            mine = [q["hv_reeval"] for lb, q in runs.items() if (lb.rpartition("-s")[0] or lb) == base]
-            first = next(lb for lb in runs if (lb.rpartition("-s")[0] or lb) == base)
-            name = (f"{base}: {len(mine)} seeds, HV {np.mean(mine):.2f} mean" if label == first
-                    else None)
+        else:
+            name = kinds.get(label)
         ax.errorbar(f1 + shift, 100 * m, yerr=100 * se, fmt=marker, ms=3.5, capsize=2, lw=0.8,
                     color=colours[bases.index(base) % len(colours)], label=name)
     ax.set_xlabel("f1: number of UAVs")

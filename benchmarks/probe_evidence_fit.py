@@ -53,23 +53,33 @@ def held_out_score(policy, X, y) -> tuple[float, float]:
     return ce, agree
 
 
-def fit_and_score(name: str, policy, Xa, ya, Xb, yb, epochs: int, lr: float,
-                  seed: int) -> tuple[list, dict]:
-    """Fit the actor of ``policy`` to ``(Xa, ya)`` one epoch at a time (Adam ``lr``, batches of
-    512, epoch ``e`` shuffled by ``seed + e``), scoring it on ``(Xb, yb)`` before and after each:
-    the variant's rows of ``fits.csv`` and its entry of ``summary.json``."""
+def scored_epochs(policy, Xa, ya, epochs: int, lr: float, seed: int, score, probs=None):
+    """Fit the actor of ``policy`` to ``(Xa, ya)`` (or to the soft targets ``probs``,
+    :func:`csc_train.bc.imitation.fit_actor`) one epoch at a time (Adam ``lr``, batches of 512,
+    epoch ``e`` shuffled by ``seed + e``); yield ``(epoch, train loss, score(policy))`` before the
+    first epoch (epoch 0, loss ``None``) and after each."""
     from csc_train.bc.imitation import fit_actor
 
     policy.set_training_mode(False)
-    ce, agree = held_out_score(policy, Xb, yb)
-    rows = [[name, 0, "", ce, agree]]
+    yield 0, None, score(policy)
     for e in range(1, epochs + 1):
-        loss = fit_actor(policy, Xa, ya, 1, 512, lr, seed + e)[0]
+        loss = fit_actor(policy, Xa, ya, 1, 512, lr, seed + e, probs=probs)[0]
         policy.set_training_mode(False)
-        ce, agree = held_out_score(policy, Xb, yb)
-        rows.append([name, e, loss, ce, agree])
-        print(f"{name} epoch {e}: train {loss:.4f} held-out {ce:.4f} agree {agree:.3f}",
-              flush=True)
+        yield e, loss, score(policy)
+
+
+def fit_and_score(name: str, policy, Xa, ya, Xb, yb, epochs: int, lr: float,
+                  seed: int) -> tuple[list, dict]:
+    """Fit the actor of ``policy`` to ``(Xa, ya)`` (:func:`scored_epochs`), scoring it on
+    ``(Xb, yb)`` before and after each epoch: the variant's rows of ``fits.csv`` and its entry of
+    ``summary.json``."""
+    rows = []
+    for e, loss, (ce, agree) in scored_epochs(policy, Xa, ya, epochs, lr, seed,
+                                              lambda pol: held_out_score(pol, Xb, yb)):
+        rows.append([name, e, "" if loss is None else loss, ce, agree])
+        if e:
+            print(f"{name} epoch {e}: train {loss:.4f} held-out {ce:.4f} agree {agree:.3f}",
+                  flush=True)
     return rows, {"held_out_ce_start": rows[0][3], "held_out_ce_last": ce,
                   "held_out_ce_best": min(r[3] for r in rows), "agreement_start": rows[0][4],
                   "agreement_last": agree, "agreement_best": max(r[4] for r in rows)}

@@ -47,7 +47,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from probe_evidence_fit import (add_label_arguments, label_missions, open_probe,  # noqa: E402
-                                plot_fits)
+                                plot_fits, scored_epochs)
 
 
 def softmax(v: np.ndarray, temperature: float) -> np.ndarray:
@@ -95,20 +95,18 @@ def score(policy, X, labels, values) -> dict:
 
 def fit(name, policy, X, labels, probs, Xb, lb, vb, epochs, lr, seed) -> list:
     """Fit ``policy``'s actor to ``probs`` (soft) or ``labels`` (``probs`` None), one epoch at a
-    time, scored on the held-out states before and after each: ``fits.csv`` rows."""
-    from csc_train.bc.imitation import fit_actor
-
-    policy.set_training_mode(False)
-    rows = [{"variant": name, "epoch": 0, "train_loss": "", **score(policy, Xb, lb, vb)}]
+    time (:func:`probe_evidence_fit.scored_epochs`), scored on the held-out states before and
+    after each: ``fits.csv`` rows."""
     # fit_actor's hard targets are the nearest of the evenly spaced rates: pass the level's
     y = labels * 2.0 / (policy.action_space.n - 1) - 1.0
-    for e in range(1, epochs + 1):
-        loss = fit_actor(policy, X, y, 1, 512, lr, seed + e, probs=probs)[0]
-        policy.set_training_mode(False)
-        rows.append({"variant": name, "epoch": e, "train_loss": loss, **score(policy, Xb, lb, vb)})
-        r = rows[-1]
-        print(f"{name} epoch {e}: train {loss:.4f} held-out ce {r['ce']:.4f} agree "
-              f"{r['agree']:.3f} regret {r['regret_argmax']:.5f}", flush=True)
+    rows = []
+    for e, loss, scores in scored_epochs(policy, X, y, epochs, lr, seed,
+                                         lambda pol: score(pol, Xb, lb, vb), probs=probs):
+        rows.append({"variant": name, "epoch": e, "train_loss": "" if loss is None else loss,
+                     **scores})
+        if e:
+            print(f"{name} epoch {e}: train {loss:.4f} held-out ce {scores['ce']:.4f} agree "
+                  f"{scores['agree']:.3f} regret {scores['regret_argmax']:.5f}", flush=True)
     return rows
 
 
@@ -157,11 +155,10 @@ def main(argv=None) -> int:
     print(json.dumps(summary, indent=2), flush=True)
     variants = {"labels": None, "best": np.eye(L)[vtr.argmax(axis=1)]}
     variants.update({f"soft_{t:g}": softmax(vtr, t) for t in temps})
+    from stable_baselines3 import PPO
+
     rows, fitted = [], {}
     for name, probs in variants.items():
-        import torch  # noqa: F401  (open_probe set one thread)
-        from stable_baselines3 import PPO
-
         model = PPO.load(path, device="cpu")
         mine = fit(name, model.policy, Xtr, ltr, probs, Xte, lte, vte, a.epochs, a.lr, a.seed)
         rows += mine
